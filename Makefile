@@ -1,0 +1,34 @@
+# usps: `make derive` regenerates generated/, `make test` runs the whole suite.
+# PYTHON=/path/to/python uses an existing environment; otherwise .venv is created and used.
+
+PYTHON ?=
+ifeq ($(strip $(PYTHON)),)
+VENV := .venv
+PY := $(VENV)/bin/python
+BOOTSTRAP := $(PY)
+else
+PY := $(PYTHON)
+BOOTSTRAP :=
+endif
+
+# SymPy's output must not depend on hash randomisation: regeneration is byte-identical
+export PYTHONHASHSEED := 0
+
+.PHONY: derive test deps install-test check-generated clean
+
+.venv/bin/python:
+	python3 -m venv .venv
+	$@ -m pip install --quiet --upgrade pip
+
+deps: $(BOOTSTRAP)
+	$(PY) -m pip install --quiet -e '.[test]'
+
+derive: $(BOOTSTRAP)
+	$(PY) -m pip install --quiet 'sympy==1.14.0' 'mpmath==1.3.0' 'casadi==3.8.2' 'jinja2==3.1.6' 'markupsafe==3.0.4'
+	$(PY) -m derive --out generated
+
+test: deps
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf build out .pytest_cache src/*.egg-info

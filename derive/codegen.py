@@ -1,0 +1,176 @@
+"""CasADi code generation: SymPy expressions → CasADi SX → embedded C.
+
+All precision handling lives in :func:`portable_c`, the one place that turns
+CasADi's C into code that is exact double *or* true single precision
+depending on ``USPS_SINGLE_PRECISION`` (see ``templates/usps_real.h.j2``).
+"""
+
+import re
+
+import casadi as ca
+import sympy as sp
+
+from derive import provenance
+
+# --- SymPy → CasADi ------------------------------------------------------------------
+
+_UNARY = {
+    sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.asin: ca.asin, sp.acos: ca.acos,
+    sp.atan: ca.atan, sp.tanh: ca.tanh, sp.exp: ca.exp, sp.log: ca.log, sp.Abs: ca.fabs,
+    sp.sign: ca.sign,
+}
+
+
+class SympyToCasadi:
+    """Structural conversion with memoisation, so equal SymPy sub-trees become one SX node."""
+
+    def __init__(self, mapping):
+        self.memo = dict(mapping)
+
+    def __call__(self, expr):
+        if isinstance(expr, sp.MatrixBase):
+            return ca.vertcat(*[ca.horzcat(*[self(expr[i, j]) for j in range(expr.cols)])
+                                for i in range(expr.rows)])
+        expr = sp.sympify(expr)
+        hit = self.memo.get(expr)
+        if hit is not None:
+            return hit
+        out = self._convert(expr)
+        self.memo[expr] = out
+        return out
+
+    def _convert(self, e):
+        if e.is_Integer or e.is_Float:
+            return ca.SX(float(e))
+        if e.is_Rational:
+            return ca.SX(float(e.p)) / float(e.q)
+        if e.is_Symbol:
+            raise KeyError(f"symbol {e} has no CasADi input")
+        if e.is_Add:
+            terms = [self(a) for a in e.args]
+            out = terms[0]
+            for term in terms[1:]:
+                out = out + term
+            return out
+        if e.is_Mul:
+            factors = [self(a) for a in e.args]
+            out = factors[0]
+            for factor in factors[1:]:
+                out = out * factor
+            return out
+        if e.is_Pow:
+            base, exponent = e.args
+            b = self(base)
+            if exponent == 2:
+                return b * b
+            if exponent == -1:
+                return 1 / b
+            if exponent == sp.Rational(1, 2):
+                return ca.sqrt(b)
+            if exponent.is_Integer and 0 < exponent <= 4:
+                out = b
+                for _ in range(int(exponent) - 1):
+                    out = out * b
+                return out
+            if exponent.is_Integer and -4 <= exponent < 0:
+                return 1 / self(base ** (-exponent))
+            return b ** self(exponent)
+        if e.func in _UNARY:
+            return _UNARY[e.func](self(e.args[0]))
+        raise TypeError(f"no CasADi conversion for {e.func}: {e}")
+
+
+# --- op counts -----------------------------------------------------------------------
+
+_OP_CLASSES = {
+    "add": {ca.OP_ADD, ca.OP_SUB, ca.OP_NEG},
+    "mul": {ca.OP_MUL, ca.OP_SQ, ca.OP_TWICE},
+    "div": {ca.OP_DIV, ca.OP_INV},
+    "sqrt": {ca.OP_SQRT},
+    "trig": {ca.OP_SIN, ca.OP_COS, ca.OP_TAN, ca.OP_ASIN, ca.OP_ACOS, ca.OP_ATAN, ca.OP_ATAN2},
+    "other": {ca.OP_TANH, ca.OP_EXP, ca.OP_LOG, ca.OP_POW, ca.OP_CONSTPOW, ca.OP_FABS, ca.OP_SIGN,
+              ca.OP_FMIN, ca.OP_FMAX, ca.OP_IF_ELSE_ZERO, ca.OP_LT, ca.OP_LE, ca.OP_EQ, ca.OP_NE, ca.OP_NOT,
+              ca.OP_AND, ca.OP_OR, ca.OP_COPYSIGN},
+}
+
+
+def op_counts(f):
+    """Arithmetic operations of an SX function by class (inputs, outputs and constants excluded)."""
+    counts = {k: 0 for k in _OP_CLASSES}
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        for name, ops in _OP_CLASSES.items():
+            if op in ops:
+                counts[name] += 1
+                break
+    counts["total"] = sum(counts.values())
+    return counts
+
+
+def describe_ops(counts):
+    parts = ", ".join(f"{counts[k]} {k}" for k in _OP_CLASSES if counts[k])
+    return f"{counts['total']} ops ({parts})"
+
+
+# --- C emission ----------------------------------------------------------------------
+
+_MATH = ("sin", "cos", "tan", "asin", "acos", "atan2", "atan", "tanh", "exp", "log", "sqrt", "pow",
+         "fabs", "fmin", "fmax", "copysign", "floor", "ceil")
+_MATH_RE = re.compile(r"(?<![\w.])(" + "|".join(_MATH) + r")\(")
+# CasADi prints constants as 1.5000000000000000e+00, 2., 0.
+_LITERAL_RE = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?)(?![\w.])")
+_WORK_SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
+
+
+def portable_c(code):
+    """CasADi C → code whose precision is set by usps_real.h (the one precision switch).
+
+    * floating literals become USPS_R(x), which appends the f suffix in single precision;
+    * libm calls become usps_sin, usps_sqrt, …, which map to sinf, sqrtf, … there;
+    * unused CasADi calling-convention arguments are cast to void (-Wextra clean);
+    * CasADi's small helpers become static (no extra global symbols).
+    """
+    out = []
+    for line in code.splitlines():
+        stripped = line.lstrip()
+        if not (stripped.startswith("/*") or stripped.startswith("*") or stripped.startswith("#")):
+            line = _LITERAL_RE.sub(r"USPS_R(\1)", line)
+            line = _MATH_RE.sub(r"usps_\1(", line)
+        if line.startswith("casadi_real casadi_"):
+            line = "static " + line
+        out.append(line)
+        if line.endswith(_WORK_SIGNATURE + " {") or line.endswith(_WORK_SIGNATURE + "{"):
+            out.append("  (void)arg; (void)res; (void)iw; (void)w; (void)mem;")
+        elif re.match(r"CASADI_SYMBOL_EXPORT void \w+_release\(int mem\) \{", line):
+            out.append("  (void)mem;")
+    return "\n".join(out) + "\n"
+
+
+def generate(functions, basename, prefix, source, header_extra=""):
+    """Emit ``basename``.c/.h for CasADi functions; returns {filename: text}."""
+    import os
+    import tempfile
+
+    cg = ca.CodeGenerator(basename + ".c", {
+        "with_header": True, "casadi_real": "usps_real", "casadi_int": "int", "prefix": prefix,
+        "verbose": False, "with_export": True,
+    })
+    for f in functions:
+        cg.add(f)
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = os.getcwd()
+        os.chdir(tmp)
+        try:
+            cg.generate()
+            c_text = open(basename + ".c").read()
+            h_text = open(basename + ".h").read()
+        finally:
+            os.chdir(cwd)
+    banner = provenance.c_banner(source)
+    guard = basename.upper() + "_H"
+    ops = "".join(f" * {f.name()}: {describe_ops(op_counts(f))}\n" for f in functions)
+    h = (banner + f"#ifndef {guard}\n#define {guard}\n\n#include \"usps_real.h\"\n\n"
+         + "/* Operation counts per call:\n" + ops + " */\n\n" + header_extra + portable_c(h_text)
+         + f"\n#endif /* {guard} */\n")
+    c = banner + f"#include \"{basename}.h\"\n" + portable_c(c_text)
+    return {basename + ".c": c, basename + ".h": h}

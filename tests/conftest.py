@@ -1,0 +1,6 @@
+import pathlib
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+# derive/ is a top-level folder, not an installed package
+sys.path.insert(0, str(ROOT))
