@@ -4,3 +4,8 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 # derive/ is a top-level folder, not an installed package
 sys.path.insert(0, str(ROOT))
+
+
+def pytest_addoption(parser):
+    parser.addoption("--update-generated", action="store_true",
+                     help="write the regenerated files into generated/ instead of comparing")

@@ -1,0 +1,154 @@
+"""The generated dynamics C against the SymPy derivation, and physics on the C outputs."""
+
+import zlib
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from derive import model
+from tests.cbuild import GENERATED, CasadiLib, compile_shared
+
+N_STATES = 1000
+GAMMA_MAX = np.deg2rad(80.0)
+# worst single-precision relative error against double at |γ| ≤ 80°, per function (see the issue note)
+SINGLE_BOUND = 5e-5  # measured 6.7e-6 over 300 states x 7 functions
+
+
+@pytest.fixture(scope="module")
+def libs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("dyn")
+    src = [GENERATED / "usps_dynamics.c"]
+    return CasadiLib(compile_shared(d, src)), CasadiLib(compile_shared(d, src, single=True), single=True)
+
+
+def random_states(n, seed=0):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        xi1 = np.concatenate([rng.uniform(-3, 3, 3), rng.uniform(-GAMMA_MAX, GAMMA_MAX, 2)])
+        xi2 = rng.uniform(-2, 2, 5)
+        F = rng.uniform(-20, 20, 3)
+        p = np.array([rng.uniform(0.3, 3.0), rng.uniform(0.05, 2.0), rng.uniform(0.2, 3.0), rng.uniform(1.0, 10.0)])
+        yield xi1, xi2, F, p
+
+
+def lambdified():
+    """The SymPy expressions, evaluated independently of CasADi (lambdify to NumPy)."""
+    x1, x2, F, P = model.xi1, model.xi2, model.F, model.PARAMS
+    acc = model.accelerations()
+    return {
+        "usps_M": (sp.lambdify((x1, P), model.mass_matrix()), lambda a: (a[0], a[3])),
+        "usps_Minv": (sp.lambdify((x1, P), model.mass_matrix_inverse()), lambda a: (a[0], a[3])),
+        "usps_C": (sp.lambdify((x1, x2, P), model.coriolis_matrix()), lambda a: (a[0], a[1], a[3])),
+        "usps_G": (sp.lambdify((x1, P), model.gravity_vector()), lambda a: (a[0], a[3])),
+        "usps_fdyn": (sp.lambdify((x1, x2, F, P), acc), lambda a: a),
+        "usps_tension": (sp.lambdify((x1, x2, F, P), model.tether_tension(acc)), lambda a: a),
+        "usps_energy": (sp.lambdify((x1, x2, P), [model.kinetic_energy(), model.potential_energy()]),
+                        lambda a: (a[0], a[1], a[3])),
+    }
+
+
+def rel_err(a, b):
+    a, b = np.ravel(np.asarray(a, float)), np.ravel(np.asarray(b, float))
+    return np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300)
+
+
+def test_strict_builds_both_precisions(libs):
+    # the fixture compiled with -Werror in both precisions; the symbols are there
+    dbl, sgl = libs
+    assert dbl.lib.usps_fdyn_n_in() == 4 and sgl.lib.usps_fdyn_n_in() == 4
+
+
+def test_every_function_matches_sympy_in_double(libs):
+    dbl, _ = libs
+    worst = {}
+    for name, (f, pick) in lambdified().items():
+        for args in random_states(N_STATES, seed=zlib.crc32(name.encode())):
+            got = dbl(name, *pick(args))[0]
+            want = np.array(f(*pick(args)), dtype=float)
+            worst[name] = max(worst.get(name, 0.0), rel_err(got, want))
+    assert max(worst.values()) <= 1e-12, worst
+
+
+def test_single_precision_error_is_bounded(libs):
+    dbl, sgl = libs
+    worst = 0.0
+    for name, (_, pick) in lambdified().items():
+        for args in random_states(300, seed=7):
+            worst = max(worst, rel_err(sgl(name, *pick(args))[0], dbl(name, *pick(args))[0]))
+    print(f"worst single-precision relative error: {worst:.2e}")
+    assert worst <= SINGLE_BOUND
+
+
+def test_mass_matrix_symmetric_and_inverse(libs):
+    dbl, _ = libs
+    for xi1, _, _, p in random_states(N_STATES, seed=11):
+        M = dbl("usps_M", xi1, p)[0]
+        Minv = dbl("usps_Minv", xi1, p)[0]
+        assert np.array_equal(M, M.T)
+        assert np.abs(M @ Minv - np.eye(5)).max() < 1e-10 * np.linalg.cond(M)
+
+
+def test_fdyn_satisfies_equations_of_motion(libs):
+    """M ξ̇₂ + C ξ₂ + G = u with every term from the C outputs themselves."""
+    dbl, _ = libs
+    for xi1, xi2, F, p in random_states(N_STATES, seed=5):
+        acc = dbl("usps_fdyn", xi1, xi2, F, p)[0]
+        M, C, G = dbl("usps_M", xi1, p)[0], dbl("usps_C", xi1, xi2, p)[0], dbl("usps_G", xi1, p)[0]
+        r = M @ acc + C @ xi2 + G - np.concatenate([F, [0, 0]])
+        assert np.abs(r).max() < 1e-11 * (1 + np.abs(M @ acc).max())
+
+
+def rk4(f, x, dt):
+    k1 = f(x)
+    k2 = f(x + dt / 2 * k1)
+    k3 = f(x + dt / 2 * k2)
+    k4 = f(x + dt * k3)
+    return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def test_energy_conserved_without_thrust(libs):
+    dbl, _ = libs
+    p = np.array([1.121, 0.2, 1.0, 9.81])
+    x = np.array([0, 0, 0, 0.6, -0.4, 0.3, -0.2, 0.1, 0.5, -0.8])
+
+    def f(x):
+        return np.concatenate([x[5:], dbl("usps_fdyn", x[:5], x[5:], np.zeros(3), p)[0]])
+
+    def energy(x):
+        return dbl("usps_energy", x[:5], x[5:], p)[0].sum()
+
+    e0 = energy(x)
+    drift = 0.0
+    for _ in range(2000):  # 2 s at dt = 1 ms
+        x = rk4(f, x, 1e-3)
+        drift = max(drift, abs(energy(x) - e0))
+    assert drift < 1e-9 * max(1.0, abs(e0)), drift
+
+
+def test_tension_at_hover_and_through_zero(libs):
+    """At rest with γ = 0 the payload feels T = m_p F_z / m_t (hand derivation): m_p g at hover, 0 at F_z = 0."""
+    dbl, _ = libs
+    p = np.array([1.121, 0.2, 1.0, 9.81])
+    m_t = p[0] + p[1]
+    rest = np.zeros(5)
+    assert dbl("usps_tension", rest, rest, [0, 0, m_t * p[3]], p)[0][0] == pytest.approx(p[1] * p[3], rel=1e-14)
+    Fz = np.linspace(m_t * p[3], -m_t * p[3], 41)
+    T = np.array([dbl("usps_tension", rest, rest, [0, 0, fz], p)[0][0] for fz in Fz])
+    assert np.allclose(T, p[1] * Fz / m_t, rtol=1e-13, atol=1e-13)
+    assert T[0] > 0 and T[-1] < 0 and np.all(np.diff(T) < 0)
+
+
+def test_hover_linearisation_function(libs):
+    dbl, _ = libs
+    p = np.array([1.121, 0.2, 1.0, 9.81])
+    A, B = dbl("usps_hover_AB", p)
+    x0, u0 = np.zeros(10), np.array([0, 0, (p[0] + p[1]) * p[3]])
+
+    def rhs(x, u):
+        return np.concatenate([x[5:], dbl("usps_fdyn", x[:5], x[5:], u, p)[0]])
+
+    h = 1e-6
+    A_num = np.column_stack([(rhs(x0 + h * e, u0) - rhs(x0 - h * e, u0)) / (2 * h) for e in np.eye(10)])
+    B_num = np.column_stack([(rhs(x0, u0 + h * e) - rhs(x0, u0 - h * e)) / (2 * h) for e in np.eye(3)])
+    assert np.allclose(A, A_num, atol=1e-7) and np.allclose(B, B_num, atol=1e-7)
