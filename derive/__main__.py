@@ -1,7 +1,8 @@
 """`python -m derive [--out DIR]`: the whole pipeline behind `make derive`.
 
 1. derive the model and judge the paper (generated/paper_check.json, PAPER_CHECK.md);
-2. emit the CasADi dynamics (generated/usps_dynamics.{c,h}) and the precision header.
+2. emit the CasADi dynamics (generated/usps_dynamics.{c,h}) and the precision header;
+3. emit the controller kernels (CasADi) and the controller and simulator API (Jinja templates).
 
 `--stale` only compares the input hash stamped in generated/ with the current one.
 """
@@ -59,9 +60,55 @@ def precision_header():
                                   math=codegen._MATH)}
 
 
+CONTROLLER_ENUMS = {18: "PD_18", 19: "SAT_PD_19", 20: "NESTED_SAT_20", 21: "NESTED_SAT2_21",
+                    28: "UAV_PD_28", 29: "UAV_SAT_PD_29", 30: "UAV_NESTED_SAT_30", 31: "UAV_PID_31"}
+
+
+def c_api_context():
+    """What the C templates need, all of it read from layout.py and the kernels themselves."""
+    from derive import controllers, layout
+
+    kernels = controllers.kernels()
+    by_equation = {}
+    for f in kernels:
+        equation = int(f.name().split("_")[3])
+        saturation = f.name().split("_")[4] if f.name().count("_") > 3 else None
+        by_equation.setdefault(equation, []).append((saturation, f.name()))
+    table = []
+    for family, ctrls in (("payload", layout.PAYLOAD_CONTROLLERS), ("uav", layout.UAV_CONTROLLERS)):
+        for name, eq in ctrls.items():
+            table.append({"enum": "USPS_CTRL_" + CONTROLLER_ENUMS[eq], "equation": eq, "payload": family == "payload",
+                          "doc": f"({eq}) {name}", "kernels": by_equation[eq]})
+    k0 = kernels[0]
+    control_out = [(k0.name_out(i), k0.size1_out(i)) for i in range(k0.n_out())]
+    offsets, log_fields = 0, []
+    for name, n in layout.LOG:
+        log_fields.append((name, offsets, n))
+        offsets += n
+    return kernels, dict(
+        payload_state=layout.PAYLOAD_STATE, uav_state=layout.UAV_STATE, n_payload=layout.N_PAYLOAD_STATE,
+        n_uav=layout.N_UAV_STATE, n_chibar=layout.N_CHIBAR, n_log=layout.N_LOG, n_reference=layout.N_REFERENCE,
+        n_gains=layout.N_GAINS, statuses=layout.STATUS, controllers=table, saturations=layout.SATURATIONS,
+        gain_vectors=layout.GAIN_VECTORS, gain_scalars=layout.GAIN_SCALARS, reference=layout.REFERENCE,
+        reference_yaw=layout.REFERENCE_YAW, control_out=control_out, log_fields=log_fields,
+        swing_limit=layout.SWING_LIMIT, pitch_limit=layout.PITCH_LIMIT,
+        sz_w=max(int(f.sz_w()) for f in kernels), sz_iw=max(int(f.sz_iw()) for f in kernels),
+    )
+
+
+def controller_outputs():
+    from derive import codegen
+
+    kernels, ctx = c_api_context()
+    files = codegen.generate(kernels, "usps_control_kernels", "usps_ck_", "derive/controllers.py")
+    for name in ("usps_types.h", "usps_controller.h", "usps_controller.c", "usps_sim.h", "usps_sim.c"):
+        files[name] = render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), **ctx)
+    return files
+
+
 def build_all():
     files = {}
-    for step in (paper_outputs, precision_header, dynamics_outputs):
+    for step in (paper_outputs, precision_header, dynamics_outputs, controller_outputs):
         t0 = time.perf_counter()
         files.update(step())
         print(f"  {step.__name__}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)

@@ -89,4 +89,66 @@ def hover_linearisation():
 
 def functions():
     return [mass_matrix(), mass_matrix_inverse(), coriolis_matrix(), gravity_vector(), forward_dynamics(),
-            tether_tension(), energy(), hover_linearisation()]
+            tether_tension(), energy(), hover_linearisation(), payload_plant(), uav_plant(), thrust_vector()]
+
+
+# --- attitude kinematics (3) and the plants the simulator integrates ---------------------
+
+def attitude_sx(Theta, Thetadot=None):
+    """R(Θ), Π(Θ), W(Θ) and, given Θ̇, Ẇ as SX, from the derivation."""
+    mapping = {model.Theta[k]: Theta[k] for k in range(3)}
+    if Thetadot is not None:
+        mapping.update({model.Thetadot[k]: Thetadot[k] for k in range(3)})
+    conv = SympyToCasadi(mapping)
+    out = {"R": conv(model.rotation()), "Pi": conv(model.euler_rate_matrix()), "W": conv(model.body_rate_matrix())}
+    if Thetadot is not None:
+        out["Wdot"] = conv(model.body_rate_matrix_dot())
+    return out
+
+
+def payload_acceleration_sx(xi1_, xi2_, force, params):
+    """ξ̇₂ of (2) at other SX arguments (used by the controller kernels for the closed-loop flow)."""
+    return ca.substitute(forward_dynamics_sx(), ca.vertcat(xi1, xi2, F, p), ca.vertcat(xi1_, xi2_, force, params))
+
+
+def rigid_body_sx(w, tau, Jd):
+    """J ω̇ + ω × J ω = τ, J = diag(Jd)."""
+    return (tau - ca.cross(w, Jd * w)) / Jd
+
+
+x_payload = ca.SX.sym("x", 16)
+x_uav = ca.SX.sym("x", 12)
+thrust = ca.SX.sym("thrust")
+tau = ca.SX.sym("tau", 3)
+dist = ca.SX.sym("d", 3)
+Jd = ca.SX.sym("J", 3)
+
+
+def payload_plant():
+    """ẋ of the 16-state slung-payload plant (ξ₁, ξ₂, Θ, ω): thrust F along the actual R e_z, torque τ,
+    disturbance acceleration d added to q̈."""
+    x = x_payload
+    Theta, w = x[10:13], x[13:16]
+    att = attitude_sx(Theta)
+    acc = payload_acceleration_sx(x[0:5], x[5:10], thrust * att["R"][:, 2], p)
+    acc[0:3] = acc[0:3] + dist
+    xdot = ca.vertcat(x[5:10], acc, att["Pi"] @ w, rigid_body_sx(w, tau, Jd))
+    return _function("usps_plant_payload", [x, thrust, tau, dist, p, Jd], ["x", "F", "tau", "d", "p", "J"],
+                     [xdot], ["xdot"])
+
+
+def uav_plant():
+    """ẋ of the 12-state payload-free UAV (23): q̈ = F R e_z / m_q − g e_z + d, plus attitude."""
+    x = x_uav
+    Theta, w = x[6:9], x[9:12]
+    att = attitude_sx(Theta)
+    acc = thrust * att["R"][:, 2] / p[0] - ca.vertcat(0, 0, p[3]) + dist
+    xdot = ca.vertcat(x[3:6], acc, att["Pi"] @ w, rigid_body_sx(w, tau, Jd))
+    return _function("usps_plant_uav", [x, thrust, tau, dist, p, Jd], ["x", "F", "tau", "d", "p", "J"],
+                     [xdot], ["xdot"])
+
+
+def thrust_vector():
+    """(5) R(Θ) e_z, the body z axis in the inertial frame."""
+    Theta = ca.SX.sym("Theta", 3)
+    return _function("usps_thrust_vector", [Theta], ["Theta"], [attitude_sx(Theta)["R"][:, 2]], ["Rez"])

@@ -35,3 +35,45 @@ def index(names, name):
         return names.index(name)
     except ValueError:
         raise KeyError(f"unknown state or parameter name {name!r}; known: {', '.join(names)}") from None
+
+# g: the controller gain vector (diagonal gains per axis), as the generated kernels take it
+GAIN_VECTORS = ("kc1", "kc2", "kc3", "ki", "ktau1", "ktau2")  # each of 3 entries, x y z
+GAIN_SCALARS = ("alpha", "sat_level")
+N_GAINS = 3 * len(GAIN_VECTORS) + len(GAIN_SCALARS)
+
+# r: the reference at one instant: q_d and its derivatives up to 4th order (q_d ∈ C⁴), ψ_c and 2 derivatives
+REFERENCE = ("qd", "dqd", "ddqd", "d3qd", "d4qd")  # each of 3 entries
+REFERENCE_YAW = ("psi_c", "dpsi_c", "ddpsi_c")
+N_REFERENCE = 3 * len(REFERENCE) + len(REFERENCE_YAW)
+
+# controller integrator state χ̄ (PID (31)); kept by the caller / simulator after the plant state
+N_CHIBAR = 3
+
+# the controllers, by the paper's equation numbers: CLI name -> (family, equation)
+PAYLOAD_CONTROLLERS = {"pd": 18, "sat-pd": 19, "nested-sat": 20, "nested-sat2": 21}
+UAV_CONTROLLERS = {"pd": 28, "sat-pd": 29, "nested-sat": 30, "pid": 31}
+# smooth C² saturations with bounded derivatives; tanh is the default
+SATURATIONS = ("tanh", "algebraic")
+
+# what the simulator logs per sample besides the state
+LOG = (("Fc", 3), ("F", 1), ("theta_c", 3), ("dtheta_c", 3), ("ddtheta_c", 3), ("tau_hat", 3), ("tau", 3),
+       ("tension", 1), ("qd", 3))
+N_LOG = sum(n for _, n in LOG)
+
+# status codes of every C entry point: (name, meaning); the code is the position
+STATUS = (
+    ("USPS_OK", "ok"),
+    ("USPS_E_NULL", "a required pointer is NULL"),
+    ("USPS_E_NONFINITE", "NaN or Inf in an input, or produced by a step"),
+    ("USPS_E_PARAM", "physical parameter out of range (m_q, l, g, J > 0; m_p > 0 with a payload, >= 0 without)"),
+    ("USPS_E_GAIN", "gain out of range (gains > 0, alpha in (0, 1], sat_level > 0)"),
+    ("USPS_E_SWING", "swing angle outside the model's domain (|gamma| >= USPS_SWING_LIMIT, Assumption 1)"),
+    ("USPS_E_PITCH", "pitch at the Euler-angle singularity (|theta| >= USPS_PITCH_LIMIT, Pi singular)"),
+    ("USPS_E_THRUST_DIR", "commanded force with non-positive vertical component (F_cz <= 0)"),
+    ("USPS_E_SLACK", "tether tension <= 0: slack tether, the rigid-tether model no longer holds"),
+    ("USPS_E_CONFIG", "unknown controller or saturation, wrong plant, bad dt, step count or sizes"),
+)
+
+# guards of the model's domain (rad): Assumption 1 and the Euler-angle singularity of Π
+SWING_LIMIT = 1.5
+PITCH_LIMIT = 1.5
