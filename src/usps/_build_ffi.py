@@ -1,0 +1,64 @@
+"""cffi build script: the generated C compiled into usps._cusps (double) and usps._cusps_single (float).
+
+The declarations come from the `usps-cdef` blocks of the generated headers themselves, and the CasADi
+entry points from the dynamics header, so the binding never restates the C API.
+"""
+
+import pathlib
+import re
+
+from cffi import FFI
+
+ROOT = pathlib.Path.cwd()  # setuptools runs build scripts from the project root
+GENERATED = ROOT / "generated"
+HEADERS = ("usps_types.h", "usps_controller.h", "usps_sim.h")
+SOURCES = ("usps_dynamics.c", "usps_control_kernels.c", "usps_controller.c", "usps_sim.c")
+# the strict flags are enforced by the tests on the generated sources alone; cffi's glue is not pedantic-clean
+CFLAGS = ["-O2"]
+_CASADI_DECL = re.compile(r"^int (usps_\w+)\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
+                          r"casadi_real\* w, int mem\);$", re.M)
+
+
+def cdef_blocks():
+    out = []
+    for name in HEADERS:
+        text = (GENERATED / name).read_text()
+        out += re.findall(r"/\* usps-cdef-begin \*/\n(.*?)/\* usps-cdef-end \*/", text, re.S)
+    return "\n".join(out)
+
+
+def casadi_functions():
+    return _CASADI_DECL.findall((GENERATED / "usps_dynamics.h").read_text())
+
+
+def casadi_cdef():
+    lines = []
+    for f in casadi_functions():
+        lines.append(f"int {f}(const usps_real** arg, usps_real** res, int* iw, usps_real* w, int mem);")
+        lines.append(f"int {f}_n_in(void);")
+        lines.append(f"int {f}_n_out(void);")
+        lines.append(f"const int* {f}_sparsity_in(int i);")
+        lines.append(f"const int* {f}_sparsity_out(int i);")
+    return "\n".join(lines)
+
+
+def make(module, real, defines=()):
+    ffi = FFI()
+    ffi.cdef(f"typedef {real} usps_real;\n" + cdef_blocks() + "\n" + casadi_cdef())
+    ffi.set_source(
+        module,
+        '#include "usps_sim.h"\n#include "usps_dynamics.h"\n',
+        sources=[str((GENERATED / s).relative_to(ROOT)) for s in SOURCES],
+        include_dirs=[str(GENERATED.relative_to(ROOT))],
+        define_macros=[(d, None) for d in defines],
+        extra_compile_args=CFLAGS,
+        libraries=["m"],
+    )
+    return ffi
+
+
+ffi_double = make("usps._cusps", "double")
+ffi_single = make("usps._cusps_single", "float", defines=("USPS_SINGLE_PRECISION",))
+
+if __name__ == "__main__":
+    ffi_double.compile(verbose=True)

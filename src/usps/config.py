@@ -1,0 +1,213 @@
+"""Physical parameters, gains and simulation settings, validated on construction.
+
+Every rule here is the rule the generated C enforces with a status code; the
+Python side checks first so that a mistake is reported by field name.
+"""
+
+import math
+from dataclasses import dataclass, field, fields, replace
+
+from usps import layout
+
+
+class UspsError(ValueError):
+    """Invalid input: names the field and the rule it breaks."""
+
+    def __init__(self, field_name, rule):
+        self.field = field_name
+        self.rule = rule
+        super().__init__(f"{field_name} {rule}")
+
+
+def _finite(name, value):
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise UspsError(name, f"must be a number, got {value!r}") from None
+    if not math.isfinite(value):
+        raise UspsError(name, "must be finite")
+    return value
+
+
+def _positive(name, value):
+    value = _finite(name, value)
+    if not value > 0:
+        raise UspsError(name, "must be > 0")
+    return value
+
+
+def _triple(name, value, check):
+    if isinstance(value, (int, float)):
+        value = (value, value, value)
+    value = tuple(value)
+    if len(value) != 3:
+        raise UspsError(name, "must have 3 entries (x, y, z)")
+    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
+
+
+@dataclass(frozen=True)
+class Params:
+    """p = (m_q, m_p, l, g) and J = diag(Jxx, Jyy, Jzz), SI units (paper Section V defaults)."""
+
+    m_q: float = 1.121
+    m_p: float = 0.2
+    l: float = 1.0
+    g: float = 9.81
+    J: tuple = (0.01, 0.0082, 0.0148)
+
+    def __post_init__(self):
+        object.__setattr__(self, "m_q", _positive("m_q", self.m_q))
+        m_p = _finite("m_p", self.m_p)
+        if m_p < 0:
+            raise UspsError("m_p", "must be >= 0")
+        object.__setattr__(self, "m_p", m_p)
+        object.__setattr__(self, "l", _positive("l", self.l))
+        object.__setattr__(self, "g", _positive("g", self.g))
+        J = _triple("J", self.J, _positive)
+        object.__setattr__(self, "J", J)
+
+    def require_payload(self):
+        if not self.m_p > 0:
+            raise UspsError("m_p", "must be > 0 for a slung-payload controller")
+
+    @property
+    def vector(self):
+        return [getattr(self, n) for n in layout.PARAMS]
+
+
+CONTROLLER_EQUATIONS = {**{("payload", k): v for k, v in layout.PAYLOAD_CONTROLLERS.items()},
+                        **{("uav", k): v for k, v in layout.UAV_CONTROLLERS.items()}}
+
+# gains the paper does not print, chosen so that each nested controller linearises to its PD sibling
+# near the target: (21) ~ (20), (30) ~ (28); every one is overridable
+DEFAULT_GAINS = {
+    18: {}, 19: {}, 20: {}, 21: {"kc2": 1.0, "kc3": 4.0},
+    28: {}, 29: {}, 30: {"kc2": 1.0, "kc3": 2.0}, 31: {},
+}
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Controller choice and gains. equation: 18-21 (slung payload) or 28-31 (UAV).
+
+    kc1, kc2, kc3: diagonal gains of (18)-(21), (29), (30); (28)/(31) use K = -[diag(kc1) diag(kc2)];
+    ki: (31) K_1 = -diag(ki); ktau1, ktau2, alpha: attitude PD (17); sat_level: the bound d_0 of
+    sigma(s) = d_0 sat(s / d_0).
+    """
+
+    equation: int = 18
+    saturation: str = "tanh"
+    kc1: tuple = (2.0, 2.0, 2.0)
+    kc2: tuple = (4.0, 4.0, 4.0)
+    kc3: tuple = (4.0, 4.0, 4.0)
+    ki: tuple = (0.2, 0.2, 0.2)
+    ktau1: tuple = (2.0, 2.0, 2.0)
+    ktau2: tuple = (4.0, 4.0, 4.0)
+    alpha: float = 0.8
+    sat_level: float = 1.0
+
+    def __post_init__(self):
+        if self.equation not in CONTROLLER_EQUATIONS.values():
+            raise UspsError("controller", f"must be one of the paper's equations "
+                                          f"{sorted(CONTROLLER_EQUATIONS.values())}, got {self.equation!r}")
+        if self.saturation not in layout.SATURATIONS:
+            raise UspsError("saturation", f"must be one of {', '.join(layout.SATURATIONS)}")
+        for name in layout.GAIN_VECTORS:
+            object.__setattr__(self, name, _triple(name, getattr(self, name), _positive))
+        alpha = _finite("alpha", self.alpha)
+        if not 0 < alpha <= 1:
+            raise UspsError("alpha", "must be in (0, 1]")
+        object.__setattr__(self, "alpha", alpha)
+        object.__setattr__(self, "sat_level", _positive("sat_level", self.sat_level))
+
+    @classmethod
+    def for_controller(cls, family, name, **overrides):
+        try:
+            equation = CONTROLLER_EQUATIONS[(family, name)]
+        except KeyError:
+            names = [k for f, k in CONTROLLER_EQUATIONS if f == family]
+            raise UspsError("controller", f"must be one of {', '.join(names)} for a {family} scenario, "
+                                          f"got {name!r}") from None
+        return cls(equation=equation, **{**DEFAULT_GAINS[equation], **overrides})
+
+    @property
+    def has_payload(self):
+        return self.equation in layout.PAYLOAD_CONTROLLERS.values()
+
+    def replace(self, **kw):
+        return replace(self, **kw)
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """q_d(t) = center + amplitude cos(omega t + phase) + velocity t; psi_c(t) = psi0 + psi_rate t."""
+
+    center: tuple = (0.0, 0.0, 0.0)
+    amplitude: tuple = (0.0, 0.0, 0.0)
+    omega: tuple = (0.0, 0.0, 0.0)
+    phase: tuple = (0.0, 0.0, 0.0)
+    velocity: tuple = (0.0, 0.0, 0.0)
+    psi0: float = 0.0
+    psi_rate: float = 0.0
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            checked = _triple(f.name, v, _finite) if isinstance(f.default, tuple) else _finite(f.name, v)
+            object.__setattr__(self, f.name, checked)
+
+
+def _limit(name, v):
+    v = _finite(name, v)
+    if v < 0:
+        raise UspsError(name, "must be >= 0 (0: no limit)")
+    return v
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    params: Params = field(default_factory=Params)
+    gains: Gains = field(default_factory=Gains)
+    trajectory: Trajectory = field(default_factory=Trajectory)
+    disturbance: tuple = (0.0, 0.0, 0.0)
+    thrust_max: float = 0.0
+    torque_max: tuple = (0.0, 0.0, 0.0)
+    stop_on_slack: bool = True
+
+    def __post_init__(self):
+        if self.gains.has_payload:
+            self.params.require_payload()
+        object.__setattr__(self, "disturbance", _triple("d", self.disturbance, _finite))
+        object.__setattr__(self, "thrust_max", _limit("thrust_max", self.thrust_max))
+        object.__setattr__(self, "torque_max", _triple("torque_max", self.torque_max, _limit))
+
+    @property
+    def state_names(self):
+        plant = layout.PAYLOAD_STATE if self.gains.has_payload else layout.UAV_STATE
+        return plant + ("chibar_x", "chibar_y", "chibar_z")
+
+
+def initial_state(config, **values):
+    """The simulation state vector from named plant entries (others 0), checked against the model's domain."""
+    import numpy as np
+
+    names = config.state_names
+    x = np.zeros(len(names))
+    for name, value in values.items():
+        if name not in names:
+            raise UspsError(name, f"is not a state of this plant; known: {', '.join(names)}")
+        x[names.index(name)] = _finite(name, value)
+    check_state(names, x)
+    return x
+
+
+def check_state(names, x):
+    for name in ("g1", "g2"):
+        if name in names and not abs(x[names.index(name)]) < math.pi / 2:
+            raise UspsError(name, "outside (-pi/2, pi/2) (Assumption 1)")
+        if name in names and not abs(x[names.index(name)]) < layout.SWING_LIMIT:
+            raise UspsError(name, f"beyond the swing guard |{name}| < {layout.SWING_LIMIT}")
+    theta = x[names.index("theta")]
+    if not abs(theta) < layout.PITCH_LIMIT:
+        raise UspsError("theta", f"at or beyond the pitch singularity guard |theta| < {layout.PITCH_LIMIT} "
+                                 f"(Pi singular at +-pi/2)")
