@@ -20,8 +20,9 @@ export PYTHONHASHSEED := 0
 	python3 -m venv .venv
 	$@ -m pip install --quiet --upgrade pip
 
+# non-editable: the C extensions are (re)built from generated/ on every install
 deps: $(BOOTSTRAP)
-	$(PY) -m pip install --quiet -e '.[test]'
+	$(PY) -m pip install --quiet '.[test]'
 
 derive: $(BOOTSTRAP)
 	$(PY) -m pip install --quiet 'sympy==1.14.0' 'mpmath==1.3.0' 'casadi==3.8.2' 'jinja2==3.1.6' 'markupsafe==3.0.4'
