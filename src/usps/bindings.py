@@ -129,7 +129,7 @@ class Lib:
         return status, values
 
     def _control_fields(self):
-        return [(f[0], f[1].type.length or 1) for f in self.ffi.typeof("usps_control").fields]
+        return [(f[0], f[1].type.length if f[1].type.kind == "array" else 1) for f in self.ffi.typeof("usps_control").fields]
 
     def derivative(self, cfg, t, x):
         s = self.sim_config(cfg)

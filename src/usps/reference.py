@@ -1,0 +1,455 @@
+"""An independent NumPy reference of the plant, the controllers and the closed loop: the second opinion.
+
+Written from the paper's equations as corrected by the derivation (generated/PAPER_CHECK.md); it never
+imports the generated code nor the SymPy derivation.  The command derivatives Θ̇_c, Θ̈_c come from a
+small hand-written Taylor-mode forward AD (:class:`Jet`, second order in time), never from finite
+differences.
+"""
+
+import math
+
+import numpy as np
+
+from usps import layout
+
+# --- second-order Taylor jets in time: x(t) = c0 + c1 t + c2 t² -------------------------------
+
+
+class Jet:
+    __slots__ = ("c0", "c1", "c2")
+
+    def __init__(self, c0, c1=0.0, c2=0.0):
+        self.c0, self.c1, self.c2 = c0, c1, c2
+
+    def __add__(self, o):
+        if isinstance(o, Jet):
+            return Jet(self.c0 + o.c0, self.c1 + o.c1, self.c2 + o.c2)
+        return Jet(self.c0 + o, self.c1, self.c2)
+
+    __radd__ = __add__
+
+    def __neg__(self):
+        return Jet(-self.c0, -self.c1, -self.c2)
+
+    def __sub__(self, o):
+        return self + (-o)
+
+    def __rsub__(self, o):
+        return (-self) + o
+
+    def __mul__(self, o):
+        if isinstance(o, Jet):
+            return Jet(self.c0 * o.c0, self.c0 * o.c1 + self.c1 * o.c0, self.c0 * o.c2 + self.c1 * o.c1 + self.c2 * o.c0)
+        return Jet(self.c0 * o, self.c1 * o, self.c2 * o)
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        return self * reciprocal(o) if isinstance(o, Jet) else self * (1.0 / o)
+
+    def __rtruediv__(self, o):
+        return reciprocal(self) * o
+
+    def __pow__(self, n):
+        assert n == 2
+        return self * self
+
+    @property
+    def rate(self):
+        return self.c1
+
+    @property
+    def accel(self):
+        return 2.0 * self.c2
+
+
+def _chain(x, f, d1, d2):
+    """f(x) for a jet x from f(x0), f'(x0), f''(x0)."""
+    return Jet(f, d1 * x.c1, d1 * x.c2 + 0.5 * d2 * x.c1 * x.c1)
+
+
+def reciprocal(x):
+    if isinstance(x, Jet):
+        r = 1.0 / x.c0
+        return _chain(x, r, -r * r, 2.0 * r * r * r)
+    return 1.0 / x
+
+
+def sin(x):
+    if isinstance(x, Jet):
+        s, c = math.sin(x.c0), math.cos(x.c0)
+        return _chain(x, s, c, -s)
+    return math.sin(x)
+
+
+def cos(x):
+    if isinstance(x, Jet):
+        s, c = math.sin(x.c0), math.cos(x.c0)
+        return _chain(x, c, -s, -c)
+    return math.cos(x)
+
+
+def sqrt(x):
+    if isinstance(x, Jet):
+        r = math.sqrt(x.c0)
+        return _chain(x, r, 0.5 / r, -0.25 / (r * x.c0))
+    return math.sqrt(x)
+
+
+def tanh(x):
+    if isinstance(x, Jet):
+        t = math.tanh(x.c0)
+        return _chain(x, t, 1.0 - t * t, -2.0 * t * (1.0 - t * t))
+    return math.tanh(x)
+
+
+def asin(x):
+    if isinstance(x, Jet):
+        u = 1.0 - x.c0 * x.c0
+        return _chain(x, math.asin(x.c0), 1.0 / math.sqrt(u), x.c0 / (u * math.sqrt(u)))
+    return math.asin(x)
+
+
+def atan(x):
+    if isinstance(x, Jet):
+        u = 1.0 + x.c0 * x.c0
+        return _chain(x, math.atan(x.c0), 1.0 / u, -2.0 * x.c0 / (u * u))
+    return math.atan(x)
+
+
+def value(x):
+    return x.c0 if isinstance(x, Jet) else x
+
+
+# --- the translational dynamics (2), corrected ----------------------------------------------
+
+def mass_matrix(xi1, P):
+    """(2) M; the paper's entries are right (PAPER_CHECK.md)."""
+    m_q, m_p, l, _ = P
+    s1, c1, s2, c2 = sin(xi1[3]), cos(xi1[3]), sin(xi1[4]), cos(xi1[4])
+    m_t = m_q + m_p
+    return [
+        [m_t, 0.0, 0.0, m_p * l * c1 * c2, -m_p * l * s1 * s2],
+        [0.0, m_t, 0.0, 0.0, m_p * l * c2],
+        [0.0, 0.0, m_t, m_p * l * s1 * c2, m_p * l * c1 * s2],
+        [m_p * l * c1 * c2, 0.0, m_p * l * s1 * c2, m_p * l * l * c2 * c2, 0.0],
+        [-m_p * l * s1 * s2, m_p * l * c2, m_p * l * c1 * s2, 0.0, m_p * l * l],
+    ]
+
+
+def coriolis_matrix(xi1, xi2, P):
+    """(2) C, with c_45 = -m_p l² γ̇₁ c₂ s₂ (the paper prints c_y)."""
+    _, m_p, l, _ = P
+    s1, c1, s2, c2 = sin(xi1[3]), cos(xi1[3]), sin(xi1[4]), cos(xi1[4])
+    d1, d2 = xi2[3], xi2[4]
+    z = 0.0
+    return [
+        [z, z, z, -m_p * l * (d1 * s1 * c2 + d2 * c1 * s2), -m_p * l * (d1 * c1 * s2 + d2 * s1 * c2)],
+        [z, z, z, z, -m_p * l * d2 * s2],
+        [z, z, z, m_p * l * (d1 * c1 * c2 - d2 * s1 * s2), m_p * l * (d2 * c1 * c2 - d1 * s1 * s2)],
+        [z, z, z, -m_p * l * l * d2 * c2 * s2, -m_p * l * l * d1 * c2 * s2],
+        [z, z, z, m_p * l * l * d1 * c2 * s2, z],
+    ]
+
+
+def gravity_vector(xi1, P):
+    """(2) G with G₃ = (m_q + m_p) g (the paper prints 0)."""
+    m_q, m_p, l, g = P
+    s1, c1, s2, c2 = sin(xi1[3]), cos(xi1[3]), sin(xi1[4]), cos(xi1[4])
+    return [0.0, 0.0, (m_q + m_p) * g, m_p * g * l * s1 * c2, m_p * g * l * c1 * s2]
+
+
+def _coefficient(e, k):
+    if isinstance(e, Jet):
+        return (e.c0, e.c1, e.c2)[k]
+    return e if k == 0 else 0.0
+
+
+def _coefficients(entries):
+    """Taylor coefficient arrays (c0, c1, c2) of a vector or matrix (nested list) of jets and floats."""
+    if isinstance(entries[0], list):
+        return [np.array([[_coefficient(e, k) for e in row] for row in entries]) for k in range(3)]
+    return [np.array([_coefficient(e, k) for e in entries]) for k in range(3)]
+
+
+def matvec(A, x):
+    return [sum((A[i][j] * x[j] for j in range(len(x))), 0.0) for i in range(len(A))]
+
+
+def accelerations(xi1, xi2, force, P):
+    """ξ̇₂ from M ξ̇₂ = u − C ξ₂ − G with numpy.linalg.solve (on each Taylor coefficient for jets)."""
+    Cx = matvec(coriolis_matrix(xi1, xi2, P), xi2)
+    G = gravity_vector(xi1, P)
+    rhs = [force[0] - Cx[0] - G[0], force[1] - Cx[1] - G[1], force[2] - Cx[2] - G[2], -Cx[3] - G[3], -Cx[4] - G[4]]
+    M = mass_matrix(xi1, P)
+    if not any(isinstance(e, Jet) for e in rhs) and not any(isinstance(e, Jet) for row in M for e in row):
+        return list(np.linalg.solve(np.array(M, float), np.array(rhs, float)))
+    M0, M1, M2 = _coefficients(M)
+    r0, r1, r2 = _coefficients(rhs)
+    a0 = np.linalg.solve(M0, r0)
+    a1 = np.linalg.solve(M0, r1 - M1 @ a0)
+    a2 = np.linalg.solve(M0, r2 - M1 @ a1 - M2 @ a0)
+    return [Jet(a0[i], a1[i], a2[i]) for i in range(5)]
+
+
+def payload_position(xi1, P):
+    l = P[2]
+    s1, c1, s2, c2 = sin(xi1[3]), cos(xi1[3]), sin(xi1[4]), cos(xi1[4])
+    return [xi1[0] + l * s1 * c2, xi1[1] + l * s2, xi1[2] - l * c1 * c2]
+
+
+def tension(xi1, xi2, force, P):
+    """Payload Newton equation along the tether: T = m_p (p̈ + g e_z)·(q − p)/l, p̈ by a jet of ξ₁."""
+    acc = accelerations(xi1, xi2, force, P)
+    jet = [Jet(xi1[k], xi2[k], 0.5 * acc[k]) for k in range(5)]
+    p = payload_position(jet, P)
+    pdd = [c.accel for c in p]
+    n = [(xi1[k] - p[k].c0) / P[2] for k in range(3)]
+    return P[1] * (pdd[0] * n[0] + pdd[1] * n[1] + (pdd[2] + P[3]) * n[2])
+
+
+def energy(xi1, xi2, P):
+    M = np.array(mass_matrix(xi1, P), float)
+    v = np.asarray(xi2, float)
+    m_q, m_p, l, g = P
+    return 0.5 * v @ M @ v + m_q * g * xi1[2] + m_p * g * payload_position(xi1, P)[2]
+
+
+# --- attitude (3), (5) -------------------------------------------------------------------
+
+def thrust_direction(Theta):
+    """(5) R e_z for R = R_z(ψ) R_y(θ) R_x(φ)."""
+    ph, th, ps = Theta
+    return [cos(ph) * sin(th) * cos(ps) + sin(ph) * sin(ps), cos(ph) * sin(th) * sin(ps) - sin(ph) * cos(ps),
+            cos(ph) * cos(th)]
+
+
+def euler_rates(Theta):
+    """Π with Θ̇ = Π ω (the inverse of the matrix (3) prints)."""
+    ph, th = Theta[0], Theta[1]
+    t, c = math.tan(th), math.cos(th)
+    return np.array([[1.0, math.sin(ph) * t, math.cos(ph) * t], [0.0, math.cos(ph), -math.sin(ph)],
+                     [0.0, math.sin(ph) / c, math.cos(ph) / c]])
+
+
+def body_rates(Theta):
+    """W with ω = W Θ̇ (the matrix (3) prints)."""
+    ph, th = Theta[0], Theta[1]
+    return [[1.0, 0.0, -sin(th)], [0.0, cos(ph), sin(ph) * cos(th)], [0.0, -sin(ph), cos(ph) * cos(th)]]
+
+
+def rigid_body(w, tau, J):
+    J = np.asarray(J, float)
+    return (np.asarray(tau, float) - np.cross(w, J * w)) / J
+
+
+# --- controllers ---------------------------------------------------------------------------
+
+def saturation(kind, level):
+    def tanh_sat(s):
+        return level * tanh(s / level)
+
+    def algebraic_sat(s):
+        u = s / level
+        return level * u / sqrt(1.0 + u * u)
+
+    return {"tanh": tanh_sat, "algebraic": algebraic_sat}[kind]
+
+
+def payload_force(eq, K, sigma, q, qdot, qd, P):
+    """(18)-(21)."""
+    m_t_g = (P[0] + P[1]) * P[3]
+    out = []
+    for i in range(3):
+        qt = q[i] - qd[i]
+        k1, k2, k3 = K.kc1[i], K.kc2[i], K.kc3[i]
+        if eq == 18:
+            f = -k1 * qt - k2 * qdot[i]
+        elif eq == 19:
+            f = -k1 * sigma(qt) - k2 * sigma(qdot[i])
+        elif eq == 20:
+            f = -k1 * sigma(qt + k2 * qdot[i])
+        else:
+            f = -k1 * sigma(k2 * qt + k3 * sigma(qdot[i]))
+        out.append(f + (m_t_g if i == 2 else 0.0))
+    return out
+
+
+def uav_force(eq, K, sigma, q, qdot, chibar, qd, dqd, ddqd, P):
+    """(27) F_c = μ(χ) + m_q g e_z + m_q q̈_d with μ from (28)-(31)."""
+    out = []
+    for i in range(3):
+        c1, c2 = q[i] - qd[i], qdot[i] - dqd[i]
+        k1, k2, k3 = K.kc1[i], K.kc2[i], K.kc3[i]
+        if eq == 28:
+            mu = -k1 * c1 - k2 * c2
+        elif eq == 29:
+            mu = -k1 * sigma(c1) - k2 * sigma(c2)
+        elif eq == 30:
+            mu = -k1 * sigma(k2 * c1 + k3 * c2)
+        else:
+            mu = -K.ki[i] * chibar[i] - k1 * c1 - k2 * c2
+        out.append(mu + P[0] * ddqd[i] + (P[0] * P[3] if i == 2 else 0.0))
+    return out
+
+
+def attitude_command(Fc, psi):
+    """(6), (7)."""
+    F = sqrt(Fc[0] * Fc[0] + Fc[1] * Fc[1] + Fc[2] * Fc[2])
+    phi_c = asin((Fc[0] * sin(psi) - Fc[1] * cos(psi)) / F)
+    theta_c = atan((Fc[0] * cos(psi) + Fc[1] * sin(psi)) / Fc[2])
+    return F, [phi_c, theta_c, psi]
+
+
+def sig(x, a):
+    return np.sign(x) * np.abs(x) ** a
+
+
+def homogeneous_pd(e, edot, K):
+    """(17)."""
+    a = K.alpha
+    return -np.asarray(K.ktau1) * sig(e, a) - np.asarray(K.ktau2) * sig(edot, 2 * a / (1 + a))
+
+
+def input_transformation(Theta, Thetadot, ddtheta_c, tau_hat, J):
+    """(9) corrected: τ = ω × Jω + J Ẇ Θ̇ + J W (Θ̈_c + τ̂); Ẇ by a jet of Θ."""
+    Wj = body_rates([Jet(Theta[k], Thetadot[k]) for k in range(3)])
+    W = np.array([[value(e) for e in row] for row in Wj])
+    Wdot = np.array([[e.c1 if isinstance(e, Jet) else 0.0 for e in row] for row in Wj])
+    J = np.asarray(J, float)
+    w = W @ Thetadot
+    return np.cross(w, J * w) + J * (Wdot @ Thetadot) + J * (W @ (ddtheta_c + tau_hat))
+
+
+def reference_at(traj, t):
+    """q_d and 4 derivatives (5×3), ψ_c, ψ̇_c, ψ̈_c of q_d = c + a cos(ω t + φ) + v t, ψ_c = ψ₀ + ψ̇ t."""
+    c, a, w, ph, v = (np.asarray(getattr(traj, n), float) for n in ("center", "amplitude", "omega", "phase", "velocity"))
+    arg = w * t + ph
+    qd = np.array([c + a * np.cos(arg) + v * t, -a * w * np.sin(arg) + v, -a * w**2 * np.cos(arg),
+                   a * w**3 * np.sin(arg), a * w**4 * np.cos(arg)])
+    return qd, (traj.psi0 + traj.psi_rate * t, traj.psi_rate, 0.0)
+
+
+class Commands:
+    __slots__ = ("Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar")
+
+
+def control(gains, P, J, x, chibar, qd, psi):
+    """The whole cascade step on the plant state x (16 with payload, 12 without)."""
+    K = gains
+    eq = K.equation
+    sigma = saturation(K.saturation, K.sat_level)
+    payload = eq in layout.PAYLOAD_CONTROLLERS.values()
+    x = np.asarray(x, float)
+    if payload:
+        q, qdot, Theta, w = x[0:3], x[5:8], x[10:13], x[13:16]
+    else:
+        q, qdot, Theta, w = x[0:3], x[3:6], x[6:9], x[9:12]
+    Thetadot = euler_rates(Theta) @ w
+
+    def force(qj, vj, cb, t_order):
+        """F_c on jets of order t_order of the reference too."""
+        def ref_jet(k):
+            return [Jet(qd[k][i], qd[k + 1][i], 0.5 * qd[k + 2][i]) if t_order else qd[k][i] for i in range(3)]
+
+        if payload:
+            return payload_force(eq, K, sigma, qj, vj, ref_jet(0), P)
+        return uav_force(eq, K, sigma, qj, vj, cb, ref_jet(0), ref_jet(1), ref_jet(2), P)
+
+    def psi_jet():
+        return Jet(psi[0], psi[1], 0.5 * psi[2])
+
+    def translational_accel(xi1, xi2, F, Th):
+        d = thrust_direction(Th)
+        if payload:
+            return accelerations(xi1, xi2, [F * d[0], F * d[1], F * d[2]], P)
+        return [F * d[0] / P[0], F * d[1] / P[0], F * d[2] / P[0] - P[3]]
+
+    chi1 = [q[i] - qd[0][i] for i in range(3)]
+    Fc0 = force(list(q), list(qdot), list(chibar), 0)
+    F0, theta0 = attitude_command(Fc0, psi[0])
+    if payload:
+        xi1, xi2 = list(x[0:5]), list(x[5:10])
+    else:
+        xi1, xi2 = list(q), list(qdot)
+    n = len(xi1)
+    # first time derivative of every state along the model flow (no disturbance: the controller cannot know it)
+    a0 = translational_accel(xi1, xi2, F0, list(Theta))
+    # second: the same flow evaluated on first-order jets
+    xi1_j = [Jet(xi1[k], xi2[k]) for k in range(n)]
+    xi2_j = [Jet(xi2[k], a0[k]) for k in range(n)]
+    Th_j = [Jet(Theta[k], Thetadot[k]) for k in range(3)]
+    cb_j = [Jet(chibar[i], chi1[i]) for i in range(3)]
+    ref1 = [[Jet(qd[k][i], qd[k + 1][i]) for i in range(3)] for k in range(3)]
+    if payload:
+        Fc1 = payload_force(eq, K, sigma, xi1_j[0:3], xi2_j[0:3], ref1[0], P)
+    else:
+        Fc1 = uav_force(eq, K, sigma, xi1_j, xi2_j, cb_j, ref1[0], ref1[1], ref1[2], P)
+    F1, _ = attitude_command(Fc1, Jet(psi[0], psi[1]))
+    a1 = translational_accel(xi1_j, xi2_j, F1, Th_j)
+    # second-order jets of the translational state, then Θ_c on them
+    xi1_2 = [Jet(xi1[k], xi2[k], 0.5 * a0[k]) for k in range(n)]
+    xi2_2 = [Jet(xi2[k], a0[k], 0.5 * a1[k].c1) for k in range(n)]
+    cb_2 = [Jet(chibar[i], chi1[i], 0.5 * (qdot[i] - qd[1][i])) for i in range(3)]
+    Fc2 = force(xi1_2[0:3], xi2_2[0:3], cb_2, 2)
+    _, theta2 = attitude_command(Fc2, psi_jet())
+
+    out = Commands()
+    out.Fc = np.array(Fc0, float)
+    out.F = F0
+    out.theta_c = np.array(theta0, float)
+    out.dtheta_c = np.array([t.c1 for t in theta2])
+    out.ddtheta_c = np.array([t.accel for t in theta2])
+    out.tau_hat = homogeneous_pd(np.asarray(Theta) - out.theta_c, Thetadot - out.dtheta_c, K)
+    out.tau = input_transformation(np.asarray(Theta), Thetadot, out.ddtheta_c, out.tau_hat, J)
+    out.dchibar = np.array(chi1) if eq == 31 else np.zeros(3)
+    return out
+
+
+# --- closed loop and RK4 -----------------------------------------------------------------
+
+def closed_loop(cfg, t, x):
+    """x' of plant + χ̄ (the simulator's state layout), and the commands."""
+    P = cfg.params.vector
+    J = np.asarray(cfg.params.J, float)
+    payload = cfg.gains.has_payload
+    n_plant = layout.N_PAYLOAD_STATE if payload else layout.N_UAV_STATE
+    qd, psi = reference_at(cfg.trajectory, t)
+    c = control(cfg.gains, P, J, x[:n_plant], x[n_plant:], qd, psi)
+    F = min(c.F, cfg.thrust_max) if cfg.thrust_max > 0 else c.F
+    tau = np.array([np.clip(c.tau[i], -m, m) if m > 0 else c.tau[i] for i, m in enumerate(cfg.torque_max)])
+    d = np.asarray(cfg.disturbance, float)
+    if payload:
+        Theta, w = x[10:13], x[13:16]
+        force = F * np.array(thrust_direction(Theta))
+        acc = np.array(accelerations(list(x[0:5]), list(x[5:10]), force, P))
+        acc[0:3] += d
+        xdot = np.concatenate([x[5:10], acc, euler_rates(Theta) @ w, rigid_body(w, tau, J), c.dchibar])
+    else:
+        Theta, w = x[6:9], x[9:12]
+        acc = F * np.array(thrust_direction(Theta)) / P[0] - np.array([0, 0, P[3]]) + d
+        xdot = np.concatenate([x[3:6], acc, euler_rates(Theta) @ w, rigid_body(w, tau, J), c.dchibar])
+    return xdot, c, F, tau
+
+
+def rk4_step(f, t, x, dt):
+    k1 = f(t, x)
+    k2 = f(t + dt / 2, x + dt / 2 * k1)
+    k3 = f(t + dt / 2, x + dt / 2 * k2)
+    k4 = f(t + dt, x + dt * k3)
+    return x + dt / 6 * (k1 + 2 * (k2 + k3) + k4)
+
+
+def simulate(cfg, x0, dt, n_steps, every=1):
+    """RK4 with the controller evaluated at every stage; returns the sampled states (n_samples × n_x)."""
+    x = np.array(x0, float)
+    out = [x.copy()]
+
+    def f(t, y):
+        return closed_loop(cfg, t, y)[0]
+
+    for step in range(n_steps):
+        x = rk4_step(f, step * dt, x, dt)
+        if (step + 1) % every == 0:
+            out.append(x.copy())
+    return np.array(out)
