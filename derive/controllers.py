@@ -11,6 +11,8 @@ import casadi as ca
 from derive import dynamics, layout
 
 p, Jd = dynamics.p, dynamics.Jd
+# known disturbance acceleration on the UAV's q̈: the commands are differentiated along the flow including it
+d_known = ca.SX.sym("d", 3)
 chibar = ca.SX.sym("chibar", layout.N_CHIBAR)
 ref = ca.SX.sym("r", layout.N_REFERENCE)
 gains = ca.SX.sym("k", layout.N_GAINS)
@@ -146,13 +148,14 @@ def control_kernel(family, equation, saturation):
     att = dynamics.attitude_sx(Theta)
     Thetadot = att["Pi"] @ w
 
-    # the closed-loop flow the commands move along: thrust F along the actual R e_z, no disturbance
-    # (the controller cannot know it); ω̇ is not needed since Θ̇_c does not depend on ω (asserted)
+    # the closed-loop flow the commands move along: thrust F along the actual R e_z plus the known
+    # disturbance d; ω̇ is not needed since Θ̇_c does not depend on ω (asserted)
     if family == "payload":
         acc = dynamics.payload_acceleration_sx(x[0:5], x[5:10], F * att["R"][:, 2], p)
+        acc[0:3] = acc[0:3] + d_known
         xdot = ca.vertcat(x[5:10], acc, Thetadot, ca.SX.zeros(3))
     else:
-        acc = F * att["R"][:, 2] / p[0] - ca.vertcat(0, 0, p[3])
+        acc = F * att["R"][:, 2] / p[0] - ca.vertcat(0, 0, p[3]) + d_known
         xdot = ca.vertcat(x[3:6], acc, Thetadot, ca.SX.zeros(3))
     dchibar = integrator_rate(equation, q)
     z = ca.vertcat(x, chibar, ref)
@@ -169,7 +172,8 @@ def control_kernel(family, equation, saturation):
     outs = [Fc, F, theta_c, dtheta_c, ddtheta_c, tau_hat, tau, dchibar]
     out_names = ["Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar"]
     outs = ca.cse([ca.densify(o) for o in outs])
-    return ca.Function(name, [x, chibar, ref, p, Jd, gains], outs, ["x", "chibar", "r", "p", "J", "k"], out_names)
+    return ca.Function(name, [x, chibar, ref, d_known, p, Jd, gains], outs, ["x", "chibar", "r", "d", "p", "J", "k"],
+                       out_names)
 
 
 def kernels():

@@ -165,8 +165,8 @@ def control_with(p=None, k=None, x=None, r=None, kind="payload"):
     out = ffi.new("usps_control*")
     xb = ffi.from_buffer("usps_real[]", x)
     if kind == "payload":
-        return L.lib.usps_control_payload(p, k, r, xb, out)
-    return L.lib.usps_control_uav(p, k, r, xb, ffi.new("usps_real[3]"), out)
+        return L.lib.usps_control_payload(p, k, r, xb, ffi.NULL, out)
+    return L.lib.usps_control_uav(p, k, r, xb, ffi.new("usps_real[3]"), ffi.NULL, out)
 
 
 def bad_gains(**kw):
@@ -224,7 +224,7 @@ def test_good_input_is_ok_and_null_is_refused():
     ffi = L.ffi
     out = ffi.new("usps_control*")
     assert L.lib.usps_control_payload(ffi.NULL, L.gains(Gains()), L.reference(np.zeros((5, 3))),
-                                      ffi.new("usps_real[16]"), out) == S["USPS_E_NULL"]
+                                      ffi.new("usps_real[16]"), ffi.NULL, out) == S["USPS_E_NULL"]
 
 
 def test_run_stops_with_status_and_keeps_samples():

@@ -112,18 +112,19 @@ class Lib:
 
     # --- controller and simulator ---------------------------------------------------
 
-    def control(self, params, gains, qd_derivs, x, chibar=(0.0, 0.0, 0.0), psi=(0.0, 0.0, 0.0)):
+    def control(self, params, gains, qd_derivs, x, chibar=(0.0, 0.0, 0.0), psi=(0.0, 0.0, 0.0), d=(0.0, 0.0, 0.0)):
         """One controller step; returns (status, dict of outputs)."""
         ffi = self.ffi
         x = np.ascontiguousarray(x, dtype=self.dtype)
         chibar = np.ascontiguousarray(chibar, dtype=self.dtype)
+        db = ffi.from_buffer("usps_real[]", np.ascontiguousarray(d, dtype=self.dtype))
         out = ffi.new("usps_control*")
         p, k, r = self.params(params), self.gains(gains), self.reference(qd_derivs, psi)
         xb = ffi.from_buffer("usps_real[]", x)
         if gains.has_payload:
-            status = self.lib.usps_control_payload(p, k, r, xb, out)
+            status = self.lib.usps_control_payload(p, k, r, xb, db, out)
         else:
-            status = self.lib.usps_control_uav(p, k, r, xb, ffi.from_buffer("usps_real[]", chibar), out)
+            status = self.lib.usps_control_uav(p, k, r, xb, ffi.from_buffer("usps_real[]", chibar), db, out)
         values = {name: np.array(ffi.unpack(getattr(out, name), n) if n > 1 else [getattr(out, name)], float)
                   for name, n in self._control_fields()}
         return status, values

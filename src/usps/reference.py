@@ -334,8 +334,11 @@ class Commands:
     __slots__ = ("Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar")
 
 
-def control(gains, P, J, x, chibar, qd, psi):
-    """The whole cascade step on the plant state x (16 with payload, 12 without)."""
+def control(gains, P, J, x, chibar, qd, psi, d=(0.0, 0.0, 0.0)):
+    """The whole cascade step on the plant state x (16 with payload, 12 without).
+
+    d: known disturbance acceleration on q̈; Θ_c is differentiated along the flow including it.
+    """
     K = gains
     eq = K.equation
     sigma = saturation(K.saturation, K.sat_level)
@@ -360,10 +363,11 @@ def control(gains, P, J, x, chibar, qd, psi):
         return Jet(psi[0], psi[1], 0.5 * psi[2])
 
     def translational_accel(xi1, xi2, F, Th):
-        d = thrust_direction(Th)
+        e = thrust_direction(Th)
         if payload:
-            return accelerations(xi1, xi2, [F * d[0], F * d[1], F * d[2]], P)
-        return [F * d[0] / P[0], F * d[1] / P[0], F * d[2] / P[0] - P[3]]
+            a = accelerations(xi1, xi2, [F * e[0], F * e[1], F * e[2]], P)
+            return [a[0] + d[0], a[1] + d[1], a[2] + d[2], a[3], a[4]]
+        return [F * e[0] / P[0] + d[0], F * e[1] / P[0] + d[1], F * e[2] / P[0] - P[3] + d[2]]
 
     chi1 = [q[i] - qd[0][i] for i in range(3)]
     Fc0 = force(list(q), list(qdot), list(chibar), 0)
@@ -373,7 +377,7 @@ def control(gains, P, J, x, chibar, qd, psi):
     else:
         xi1, xi2 = list(q), list(qdot)
     n = len(xi1)
-    # first time derivative of every state along the model flow (no disturbance: the controller cannot know it)
+    # first time derivative of every state along the flow
     a0 = translational_accel(xi1, xi2, F0, list(Theta))
     # second: the same flow evaluated on first-order jets
     xi1_j = [Jet(xi1[k], xi2[k]) for k in range(n)]
@@ -415,7 +419,7 @@ def closed_loop(cfg, t, x):
     payload = cfg.gains.has_payload
     n_plant = layout.N_PAYLOAD_STATE if payload else layout.N_UAV_STATE
     qd, psi = reference_at(cfg.trajectory, t)
-    c = control(cfg.gains, P, J, x[:n_plant], x[n_plant:], qd, psi)
+    c = control(cfg.gains, P, J, x[:n_plant], x[n_plant:], qd, psi, cfg.disturbance)
     F = min(c.F, cfg.thrust_max) if cfg.thrust_max > 0 else c.F
     tau = np.array([np.clip(c.tau[i], -m, m) if m > 0 else c.tau[i] for i, m in enumerate(cfg.torque_max)])
     d = np.asarray(cfg.disturbance, float)

@@ -1,0 +1,164 @@
+"""Scenarios: the paper's cases as TOML files (src/usps/scenarios/*.toml), and user TOML files of the same form."""
+
+import math
+import pathlib
+from dataclasses import dataclass, field
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+import numpy as np
+
+from usps import layout
+from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, check_state
+
+BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
+FAMILIES = ("payload", "uav")
+_TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "dt", "disturbance", "thrust_max",
+             "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory"}
+PARAM_NAMES = ("m_q", "m_p", "l", "g", "Jxx", "Jyy", "Jzz")
+GAIN_NAMES = layout.GAIN_VECTORS + layout.GAIN_SCALARS
+TRAJECTORY_NAMES = ("center", "amplitude", "omega", "phase", "velocity", "psi0", "psi_rate")
+# --init names: the state's own names, plus Euler-angle rates (converted to body rates ω = W Θ̇)
+RATE_ALIASES = {"dqx": "vqx", "dqy": "vqy", "dqz": "vqz"}
+EULER_RATES = ("dphi", "dtheta", "dpsi")
+
+
+def builtin_names():
+    return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    family: str
+    description: str = ""
+    controller: str = "pd"
+    saturation: str = "tanh"
+    duration: float = 30.0
+    dt: float = 0.005
+    params: dict = field(default_factory=dict)
+    gains: dict = field(default_factory=dict)
+    initial: dict = field(default_factory=dict)
+    trajectory: dict = field(default_factory=dict)
+    disturbance: tuple = (0.0, 0.0, 0.0)
+    thrust_max: float = 0.0
+    torque_max: tuple = (0.0, 0.0, 0.0)
+    stop_on_slack: bool = True
+
+    def config(self, controller=None, saturation=None, params=None, gains=None):
+        """The validated SimConfig, with overrides by name (params: PARAM_NAMES; gains: GAIN_NAMES)."""
+        p = {**self.params, **(params or {})}
+        J = list(p.pop("J", Params().J))
+        for i, name in enumerate(("Jxx", "Jyy", "Jzz")):
+            if name in p:
+                J[i] = p.pop(name)
+        for name in p:
+            if name not in PARAM_NAMES:
+                raise UspsError(name, f"is not a parameter; known: {', '.join(PARAM_NAMES)}")
+        g = {**self.gains, **(gains or {})}
+        for name in g:
+            if name not in GAIN_NAMES:
+                raise UspsError(name, f"is not a gain; known: {', '.join(GAIN_NAMES)}")
+        kind = self.saturation if saturation is None else saturation
+        gains_obj = Gains.for_controller(self.family, controller or self.controller, saturation=kind, **g)
+        for name in self.trajectory:
+            if name not in TRAJECTORY_NAMES:
+                raise UspsError(f"trajectory.{name}", f"is not a trajectory field; known: {', '.join(TRAJECTORY_NAMES)}")
+        return SimConfig(params=Params(J=tuple(J), **p), gains=gains_obj, trajectory=Trajectory(**self.trajectory),
+                         disturbance=self.disturbance, thrust_max=self.thrust_max, torque_max=self.torque_max,
+                         stop_on_slack=self.stop_on_slack)
+
+    def initial_state(self, config, init=None):
+        """Simulation state vector from the scenario's [initial] table and --init overrides (SI, radians)."""
+        from usps.reference import body_rates  # W(Θ): ω = W Θ̇
+
+        values = {**self.initial, **(init or {})}
+        names = config.state_names
+        x = np.zeros(len(names))
+        euler_rates = np.zeros(3)
+        for name, v in values.items():
+            name = RATE_ALIASES.get(name, name)
+            try:
+                v = float(v)
+            except (TypeError, ValueError):
+                raise UspsError(name, f"must be a number, got {v!r}") from None
+            if not math.isfinite(v):
+                raise UspsError(name, "must be finite")
+            if name in EULER_RATES:
+                euler_rates[EULER_RATES.index(name)] = v
+            elif name in names and not name.startswith("chibar"):
+                x[names.index(name)] = v
+            else:
+                known = [n for n in names if not n.startswith("chibar")] + list(EULER_RATES)
+                raise UspsError(name, f"is not an initial-state name of a {self.family} scenario; known: "
+                                      f"{', '.join(known)}")
+        check_state(names, x)
+        if euler_rates.any():
+            i = names.index("wx")
+            Theta = x[names.index("phi"):names.index("phi") + 3]
+            x[i:i + 3] += np.array(body_rates(list(Theta)), float) @ euler_rates
+        return x
+
+
+def _number(where, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise UspsError(where, f"must be a number, got {v!r}")
+    return float(v)
+
+
+def _vector(where, v):
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        return (float(v),) * 3
+    if not isinstance(v, list) or len(v) != 3:
+        raise UspsError(where, "must be a number or a list of 3 numbers")
+    return tuple(_number(f"{where}[{i}]", e) for i, e in enumerate(v))
+
+
+def from_dict(name, data):
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise UspsError(sorted(unknown)[0], f"is not a scenario key; known: {', '.join(sorted(_TOP_KEYS))}")
+    family = data.get("family")
+    if family not in FAMILIES:
+        raise UspsError("family", f"must be one of {', '.join(FAMILIES)}, got {family!r}")
+    kw = {"name": name, "family": family}
+    for key in ("description", "controller", "saturation"):
+        if key in data:
+            if not isinstance(data[key], str):
+                raise UspsError(key, "must be a string")
+            kw[key] = data[key]
+    for key in ("duration", "dt", "thrust_max"):
+        if key in data:
+            kw[key] = _number(key, data[key])
+    for key in ("disturbance", "torque_max"):
+        if key in data:
+            kw[key] = _vector(key, data[key])
+    if "stop_on_slack" in data:
+        if not isinstance(data["stop_on_slack"], bool):
+            raise UspsError("stop_on_slack", "must be true or false")
+        kw["stop_on_slack"] = data["stop_on_slack"]
+    for table in ("params", "gains", "initial", "trajectory"):
+        value = data.get(table, {})
+        if not isinstance(value, dict):
+            raise UspsError(table, "must be a table")
+        kw[table] = {k: (_vector(f"{table}.{k}", v) if isinstance(v, list) else _number(f"{table}.{k}", v))
+                     for k, v in value.items()}
+    return Scenario(**kw)
+
+
+def load(name_or_path):
+    """A built-in scenario by name, or a TOML file by path."""
+    path = pathlib.Path(name_or_path)
+    if path.suffix != ".toml" and (BUILTIN_DIR / f"{name_or_path}.toml").exists():
+        path = BUILTIN_DIR / f"{name_or_path}.toml"
+    elif not path.exists():
+        raise UspsError("scenario", f"{name_or_path!r} is neither a built-in scenario "
+                                    f"({', '.join(builtin_names())}) nor a TOML file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise UspsError("scenario", f"{path.name} is not valid TOML: {e}") from None
+    return from_dict(path.stem, data)
