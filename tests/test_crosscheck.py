@@ -1,0 +1,138 @@
+"""Generated C (through the bindings) against the independent NumPy reference (src/usps/reference.py)."""
+
+import math
+import zlib
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from usps import bindings, layout, reference as R, scenarios, sim
+from usps.config import Gains, Params
+
+L = bindings.lib()
+N = 1000
+
+
+def rel_err(a, b):
+    a, b = np.ravel(np.asarray(a, float)), np.ravel(np.asarray(b, float))
+    return np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300)
+
+
+def random_args(rng):
+    xi1 = np.concatenate([rng.uniform(-3, 3, 3), rng.uniform(-1.396, 1.396, 2)])  # |γ| ≤ 80°
+    xi2 = rng.uniform(-2, 2, 5)
+    F = rng.uniform(-20, 20, 3)
+    p = [rng.uniform(0.3, 3.0), rng.uniform(0.05, 2.0), rng.uniform(0.2, 3.0), rng.uniform(1.0, 10.0)]
+    return xi1, xi2, F, p
+
+
+DYNAMICS = {
+    "usps_M": (lambda a: (a[0], a[3]), lambda a: R.mass_matrix(list(a[0]), a[3])),
+    "usps_Minv": (lambda a: (a[0], a[3]), lambda a: np.linalg.inv(np.array(R.mass_matrix(list(a[0]), a[3])))),
+    "usps_C": (lambda a: (a[0], a[1], a[3]), lambda a: R.coriolis_matrix(list(a[0]), list(a[1]), a[3])),
+    "usps_G": (lambda a: (a[0], a[3]), lambda a: R.gravity_vector(list(a[0]), a[3])),
+    "usps_fdyn": (lambda a: a, lambda a: R.accelerations(list(a[0]), list(a[1]), list(a[2]), a[3])),
+    "usps_tension": (lambda a: a, lambda a: R.tension(list(a[0]), list(a[1]), list(a[2]), a[3])),
+    "usps_energy": (lambda a: (a[0], a[1], a[3]), lambda a: R.energy(list(a[0]), list(a[1]), a[3])),
+}
+
+
+@pytest.mark.parametrize("name", sorted(DYNAMICS))
+def test_dynamics_against_reference(name):
+    pick, ref = DYNAMICS[name]
+    rng = np.random.default_rng(zlib.crc32(name.encode()))
+    worst = 0.0
+    for _ in range(N):
+        a = random_args(rng)
+        got = L.call(name, *pick(a))
+        got = got.sum() if name == "usps_energy" else got  # (T, V) against T + V
+        # M⁻¹ by numpy.linalg.inv carries the condition number; allow it explicitly
+        scale = np.linalg.cond(np.array(R.mass_matrix(list(a[0]), a[3]))) * 1e-16 if name == "usps_Minv" else 0
+        worst = max(worst, rel_err(got, ref(a)) - scale)
+    assert worst <= 1e-12, worst
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-1.39, 1.39), min_size=2, max_size=2), st.lists(st.floats(-5, 5), min_size=8, max_size=8),
+       st.floats(0.05, 3.0), st.floats(0.1, 3.0))
+def test_fdyn_property_against_reference(gammas, rest, m_p, l):
+    xi1 = [rest[0], rest[1], rest[2], gammas[0], gammas[1]]
+    xi2 = rest[3:8]
+    F = [rest[0], -rest[1], 10 + rest[2]]
+    p = [1.121, m_p, l, 9.81]
+    got = L.call("usps_fdyn", xi1, xi2, F, p)
+    want = R.accelerations(xi1, xi2, F, p)
+    assert np.allclose(got, want, rtol=1e-11, atol=1e-11 * max(1.0, np.abs(want).max()))
+
+
+VARIANTS = [(fam, name, sat) for fam, table in (("payload", layout.PAYLOAD_CONTROLLERS), ("uav", layout.UAV_CONTROLLERS))
+            for name, eq in table.items() for sat in (("tanh",) if eq in (18, 28, 31) else layout.SATURATIONS)]
+
+
+def test_controller_against_reference_at_random_states():
+    """F_c, F, Θ_c, Θ̇_c, Θ̈_c, τ̂, τ, χ̄̇ of every controller and saturation, ≥ 1000 states in all."""
+    rng = np.random.default_rng(42)
+    per_variant = math.ceil(N / len(VARIANTS))
+    worst = {}
+    for fam, name, sat in VARIANTS:
+        P = Params(m_p=rng.uniform(0.05, 1.0)) if fam == "payload" else Params(m_p=0.0)
+        K = Gains.for_controller(fam, name, saturation=sat)
+        n = layout.N_PAYLOAD_STATE if fam == "payload" else layout.N_UAV_STATE
+        for _ in range(per_variant):
+            x = rng.uniform(-0.6, 0.6, n)
+            qd = rng.uniform(-0.6, 0.6, (5, 3))
+            chibar, psi, d = rng.uniform(-1, 1, 3), tuple(rng.uniform(-0.6, 0.6, 3)), rng.uniform(-0.3, 0.3, 3)
+            status, got = L.control(P, K, qd, x, chibar, psi, d)
+            assert status == 0
+            want = R.control(K, P.vector, P.J, x, chibar, qd, psi, d)
+            for field, value in got.items():
+                e = rel_err(value, np.atleast_1d(getattr(want, field)))
+                worst[field] = max(worst.get(field, 0.0), e)
+    assert max(worst.values()) <= 1e-12, worst
+
+
+TRAJECTORY_CASES = [(sc, c) for sc in ("fig2a", "fig2b") for c in layout.PAYLOAD_CONTROLLERS] + \
+                   [(sc, c) for sc in ("fig3a", "fig3b") for c in layout.UAV_CONTROLLERS]
+CROSS_DT = 0.01  # both sides integrate with the same fixed step; the reference is ~0.4 ms per evaluation
+
+
+@pytest.mark.parametrize("scenario,controller", TRAJECTORY_CASES)
+def test_closed_loop_trajectory_against_reference(scenario, controller):
+    sc = scenarios.load(scenario)
+    res = sim.simulate(sc, controller, dt=CROSS_DT, sample_dt=CROSS_DT)
+    assert res.ok
+    cfg = res.config
+    x0 = sc.initial_state(cfg)
+    ref = R.simulate(cfg, x0, CROSS_DT, len(res.t) - 1)
+    assert ref.shape == res.x.shape
+    err = np.abs(ref - res.x).max()
+    assert err <= 1e-9, err
+
+
+def test_rk4_integration_error_against_solve_ivp():
+    """The C RK4 (dt = 5 ms) against SciPy's DOP853 at rtol 1e-12 on the reference vector field."""
+    from scipy.integrate import solve_ivp
+
+    sc = scenarios.load("fig2a")
+    res = sim.simulate(sc, "pd", duration=10.0, dt=0.005, sample_dt=0.5)
+    cfg = res.config
+    x0 = sc.initial_state(cfg)
+    sol = solve_ivp(lambda t, x: R.closed_loop(cfg, t, x)[0], (0, 10.0), x0, method="DOP853", rtol=1e-12, atol=1e-12,
+                    t_eval=res.t)
+    err = np.abs(sol.y.T - res.x)[:, 0:10].max()
+    print(f"RK4 (dt = 5 ms) vs DOP853, max translational state error over 10 s: {err:.2e}")
+    assert err < 1e-6
+
+
+def test_single_precision_trajectory_bound():
+    """Single vs double over the whole Fig. 2(a) run of every payload controller: positions within 1e-4 m."""
+    worst = 0.0
+    for controller in layout.PAYLOAD_CONTROLLERS:
+        d = sim.simulate("fig2a", controller)
+        s = sim.simulate("fig2a", controller, precision="single")
+        assert s.ok and len(s.t) == len(d.t)
+        worst = max(worst, np.abs(s.position - d.position).max())
+    print(f"single vs double, Fig. 2(a), worst position difference: {worst:.2e} m")
+    assert worst < 1e-4
