@@ -1,0 +1,147 @@
+"""Figures of the paper and diagnostics (matplotlib, non-interactive backend)."""
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def fig2(runs, path):
+    """Positions and swing angles vs time; runs: {(case, controller): Result}."""
+    plt = _plt()
+    cases = sorted({c for c, _ in runs})
+    fig, axes = plt.subplots(len(cases), 2, figsize=(12, 4 * len(cases)), squeeze=False)
+    styles = {0: "-", 1: "--", 2: ":", 3: "-."}
+    for row, case in enumerate(cases):
+        ctrls = [k for c, k in runs if c == case]
+        for j, ctrl in enumerate(ctrls):
+            r = runs[(case, ctrl)]
+            for i, axis in enumerate("xyz"):
+                axes[row, 0].plot(r.t, r.position[:, i], styles[j % 4], color=f"C{i}", label=f"q_{axis} {ctrl}")
+            for i in range(2):
+                axes[row, 1].plot(r.t, np.degrees(r.x[:, 3 + i]), styles[j % 4], color=f"C{i + 3}",
+                                  label=f"gamma_{i + 1} {ctrl}")
+        r = runs[(case, ctrls[0])]
+        for i in range(3):
+            axes[row, 0].axhline(r.qd[-1, i], color="grey", lw=0.5)
+        axes[row, 0].set(title=f"{case}: UAV position", xlabel="t [s]", ylabel="m")
+        axes[row, 1].set(title=f"{case}: swing angles", xlabel="t [s]", ylabel="deg")
+        for ax in axes[row]:
+            ax.legend(fontsize=7, ncol=2)
+            ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig3(runs, path):
+    """3D trajectories against the reference; runs: {(case, controller): Result}."""
+    plt = _plt()
+    cases = sorted({c for c, _ in runs})
+    fig = plt.figure(figsize=(6 * len(cases), 5.5))
+    for k, case in enumerate(cases):
+        ax = fig.add_subplot(1, len(cases), k + 1, projection="3d")
+        first = True
+        for ctrl in [c for cc, c in runs if cc == case]:
+            r = runs[(case, ctrl)]
+            if first:
+                ax.plot(*r.qd.T, "k--", lw=1, label="reference q_d")
+                first = False
+            ax.plot(*r.position.T, lw=1.2, label=ctrl)
+        ax.set(title=case, xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def attitude_thrust_tension(res, path, title):
+    plt = _plt()
+    has_payload = res.config.gains.has_payload
+    fig, axes = plt.subplots(1, 3 if has_payload else 2, figsize=(15 if has_payload else 10, 4))
+    i0 = res.state_names.index("phi")
+    for i, name in enumerate(("phi", "theta", "psi")):
+        axes[0].plot(res.t, np.degrees(res.x[:, i0 + i]), color=f"C{i}", label=name)
+        axes[0].plot(res.t, np.degrees(res.log("theta_c")[:, i]), "--", color=f"C{i}", label=f"{name}_c")
+    axes[0].set(title=f"{title}: attitude vs command", xlabel="t [s]", ylabel="deg")
+    axes[1].plot(res.t, res.log("F")[:, 0], label="F")
+    for i, axis in enumerate("xyz"):
+        axes[1].plot(res.t, 100 * res.log("tau")[:, i], label=f"100 tau_{axis}")
+    axes[1].set(title="thrust [N] and torque [cN m]", xlabel="t [s]")
+    if has_payload:
+        axes[2].plot(res.t, res.tension, label="T")
+        axes[2].set(title="tether tension [N]", xlabel="t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def sweep(table, path):
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    ok = table["converged"]
+    axes[0].scatter(np.degrees(table["g1_0"][ok]), table["t_settle"][ok], s=8, label="converged")
+    axes[0].scatter(np.degrees(table["g1_0"][~ok]), table["t_settle"][~ok], s=8, color="C3", label="not converged")
+    axes[0].set(xlabel="gamma_1(0) [deg]", ylabel="settling time [s]", title="settling vs initial swing")
+    axes[1].hist(np.degrees(table["max_swing"]), bins=30)
+    axes[1].set(xlabel="max |gamma| [deg]", ylabel="runs", title="max swing")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def animate(res, path, fps=20, seconds=None):
+    """3D animation of UAV, tether and payload (GIF via Pillow)."""
+    plt = _plt()
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    t = res.t
+    stride = max(1, int(round((t[1] - t[0]) ** -1 / fps))) if len(t) > 1 else 1
+    idx = np.arange(0, len(t), stride)
+    if seconds is not None:
+        idx = idx[t[idx] <= seconds]
+    q = res.position
+    has_payload = res.config.gains.has_payload
+    if has_payload:
+        l = res.config.params.l
+        g1, g2 = res.x[:, 3], res.x[:, 4]
+        p = q + l * np.stack([np.sin(g1) * np.cos(g2), np.sin(g2), -np.cos(g1) * np.cos(g2)], axis=1)
+        pts = np.vstack([q, p, res.qd])
+    else:
+        pts = np.vstack([q, res.qd])
+    fig = plt.figure(figsize=(6, 6))
+    ax = fig.add_subplot(projection="3d")
+    lo, hi = pts.min(axis=0) - 0.2, pts.max(axis=0) + 0.2
+    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="x", ylabel="y", zlabel="z")
+    ax.plot(*res.qd.T, "k--", lw=0.8)
+    trail, = ax.plot([], [], [], "C0", lw=1)
+    uav, = ax.plot([], [], [], "C0o", ms=8)
+    tether, = ax.plot([], [], [], "k-", lw=1)
+    payload, = ax.plot([], [], [], "C3o", ms=6)
+    label = ax.set_title("")
+
+    def frame(k):
+        i = idx[k]
+        trail.set_data_3d(q[:i + 1, 0], q[:i + 1, 1], q[:i + 1, 2])
+        uav.set_data_3d([q[i, 0]], [q[i, 1]], [q[i, 2]])
+        if has_payload:
+            tether.set_data_3d([q[i, 0], p[i, 0]], [q[i, 1], p[i, 1]], [q[i, 2], p[i, 2]])
+            payload.set_data_3d([p[i, 0]], [p[i, 1]], [p[i, 2]])
+        label.set_text(f"{res.scenario}  t = {t[i]:.1f} s")
+        return trail, uav, tether, payload, label
+
+    anim = FuncAnimation(fig, frame, frames=len(idx), blit=False)
+    anim.save(path, writer=PillowWriter(fps=fps))
+    plt.close(fig)

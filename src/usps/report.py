@@ -1,0 +1,86 @@
+"""`usps report`: the paper's Fig. 2 and Fig. 3 reproduced, with metrics and the paper's claims checked."""
+
+import numpy as np
+
+from usps import metrics, plots, sim
+
+FIG2 = [("fig2a", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")] + \
+       [("fig2b", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")]
+FIG3 = [(s, c) for s in ("fig3a", "fig3b") for c in ("pd", "pid", "sat-pd", "nested-sat")]
+EQ = {"pd": "(18)", "sat-pd": "(19)", "nested-sat": "(20)", "nested-sat2": "(21)"}
+EQ_UAV = {"pd": "(28)", "sat-pd": "(29)", "nested-sat": "(30)", "pid": "(31)"}
+
+
+def _fmt(v):
+    if isinstance(v, list):
+        return "/".join(f"{x:.2f}" for x in v)
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def _table(rows, keys):
+    head = "| run | " + " | ".join(keys) + " |\n|" + "---|" * (len(keys) + 1) + "\n"
+    return head + "".join(f"| {name} | " + " | ".join(_fmt(m.get(k, "")) for k in keys) + " |\n" for name, m in rows)
+
+
+def _verdict(ok):
+    return "**agrees**" if ok else "**does not agree**"
+
+
+def write(out, progress=None):
+    out.mkdir(parents=True, exist_ok=True)
+    cases = FIG2 + FIG3
+    runs = {}
+    for k, (sc, ctrl) in enumerate(cases):
+        runs[(sc, ctrl)] = sim.simulate(sc, ctrl)
+        if progress:
+            progress(k + 1, len(cases))
+    m = {key: metrics.summary(r) for key, r in runs.items()}
+
+    plots.fig2({k: runs[k] for k in runs if k[0].startswith("fig2") and k[1] in ("pd", "nested-sat")}, out / "fig2.png")
+    plots.fig3({k: runs[k] for k in runs if k[0].startswith("fig3") and k[1] in ("pd", "pid")}, out / "fig3.png")
+    plots.fig2({k: runs[k] for k in runs if k[0].startswith("fig2") and k[1] in ("sat-pd", "nested-sat2")},
+               out / "fig2_other_controllers.png")
+    plots.attitude_thrust_tension(runs[("fig2a", "pd")], out / "fig2a_pd_attitude_thrust_tension.png", "fig2a (18)")
+    plots.attitude_thrust_tension(runs[("fig3b", "pid")], out / "fig3b_pid_attitude_thrust.png", "fig3b (31)")
+
+    fig2_keys = ["status", "settling_time_s", "overshoot_pct", "max_swing_deg", "swing_rms_after_settling_deg", "final_swing_deg",
+                 "mae_after_settling_m", "steady_error_m", "F_rms_dev_N", "tau_rms_Nm", "min_tension_N"]
+    fig3_keys = ["status", "steady_error_m", "mae_after_settling_m", "F_rms_dev_N", "tau_rms_Nm"]
+    lines = ["# usps report: the paper's simulations reproduced\n",
+             "Every run is the generated C simulator (RK4, dt = 5 ms) with the attitude loop (17) closed "
+             "(k_tau1 = 2, k_tau2 = 4, alpha = 0.8). Settling: last time an axis error left the 2 % band of its "
+             "initial error. MAE, swing RMS: after the slowest axis settled. Steady error: mean |q - q_d| over "
+             "the last 10 % of the run. Effort: RMS of F about its final value, RMS of |tau|.\n",
+             "## Fig. 2: slung payload to a set point\n", "![Fig. 2](fig2.png)\n",
+             "![Fig. 2, (19) and (21)](fig2_other_controllers.png)\n",
+             "![attitude, thrust, tension](fig2a_pd_attitude_thrust_tension.png)\n",
+             _table([(f"{sc} {EQ[c]} {c}", m[(sc, c)]) for sc, c in FIG2], fig2_keys)]
+    ts = {k: max(v["settling_time_s"]) for k, v in m.items() if k[0].startswith("fig2")}
+    over = max(max(m[k]["overshoot_pct"]) for k in ts)
+    slower = all(ts[(sc, "nested-sat")] > ts[(sc, "pd")] for sc in ("fig2a", "fig2b"))
+    swing_gone = max(m[k]["final_swing_deg"] for k in ts)
+    lines += ["\nWhat the paper reports, and whether these runs agree:\n",
+              f"- *positions reach the target without overshoot*: largest overshoot over all Fig. 2 runs "
+              f"{over:.2f} % of the initial error: {_verdict(over < 2.0)} (2 % taken as 'none').",
+              f"- *settling time about 16 s for both controllers*: (18) {ts[('fig2a', 'pd')]:.1f} s / "
+              f"{ts[('fig2b', 'pd')]:.1f} s, (20) {ts[('fig2a', 'nested-sat')]:.1f} s / "
+              f"{ts[('fig2b', 'nested-sat')]:.1f} s for (a) / (b).",
+              f"- *(20) is slightly slower than (18)*: {_verdict(slower)}.",
+              f"- *swing angles suppressed to zero*: largest |gamma| over the last 10 % of any run "
+              f"{swing_gone:.3f} deg: {_verdict(swing_gone < 0.1)} (0.1 deg taken as zero).\n",
+              "## Fig. 3: UAV tracking, with and without disturbance d = 0.1 m/s^2\n", "![Fig. 3](fig3.png)\n",
+              "![attitude, thrust](fig3b_pid_attitude_thrust.png)\n",
+              _table([(f"{sc} {EQ_UAV[c]} {c}", m[(sc, c)]) for sc, c in FIG3], fig3_keys)]
+    pd_d, pid_d = m[("fig3b", "pd")]["steady_error_m"], m[("fig3b", "pid")]["steady_error_m"]
+    pd_0 = m[("fig3a", "pd")]["steady_error_m"]
+    lines += ["\nWhat the paper reports, and whether these runs agree:\n",
+              f"- *without disturbance the UAV catches up the reference in a short time*: steady error (28) "
+              f"{pd_0:.2e} m: {_verdict(pd_0 < 0.01)}.",
+              f"- *with d, (28) keeps a small steady error*: {pd_d:.3f} m (hand estimate m_q d sqrt(3)/k_c1 = "
+              f"{1.121 * 0.1 * np.sqrt(3) / 2:.3f} m): {_verdict(pd_d > 0.02)}.",
+              f"- *PID (31) removes it and tracks the reference perfectly*: {pid_d:.2e} m: "
+              f"{_verdict(pid_d < 0.1 * pd_d)}.\n"]
+    (out / "metrics.md").write_text("\n".join(lines))
+    return m
