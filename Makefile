@@ -14,7 +14,7 @@ endif
 # SymPy's output must not depend on hash randomisation: regeneration is byte-identical
 export PYTHONHASHSEED := 0
 
-.PHONY: derive test deps install-test check-generated clean
+.PHONY: derive test deps demo clean
 
 .venv/bin/python:
 	python3 -m venv .venv
@@ -30,6 +30,12 @@ derive: $(BOOTSTRAP)
 
 test: deps
 	$(PY) -m pytest -q
+
+# the paper's figures, metrics and an animation in out/
+demo: $(BOOTSTRAP)
+	$(PY) -m pip install --quiet '.[plot]'
+	$(PY) -m usps.cli report --out out
+	$(PY) -m usps.cli animate --scenario fig2a --controller pd --duration 20 --out out/fig2a_pd.gif
 
 clean:
 	rm -rf build out .pytest_cache src/*.egg-info
