@@ -14,7 +14,17 @@ endif
 # SymPy's output must not depend on hash randomisation: regeneration is byte-identical
 export PYTHONHASHSEED := 0
 
-.PHONY: derive test deps demo clean
+.PHONY: derive test deps demo toolchain firmware clean
+
+# Debian packages the tests need: the Cortex-M4F cross compiler, newlib, QEMU, clang (fuzzing), valgrind
+APT_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm clang valgrind
+toolchain:
+	@missing=""; for t in arm-none-eabi-gcc qemu-system-arm clang valgrind; do command -v $$t >/dev/null || missing=1; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing $(APT_PACKAGES)"; \
+	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(APT_PACKAGES) >/dev/null; \
+	fi
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .venv/bin/python:
 	python3 -m venv .venv
@@ -28,7 +38,7 @@ derive: $(BOOTSTRAP)
 	$(PY) -m pip install --quiet 'sympy==1.14.0' 'mpmath==1.3.0' 'casadi==3.8.2' 'jinja2==3.1.6' 'markupsafe==3.0.4'
 	$(PY) -m derive --out generated
 
-test: deps
+test: toolchain deps
 	$(PY) -m pytest -q
 
 # the paper's figures, metrics and an animation in out/
@@ -36,6 +46,10 @@ demo: $(BOOTSTRAP)
 	$(PY) -m pip install --quiet '.[plot]'
 	$(PY) -m usps.cli report --out out
 	$(PY) -m usps.cli animate --scenario fig2a --controller pd --duration 20 --out out/fig2a_pd.gif
+
+# Cortex-M4F builds, budgets and the QEMU run of the firmware example: out/firmware/report.md
+firmware: toolchain deps
+	$(PY) -m usps.firmware --out out/firmware
 
 clean:
 	rm -rf build out .pytest_cache src/*.egg-info

@@ -9,6 +9,7 @@
 
 import argparse
 import json
+import re
 import pathlib
 import sys
 import time
@@ -92,7 +93,6 @@ def c_api_context():
         gain_vectors=layout.GAIN_VECTORS, gain_scalars=layout.GAIN_SCALARS, reference=layout.REFERENCE,
         reference_yaw=layout.REFERENCE_YAW, control_out=control_out, log_fields=log_fields,
         swing_limit=layout.SWING_LIMIT, pitch_limit=layout.PITCH_LIMIT,
-        sz_w=max(int(f.sz_w()) for f in kernels), sz_iw=max(int(f.sz_iw()) for f in kernels),
     )
 
 
@@ -101,6 +101,11 @@ def controller_outputs():
 
     kernels, ctx = c_api_context()
     files = codegen.generate(kernels, "usps_control_kernels", "usps_ck_", "derive/controllers.py")
+    # CasADi reports VM work sizes (sz_w), but its SX C code keeps every temporary in locals: size the
+    # caller's work arrays by what the emitted code actually indexes, so firmware stacks stay small
+    uses_work = re.search(r"\bw\[|\biw\[", files["usps_control_kernels.c"]) is not None
+    ctx["sz_w"] = max(int(f.sz_w()) for f in kernels) if uses_work else 0
+    ctx["sz_iw"] = max(int(f.sz_iw()) for f in kernels) if uses_work else 0
     for name in ("usps_types.h", "usps_controller.h", "usps_controller.c", "usps_sim.h", "usps_sim.c"):
         files[name] = render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), **ctx)
     return files

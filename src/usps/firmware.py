@@ -1,0 +1,253 @@
+"""Cortex-M4F builds of generated/ and the firmware example: objects, budgets, QEMU run.
+
+`python -m usps.firmware --out out/firmware` builds everything with arm-none-eabi-gcc, checks the
+objects (no heap, no I/O, no mutable static state), measures flash and stack of one controller step and
+one simulator step, runs the Fig. 2(a) example under qemu-system-arm and writes report.md/report.json.
+"""
+
+import argparse
+import json
+import pathlib
+import re
+import subprocess
+import sys
+
+
+
+def _checkout():
+    """The source checkout (generated/ and csrc/ are not installed with the package): cwd or a parent."""
+    for d in [pathlib.Path.cwd(), *pathlib.Path.cwd().parents]:
+        if (d / "generated" / "usps_sim.c").exists() and (d / "csrc" / "firmware").is_dir():
+            return d
+    return pathlib.Path.cwd()
+
+
+ROOT = _checkout()
+GENERATED = ROOT / "generated"
+FIRMWARE = ROOT / "csrc" / "firmware"
+CC = "arm-none-eabi-gcc"
+MCU = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
+STRICT = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Werror"]
+SECTIONS = ["-ffunction-sections", "-fdata-sections"]
+LINK = ["--specs=rdimon.specs", f"-T{FIRMWARE / 'link.ld'}", "-Wl,--gc-sections"]
+LIBS = ["-lm", "-lc", "-lrdimon"]
+QEMU = ["qemu-system-arm", "-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic", "-semihosting", "-kernel"]
+# budgets stated in the README (single precision, USPS_ONLY_CONTROLLER=18)
+BUDGET = {"control_flash": 8 * 1024, "control_stack": 1024}
+FORBIDDEN = re.compile(r"^(malloc|calloc|realloc|free|_malloc_r|_free_r|printf|puts|putchar|fopen|fwrite|fprintf|"
+                       r"write|_write|sprintf|snprintf|exit|abort)$")
+
+KERNEL = re.compile(r"^usps_ctrl_(payload|uav)_\d+(_tanh|_algebraic)?$")
+
+CONTROL_ONLY = r"""
+#include "usps_controller.h"
+volatile usps_real sink;
+int main(void) {
+  usps_params p = {USPS_R(1.121), USPS_R(0.2), USPS_R(1.0), USPS_R(9.81), {USPS_R(0.01), USPS_R(0.0082), USPS_R(0.0148)}};
+  usps_gains k;
+  usps_reference r;
+  usps_control out;
+  usps_real x[USPS_N_PAYLOAD_STATE];
+  int i;
+  unsigned char* b = (unsigned char*)&k;
+  for (i = 0; i < (int)sizeof k; ++i) b[i] = 0;
+  b = (unsigned char*)&r;
+  for (i = 0; i < (int)sizeof r; ++i) b[i] = 0;
+  for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) x[i] = sink;
+  k.controller = USPS_CTRL_PD_18;
+#if WITH_CALL
+  sink = (usps_real)usps_control_payload(&p, &k, &r, x, 0, &out) + out.tau[0];
+#else
+  (void)out;
+  sink = x[0] + p.m_q;
+#endif
+  return 0;
+}
+"""
+
+SIM_ONLY = r"""
+#include "usps_sim.h"
+volatile usps_real sink;
+int main(void) {
+  usps_sim_config c;
+  usps_real x[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR];
+  int i, n, s;
+  unsigned char* b = (unsigned char*)&c;
+  for (i = 0; i < (int)sizeof c; ++i) b[i] = 0;
+  for (i = 0; i < USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR; ++i) x[i] = sink;
+  c.gains.controller = USPS_CTRL_PD_18;
+#if WITH_CALL
+  sink = (usps_real)usps_sim_run(&c, x, USPS_R(0.005), 1, 1, 0, 0, &n, &s);
+#else
+  (void)n; (void)s;
+  sink = x[0] + c.d[0];
+#endif
+  return 0;
+}
+"""
+
+
+def run(cmd, **kw):
+    r = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))}\n{r.stdout}{r.stderr}")
+    return r.stdout
+
+
+def precision_flags(single):
+    return ["-DUSPS_SINGLE_PRECISION"] if single else []
+
+
+def compile_objects(out, single):
+    """Every generated .c, strict, with stack usage; returns the object paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    objs = []
+    for src in sorted(GENERATED.glob("*.c")):
+        obj = out / (src.stem + ".o")
+        run([CC, *MCU, *STRICT, *SECTIONS, "-fstack-usage", *precision_flags(single), f"-I{GENERATED}", "-c", src,
+             "-o", obj])
+        objs.append(obj)
+    return objs
+
+
+def check_objects(objs):
+    """No heap, no I/O, no mutable static state: nm on each object."""
+    problems = []
+    for obj in objs:
+        for line in run(["arm-none-eabi-nm", obj]).splitlines():
+            parts = line.split()
+            kind, name = (parts[0], parts[1]) if len(parts) == 2 else (parts[1], parts[2])
+            if kind == "U" and FORBIDDEN.match(name):
+                problems.append(f"{obj.name}: references {name}")
+            if kind in "DdBbCGgSs":
+                problems.append(f"{obj.name}: mutable static object {name} ({kind})")
+    return problems
+
+
+def stack_usage(objdir):
+    """Per-function static stack (bytes) from -fstack-usage."""
+    out = {}
+    for su in objdir.glob("*.su"):
+        for line in su.read_text().splitlines():
+            loc, size, kind = line.rsplit("\t", 2)
+            out[loc.rsplit(":", 1)[-1]] = (int(size), kind)
+    return out
+
+
+def text_size(elf):
+    return int(run(["arm-none-eabi-size", "-A", elf]).split(".text")[1].split()[0])
+
+
+def link_probe(out, name, program, single, with_call):
+    src = out / f"{name}.c"
+    src.write_text(program)
+    elf = out / f"{name}_{int(with_call)}.elf"
+    sources = [FIRMWARE / "startup.S", src] + sorted(GENERATED.glob("*.c"))
+    run([CC, *MCU, *STRICT, *SECTIONS, *precision_flags(single), "-DUSPS_ONLY_CONTROLLER=18",
+         f"-DWITH_CALL={int(with_call)}", f"-I{GENERATED}", *sources, *LINK, *LIBS, "-o", elf])
+    return elf
+
+
+def own_symbols(objs):
+    names = set()
+    for obj in objs:
+        for line in run(["arm-none-eabi-nm", "--defined-only", obj]).splitlines():
+            names.add(line.split()[-1])
+    return names
+
+
+def flash_of(out, name, program, single, own):
+    """(flash of our code, flash incl. libm) that one call pulls in.
+
+    Our code: sizes of the linked symbols defined in generated/ objects; with libm: .text of a program
+    with the call minus the same program without it.
+    """
+    elf = link_probe(out, name, program, single, True)
+    with_call = text_size(elf)
+    without = text_size(link_probe(out, name, program, single, False))
+    ours = 0
+    for line in run(["arm-none-eabi-nm", "-S", "-t", "d", "--defined-only", elf]).splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[2] in "TtRr" and parts[3] in own:
+            ours += int(parts[1])
+    return ours, with_call - without
+
+
+def build_example(out, single):
+    elf = out / "fig2a_pd.elf"
+    sources = [FIRMWARE / "startup.S", FIRMWARE / "main.c"] + sorted(GENERATED.glob("*.c"))
+    run([CC, *MCU, *STRICT, *SECTIONS, *precision_flags(single), "-DUSPS_ONLY_CONTROLLER=18", f"-I{GENERATED}",
+         *sources, *LINK, *LIBS, "-o", elf])
+    return elf
+
+
+def run_example(elf, timeout=300):
+    text = run(QEMU + [elf], timeout=timeout)
+    x = {int(m.group(1)): int(m.group(2)) * 1e-6 for m in re.finditer(r"^x\[(\d+)\] (-?\d+)$", text, re.M)}
+    stack = re.search(r"stack: control step (\d+) bytes, simulator step (\d+) bytes", text)
+    status = re.search(r"run: status (\d+)", text)
+    return {"output": text, "x": [x[i] for i in sorted(x)], "status": int(status.group(1)),
+            "stack_control": int(stack.group(1)), "stack_sim": int(stack.group(2))}
+
+
+def build_all(out):
+    report = {}
+    for precision, single in (("double", False), ("single", True)):
+        d = out / precision
+        objs = compile_objects(d / "obj", single)
+        su = stack_usage(d / "obj")
+        elf = build_example(d, single)
+        ex = run_example(elf)
+        own = own_symbols(objs)
+        control_own, control_total = flash_of(d, "control_only", CONTROL_ONLY, single, own)
+        sim_own, sim_total = flash_of(d, "sim_only", SIM_ONLY, single, own)
+        report[precision] = {
+            "object_problems": check_objects(objs),
+            "control_flash": control_own, "control_flash_with_libm": control_total,
+            "sim_flash": sim_own, "sim_flash_with_libm": sim_total,
+            "stack_static": {f: su[f][0] for f in ("usps_control_payload", "control_step", "usps_sim_run", "integrate",
+                                                    "usps_sim_derivative") if f in su},
+            "kernel_stack_max": max(v[0] for k, v in su.items() if KERNEL.match(k)),
+            "example": {k: v for k, v in ex.items() if k != "output"},
+            "example_output": ex["output"],
+        }
+    return report
+
+
+def write_report(report, out):
+    s = report["single"]
+    lines = ["# Cortex-M4F build report (arm-none-eabi-gcc, -O2, USPS_ONLY_CONTROLLER=18)\n",
+             "| | double | single | budget (single) |", "|---|---|---|---|"]
+    for key, label, budget in (("control_flash", "flash of one controller step (B, generated code)", "control_flash"),
+                               ("control_flash_with_libm", "... with the libm it pulls in (B)", None),
+                               ("sim_flash", "flash of one simulator step (B, generated code)", None),
+                               ("sim_flash_with_libm", "... with the libm it pulls in (B)", None)):
+        lines.append(f"| {label} | {report['double'][key]} | {s[key]} | {BUDGET.get(budget, '') if budget else ''} |")
+    lines.append(f"| stack of one controller step (B, measured by stack painting on QEMU) | "
+                 f"{report['double']['example']['stack_control']} | {s['example']['stack_control']} | "
+                 f"{BUDGET['control_stack']} |")
+    lines.append(f"| stack of one simulator step (B, measured) | {report['double']['example']['stack_sim']} | "
+                 f"{s['example']['stack_sim']} | |")
+    lines.append(f"| largest kernel frame (B, -fstack-usage) | {report['double']['kernel_stack_max']} | "
+                 f"{s['kernel_stack_max']} | |")
+    lines.append("\nStatic frames (-fstack-usage, single): " +
+                 ", ".join(f"{k} {v} B" for k, v in s["stack_static"].items()))
+    lines.append("\nObject checks (no heap, no I/O, no mutable static state): " +
+                 ("clean" if not (s["object_problems"] or report["double"]["object_problems"]) else
+                  "; ".join(s["object_problems"] + report["double"]["object_problems"])))
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    (out / "report.json").write_text(json.dumps(report, indent=1) + "\n")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m usps.firmware")
+    ap.add_argument("--out", type=pathlib.Path, default=ROOT / "out" / "firmware")
+    a = ap.parse_args(argv)
+    report = build_all(a.out)
+    write_report(report, a.out)
+    print((a.out / "report.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""Cortex-M4F: strict cross builds, object hygiene, budgets, and the controller on an emulated MCU."""
+
+import shutil
+
+import numpy as np
+import pytest
+
+from usps import firmware, sim
+
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    for tool in ("arm-none-eabi-gcc", "qemu-system-arm"):
+        assert shutil.which(tool), f"{tool} missing: `make test` installs it (gcc-arm-none-eabi, qemu-system-arm)"
+    out = tmp_path_factory.mktemp("firmware")
+    rep = firmware.build_all(out)
+    firmware.write_report(rep, out)
+    print((out / "report.md").read_text())
+    return rep
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_objects_have_no_heap_io_or_mutable_state(report, precision):
+    assert report[precision]["object_problems"] == []
+
+
+def test_object_check_catches_a_violation(tmp_path):
+    """The nm check is able to fail: an object with a mutable static and a malloc call."""
+    src = tmp_path / "bad.c"
+    src.write_text("#include <stdlib.h>\nstatic int counter;\nvoid* f(void) { ++counter; return malloc(4); }\n"
+                   "int g(void) { return counter; }\n")
+    obj = tmp_path / "bad.o"
+    firmware.run([firmware.CC, *firmware.MCU, "-O2", "-c", src, "-o", obj])
+    problems = firmware.check_objects([obj])
+    assert any("malloc" in p for p in problems) and any("counter" in p for p in problems)
+
+
+def test_single_precision_budgets(report):
+    s = report["single"]
+    assert s["control_flash"] <= firmware.BUDGET["control_flash"], s["control_flash"]
+    assert s["example"]["stack_control"] <= firmware.BUDGET["control_stack"], s["example"]["stack_control"]
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_fig2a_on_qemu_matches_the_host_double_run(report, precision):
+    ex = report[precision]["example"]
+    assert ex["status"] == 0
+    host = sim.simulate("fig2a", "pd", dt=0.005)
+    diff = np.abs(np.array(ex["x"][0:3]) - host.position[-1]).max()
+    print(f"{precision} on QEMU vs host double, final position difference after 30 s: {diff * 1e3:.4f} mm")
+    assert diff < 1e-3
