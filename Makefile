@@ -16,14 +16,14 @@ export PYTHONHASHSEED := 0
 
 .PHONY: derive test deps demo toolchain firmware clean
 
-# Debian packages the tests need: the Cortex-M4F cross compiler, newlib, QEMU, clang (fuzzing), valgrind
-APT_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm clang valgrind
+# Debian packages the tests need: the Cortex-M4F cross compiler, newlib, QEMU, clang with its
+# sanitizer/libFuzzer runtime, valgrind (installed only when one is missing; CI runs as root)
+APT_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm clang libclang-rt-14-dev valgrind
 toolchain:
-	@missing=""; for t in arm-none-eabi-gcc qemu-system-arm clang valgrind; do command -v $$t >/dev/null || missing=1; done; \
-	if [ -n "$$missing" ]; then \
+	@dpkg -s $(APT_PACKAGES) >/dev/null 2>&1 || { \
 	  echo "installing $(APT_PACKAGES)"; \
-	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(APT_PACKAGES) >/dev/null; \
-	fi
+	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq \
+	    --no-install-recommends $(APT_PACKAGES) >/dev/null; }
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .venv/bin/python:
