@@ -14,7 +14,7 @@ endif
 # SymPy's output must not depend on hash randomisation: regeneration is byte-identical
 export PYTHONHASHSEED := 0
 
-.PHONY: derive test deps demo toolchain firmware clean
+.PHONY: derive test deps demo toolchain firmware fuzz bench clean
 
 # Debian packages the tests need: the Cortex-M4F cross compiler, newlib, QEMU, clang with its
 # sanitizer/libFuzzer runtime, valgrind (installed only when one is missing; CI runs as root)
@@ -50,6 +50,11 @@ demo: $(BOOTSTRAP)
 # Cortex-M4F builds, budgets and the QEMU run of the firmware example: out/firmware/report.md
 firmware: toolchain deps
 	$(PY) -m usps.firmware --out out/firmware
+
+# longer fuzzing of the C entry points under ASan + UBSan (make test runs 30 s of it)
+FUZZ_SECONDS ?= 600
+fuzz: toolchain deps
+	USPS_FUZZ_SECONDS=$(FUZZ_SECONDS) $(PY) -m pytest -q -s tests/test_robustness.py -k fuzz
 
 clean:
 	rm -rf build out .pytest_cache src/*.egg-info

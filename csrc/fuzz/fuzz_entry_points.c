@@ -1,0 +1,168 @@
+/*
+ * libFuzzer harness for the generated entry points (build with clang -fsanitize=fuzzer,address,undefined).
+ *
+ * The input bytes become usps_real values (with a few selector bytes): parameters, gains, reference,
+ * state, disturbance. Properties checked on every input:
+ *   - no crash, no out-of-bounds access, no undefined behaviour (the sanitizers);
+ *   - a NaN or Inf anywhere in the inputs never yields USPS_OK;
+ *   - USPS_OK always comes with finite outputs.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "usps_dynamics.h"
+#include "usps_sim.h"
+
+#define CHECK(cond) \
+  do {              \
+    if (!(cond)) __builtin_trap(); \
+  } while (0)
+
+typedef struct {
+  const uint8_t* data;
+  size_t size, pos;
+} reader;
+
+static uint8_t take_byte(reader* r) { return r->pos < r->size ? r->data[r->pos++] : 0; }
+
+/* Mostly plausible values, sometimes wild ones, sometimes NaN/Inf: the byte picks the regime. */
+static usps_real take(reader* r, int* nonfinite) {
+  uint8_t mode = take_byte(r);
+  double v;
+  uint64_t bits = 0;
+  size_t i;
+  for (i = 0; i < 8; ++i) bits = (bits << 8) | take_byte(r);
+  switch (mode & 7) {
+    case 0: memcpy(&v, &bits, sizeof v); break;                   /* any double, NaN and Inf included */
+    case 1: v = (double)(int64_t)bits * 1e-18; break;              /* moderate, signed */
+    default: v = (double)(bits % 2000001) / 1e6 - 1.0; break;      /* [-1, 1] */
+  }
+  if (!isfinite((usps_real)v)) *nonfinite = 1;
+  return (usps_real)v;
+}
+
+static void fill(reader* r, usps_real* v, int n, int* nonfinite) {
+  int i;
+  for (i = 0; i < n; ++i) v[i] = take(r, nonfinite);
+}
+
+static int finite_all(const usps_real* v, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (!isfinite(v[i])) return 0;
+  }
+  return 1;
+}
+
+static const int controllers[] = {18, 19, 20, 21, 28, 29, 30, 31};
+
+int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  reader r = {data, size, 0};
+  usps_sim_config cfg;
+  usps_reference ref;
+  usps_control out;
+  usps_real x[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR], xdot[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR];
+  usps_real log[USPS_N_LOG], d[3];
+  int nonfinite = 0, sim_nonfinite, status, n_x, with_payload;
+  uint8_t sel = take_byte(&r);
+
+  memset(&cfg, 0, sizeof cfg);
+  cfg.gains.controller = controllers[sel % 8];
+  cfg.gains.saturation = (sel >> 3) & 1;
+  with_payload = usps_controller_has_payload(cfg.gains.controller);
+  /* parameters and gains: offset to be mostly valid, but the fuzzer can reach any value */
+  cfg.params.m_q = USPS_R(1.0) + take(&r, &nonfinite);
+  cfg.params.m_p = USPS_R(0.5) + take(&r, &nonfinite);
+  cfg.params.l = USPS_R(1.0) + take(&r, &nonfinite);
+  cfg.params.g = USPS_R(9.81) + take(&r, &nonfinite);
+  fill(&r, cfg.params.J, 3, &nonfinite);
+  cfg.params.J[0] += USPS_R(1.01);
+  cfg.params.J[1] += USPS_R(1.01);
+  cfg.params.J[2] += USPS_R(1.01);
+  fill(&r, cfg.gains.kc1, 3, &nonfinite);
+  fill(&r, cfg.gains.kc2, 3, &nonfinite);
+  fill(&r, cfg.gains.kc3, 3, &nonfinite);
+  fill(&r, cfg.gains.ki, 3, &nonfinite);
+  fill(&r, cfg.gains.ktau1, 3, &nonfinite);
+  fill(&r, cfg.gains.ktau2, 3, &nonfinite);
+  {
+    int i;
+    for (i = 0; i < 3; ++i) {
+      cfg.gains.kc1[i] += USPS_R(2.0);
+      cfg.gains.kc2[i] += USPS_R(2.0);
+      cfg.gains.kc3[i] += USPS_R(2.0);
+      cfg.gains.ki[i] += USPS_R(1.5);
+      cfg.gains.ktau1[i] += USPS_R(2.0);
+      cfg.gains.ktau2[i] += USPS_R(2.0);
+    }
+  }
+  cfg.gains.alpha = USPS_R(0.5) + USPS_R(0.5) * take(&r, &nonfinite);
+  cfg.gains.sat_level = USPS_R(1.5) + take(&r, &nonfinite);
+  fill(&r, cfg.traj.center, 3, &nonfinite);
+  fill(&r, cfg.traj.amplitude, 3, &nonfinite);
+  fill(&r, cfg.traj.omega, 3, &nonfinite);
+  fill(&r, d, 3, &nonfinite);
+  n_x = usps_sim_state_size(cfg.gains.controller);
+  CHECK(n_x > 0);
+  {
+    /* the PID integrator chibar is no input of the payload controller: track it apart */
+    int chibar_nonfinite = 0;
+    fill(&r, x, n_x - USPS_N_CHIBAR, &nonfinite);
+    fill(&r, x + n_x - USPS_N_CHIBAR, USPS_N_CHIBAR, with_payload ? &chibar_nonfinite : &nonfinite);
+    sim_nonfinite = nonfinite || chibar_nonfinite;
+  }
+
+  /* one controller step */
+  status = usps_trajectory_eval(&cfg.traj, take(&r, &nonfinite), &ref);
+  if (status == USPS_OK) {
+    status = with_payload ? usps_control_payload(&cfg.params, &cfg.gains, &ref, x, d, &out)
+                          : usps_control_uav(&cfg.params, &cfg.gains, &ref, x, x + USPS_N_UAV_STATE, d, &out);
+    if (nonfinite) CHECK(status != USPS_OK);
+    if (status == USPS_OK) {
+      CHECK(isfinite(out.F) && finite_all(out.tau, 3) && finite_all(out.theta_c, 3) && finite_all(out.Fc, 3));
+      CHECK(finite_all(out.dtheta_c, 3) && finite_all(out.ddtheta_c, 3));
+    }
+  } else {
+    CHECK(status == USPS_E_NONFINITE); /* non-finite data, or finite data whose derivatives overflow */
+  }
+
+  /* the closed-loop derivative and a short run */
+  memcpy(cfg.d, d, sizeof d);
+  status = usps_sim_derivative(&cfg, USPS_R(0.0), x, xdot, log);
+  if (sim_nonfinite) CHECK(status != USPS_OK);
+  if (status == USPS_OK) CHECK(finite_all(xdot, n_x) && finite_all(log, USPS_N_LOG));
+  {
+    usps_real xs[2 * (USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR)], aux[2 * USPS_N_LOG];
+    int n_samples = -1, stop = -1;
+    status = usps_sim_run(&cfg, x, USPS_R(0.01), 3, 2, xs, aux, &n_samples, &stop);
+    if (sim_nonfinite) CHECK(status != USPS_OK);
+    CHECK(n_samples >= 0 && n_samples <= 2 && stop >= 0 && stop <= 3);
+    CHECK(finite_all(xs, n_samples * n_x) && finite_all(aux, n_samples * USPS_N_LOG));
+    if (status == USPS_OK) CHECK(n_samples == 2 && stop == 3);
+  }
+
+  /* the raw dynamics: pure arithmetic, they must not crash whatever the input */
+  {
+    usps_real p[4], res5[5], res25[25], T;
+    const usps_real* arg[4];
+    usps_real* res[1];
+    p[0] = cfg.params.m_q;
+    p[1] = cfg.params.m_p;
+    p[2] = cfg.params.l;
+    p[3] = cfg.params.g;
+    arg[0] = x;
+    arg[1] = x + 5;
+    arg[2] = d;
+    arg[3] = p;
+    res[0] = res5;
+    usps_fdyn(arg, res, NULL, NULL, 0);
+    res[0] = &T;
+    usps_tension(arg, res, NULL, NULL, 0);
+    arg[1] = p;
+    res[0] = res25;
+    usps_Minv(arg, res, NULL, NULL, 0);
+  }
+  return 0;
+}

@@ -1,0 +1,106 @@
+/*
+ * C test harness for the generated code, run under valgrind memcheck by the tests: closed-loop runs of
+ * both plants, the batch API, and the error paths (NULL, NaN, out-of-domain, bad configuration).
+ * Exit status 0 when every expectation holds; each failed expectation is printed.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "usps_sim.h"
+
+static int failures = 0;
+
+#define EXPECT(cond)                                                   \
+  do {                                                                 \
+    if (!(cond)) {                                                     \
+      printf("FAILED %s:%d: %s\n", __FILE__, __LINE__, #cond);         \
+      ++failures;                                                      \
+    }                                                                  \
+  } while (0)
+
+static void config(usps_sim_config* c, int controller) {
+  int i;
+  memset(c, 0, sizeof *c);
+  c->params.m_q = USPS_R(1.121);
+  c->params.m_p = controller < 28 ? USPS_R(0.2) : USPS_R(0.0);
+  c->params.l = USPS_R(1.0);
+  c->params.g = USPS_R(9.81);
+  c->params.J[0] = USPS_R(0.01);
+  c->params.J[1] = USPS_R(0.0082);
+  c->params.J[2] = USPS_R(0.0148);
+  c->gains.controller = controller;
+  for (i = 0; i < 3; ++i) {
+    c->gains.kc1[i] = USPS_R(2.0);
+    c->gains.kc2[i] = USPS_R(4.0);
+    c->gains.kc3[i] = USPS_R(4.0);
+    c->gains.ki[i] = USPS_R(0.2);
+    c->gains.ktau1[i] = USPS_R(2.0);
+    c->gains.ktau2[i] = USPS_R(4.0);
+  }
+  c->gains.alpha = USPS_R(0.8);
+  c->gains.sat_level = USPS_R(1.0);
+  c->traj.center[0] = USPS_R(0.5);
+  c->traj.center[1] = USPS_R(1.0);
+  c->traj.center[2] = USPS_R(2.5);
+  c->stop_on_slack = 1;
+}
+
+int main(void) {
+  static const int controllers[] = {18, 19, 20, 21, 28, 29, 30, 31};
+  usps_sim_config c, batch_cfg[4];
+  usps_real x0[4 * 19], xf[4 * 19], x_log[11 * 19], aux[11 * USPS_N_LOG], ms[4], mt[4], ts[4];
+  int st[4], stop_steps[4], n, stop, k, i, s;
+
+  for (k = 0; k < 8; ++k) {
+    int nx;
+    config(&c, controllers[k]);
+    nx = usps_sim_state_size(c.gains.controller);
+    EXPECT(nx == (controllers[k] < 28 ? 19 : 15));
+    for (i = 0; i < nx; ++i) x0[i] = USPS_R(0.0);
+    x0[0] = USPS_R(-0.5);
+    x0[2] = USPS_R(1.5);
+    s = usps_sim_run(&c, x0, USPS_R(0.01), 3000, 300, x_log, aux, &n, &stop);
+    EXPECT(s == USPS_OK && n == 11 && stop == 3000);
+    EXPECT(fabs((double)x_log[10 * nx + 0] - 0.5) < 0.02); /* 30 s: every controller has settled */
+  }
+
+  /* batch: four runs, one config per run */
+  for (k = 0; k < 4; ++k) {
+    config(&batch_cfg[k], 20);
+    for (i = 0; i < 19; ++i) x0[k * 19 + i] = USPS_R(0.0);
+    x0[k * 19 + 3] = USPS_R(0.05) * (usps_real)k;
+  }
+  s = usps_sim_batch(batch_cfg, 4, x0, 4, USPS_R(0.01), 500, USPS_R(0.02), xf, st, stop_steps, ms, mt, ts);
+  EXPECT(s == USPS_OK);
+  for (k = 0; k < 4; ++k) EXPECT(st[k] == USPS_OK && stop_steps[k] == 500 && mt[k] > 0);
+
+  /* error paths */
+  config(&c, 18);
+  for (i = 0; i < 19; ++i) x0[i] = USPS_R(0.0);
+  EXPECT(usps_sim_run(NULL, x0, USPS_R(0.01), 10, 1, NULL, NULL, &n, &stop) == USPS_E_NULL);
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.0), 10, 1, NULL, NULL, &n, &stop) == USPS_E_CONFIG);
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 0, NULL, NULL, &n, &stop) == USPS_E_CONFIG);
+  x0[3] = (usps_real)NAN;
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_NONFINITE && n == 0);
+  x0[3] = USPS_R(1.6);
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_SWING);
+  x0[3] = USPS_R(0.0);
+  x0[11] = USPS_R(1.5707963);
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_PITCH);
+  x0[11] = USPS_R(0.0);
+  c.params.l = USPS_R(-1.0);
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_PARAM);
+  config(&c, 18);
+  c.gains.alpha = USPS_R(0.0);
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_GAIN);
+  config(&c, 27);
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_CONFIG);
+  config(&c, 18);
+  x0[2] = USPS_R(20.0); /* 17.5 m above the target: (18) commands F_cz < 0 */
+  EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_THRUST_DIR);
+  EXPECT(strcmp(usps_status_str(USPS_E_SLACK), "") != 0 && strcmp(usps_status_str(99), "unknown status") == 0);
+
+  printf("%d failures\n", failures);
+  return failures != 0;
+}

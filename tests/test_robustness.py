@@ -1,0 +1,247 @@
+"""Robustness: bad input, leaving the model's domain, fuzzing under sanitizers, memcheck, numerical edge, threads."""
+
+import math
+import os
+import re
+import shutil
+import subprocess
+import threading
+
+import mpmath
+import numpy as np
+import pytest
+
+from usps import bindings, layout, scenarios, sim
+from usps.config import Gains, Params, SimConfig, Trajectory, UspsError
+from tests.cbuild import CSRC, GENERATED, STRICT
+
+RUNTIME = [GENERATED / f for f in ("usps_sim.c", "usps_controller.c", "usps_control_kernels.c", "usps_dynamics.c")]
+FUZZ_SECONDS = int(os.environ.get("USPS_FUZZ_SECONDS", "30"))
+
+# --- the Python API: one case per rule ---------------------------------------------------------
+
+API_CASES = {
+    "m_q zero": (lambda: Params(m_q=0), "m_q must be > 0"),
+    "m_p negative": (lambda: Params(m_p=-0.1), "m_p must be >= 0"),
+    "m_p zero with a payload controller": (lambda: SimConfig(params=Params(m_p=0)), "m_p must be > 0"),
+    "l zero": (lambda: Params(l=0), "l must be > 0"),
+    "g negative": (lambda: Params(g=-9.81), "g must be > 0"),
+    "J not positive": (lambda: Params(J=(0.01, 0.0, 0.01)), "J[1] must be > 0"),
+    "J NaN": (lambda: Params(J=(0.01, math.nan, 0.01)), "J[1] must be finite"),
+    "m_q Inf": (lambda: Params(m_q=math.inf), "m_q must be finite"),
+    "gain not positive": (lambda: Gains(kc1=(2, -1, 2)), "kc1[1] must be > 0"),
+    "gain NaN": (lambda: Gains(ktau2=math.nan), "ktau2[0] must be finite"),
+    "alpha zero": (lambda: Gains(alpha=0), "alpha must be in (0, 1]"),
+    "alpha above one": (lambda: Gains(alpha=1.01), "alpha must be in (0, 1]"),
+    "sat_level zero": (lambda: Gains(sat_level=0), "sat_level must be > 0"),
+    "unknown controller": (lambda: Gains.for_controller("payload", "lqr"), "controller must be one of"),
+    "UAV controller on payload": (lambda: Gains.for_controller("payload", "pid"), "controller must be one of"),
+    "unknown saturation": (lambda: Gains(saturation="clip"), "saturation must be one of"),
+    "dt zero": (lambda: sim.simulate("fig2a", dt=0), "dt must be finite and > 0"),
+    "dt NaN": (lambda: sim.simulate("fig2a", dt=math.nan), "dt must be finite and > 0"),
+    "duration negative": (lambda: sim.simulate("fig2a", duration=-1), "duration must be finite and > 0"),
+    "unknown scenario": (lambda: sim.simulate("fig9"), "scenario 'fig9' is neither"),
+    "unknown parameter": (lambda: sim.simulate("fig2a", params={"mass": 1}), "mass is not a parameter"),
+    "unknown gain": (lambda: sim.simulate("fig2a", gains={"kp": 1}), "kp is not a gain"),
+    "unknown initial-state name": (lambda: sim.simulate("fig2a", init={"gamma1": 0.1}), "gamma1 is not an initial"),
+    "initial swing outside": (lambda: sim.simulate("fig2a", init={"g2": -1.6}), "g2 outside (-pi/2, pi/2)"),
+    "pitch at pi/2": (lambda: sim.simulate("fig3a", init={"theta": math.pi / 2}), "theta at or beyond"),
+    "initial state NaN": (lambda: sim.simulate("fig2a", init={"qx": math.nan}), "qx must be finite"),
+    "disturbance Inf": (lambda: SimConfig(disturbance=(0, math.inf, 0)), "d[1] must be finite"),
+    "negative thrust limit": (lambda: SimConfig(thrust_max=-1), "thrust_max must be >= 0"),
+    "trajectory NaN": (lambda: Trajectory(omega=(math.nan, 0, 0)), "omega[0] must be finite"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(API_CASES))
+def test_api_rejects_bad_input_by_name(case):
+    make, message = API_CASES[case]
+    with pytest.raises(UspsError) as e:
+        make()
+    assert message in str(e.value)
+
+
+@pytest.mark.parametrize("text,message", [
+    ("family = 'payload'\n[params\n", "not valid TOML"),
+    ("family = 'drone'\n", "family must be one of"),
+    ("family = 'payload'\nduration = 'long'\n", "duration must be a number"),
+    ("family = 'payload'\n[initial]\ng1 = [1, 2]\n", "initial.g1 must be a number or a list of 3"),
+    ("family = 'payload'\n[trajectory]\nradius = 1.0\n", "trajectory.radius is not a trajectory field"),
+])
+def test_malformed_scenario_toml(tmp_path, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(UspsError) as e:
+        sim.simulate(str(path))
+    assert message in str(e.value)
+
+
+# --- leaving the model's domain during a run ------------------------------------------------------
+
+def payload(**gains):
+    return SimConfig(params=Params(), gains=Gains.for_controller("payload", "nested-sat", **gains),
+                     trajectory=Trajectory(center=(3.0, 0.0, 2.5)))
+
+
+L = bindings.lib()
+S = {name: code for code, (name, _) in enumerate(layout.STATUS)}
+
+
+def run_until_stop(cfg, x0, dt=0.001, n=20000):
+    status, stop, X, A = L.run(cfg, np.asarray(x0, float), dt, n, 1)
+    assert len(X) == stop + 1 and np.all(np.isfinite(X)) and np.all(np.isfinite(A))
+    return status, stop
+
+
+def test_swing_beyond_the_guard_stops_the_run():
+    cfg = payload(kc1=(10.0, 10.0, 2.0), kc2=(0.05, 0.05, 4.0))
+    x0 = scenarios.load("fig2a").initial_state(cfg, {"qx": 0.0, "qy": 0.0, "qz": 2.5, "g1": 0.0, "g2": 0.0})
+    status, stop = run_until_stop(cfg, x0)
+    assert status == S["USPS_E_SWING"] and 0 < stop < 20000
+
+
+def test_pitch_at_the_singularity_stops_the_run():
+    sc = scenarios.load("fig3a")
+    cfg = sc.config("pd")
+    x0 = sc.initial_state(cfg, {"theta": 1.45, "wy": 5.0})
+    status, stop = run_until_stop(cfg, x0)
+    assert status == S["USPS_E_PITCH"] and 0 < stop < 100
+
+
+def test_commanded_force_pointing_down_stops_the_run():
+    cfg = SimConfig(gains=Gains.for_controller("payload", "pd", kc1=(20.0, 20.0, 2.0), kc2=(1.0, 1.0, 4.0)),
+                    trajectory=Trajectory(center=(3.0, 0.0, 2.5)))
+    x0 = np.zeros(19)
+    x0[2] = 2.5
+    status, stop = run_until_stop(cfg, x0)
+    assert status == S["USPS_E_THRUST_DIR"] and 0 < stop < 20000
+
+
+def test_non_finite_state_stops_the_run():
+    """Absurd attitude gains overflow the torque within a few steps: NaN/Inf never flows on."""
+    cfg = payload(ktau1=(1e300,) * 3, ktau2=(1e300,) * 3)
+    x0 = np.zeros(19)
+    x0[2] = 2.5
+    status, stop = run_until_stop(cfg, x0)
+    assert status == S["USPS_E_NONFINITE"] and stop < 20000
+
+
+def test_slack_tether_scenario():
+    res = sim.simulate("slack")
+    assert res.status_name == "USPS_E_SLACK"
+    assert 1.0 < res.stop_time < 10.0 and np.all(res.tension > 0) and np.all(np.isfinite(res.x))
+
+
+# --- fuzzing under ASan + UBSan, memcheck ------------------------------------------------------
+
+def test_fuzz_entry_points_under_sanitizers(tmp_path):
+    assert shutil.which("clang"), "clang missing: `make test` installs it"
+    exe = tmp_path / "fuzz"
+    subprocess.run(["clang", "-g", "-O1", "-std=c99", "-fsanitize=fuzzer,address,undefined",
+                    "-fno-sanitize-recover=undefined", f"-I{GENERATED}", str(CSRC / "fuzz" / "fuzz_entry_points.c"),
+                    *map(str, RUNTIME), "-lm", "-o", str(exe)], check=True)
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    r = subprocess.run([str(exe), f"-max_total_time={FUZZ_SECONDS}", "-max_len=512", "-seed=1", str(corpus)],
+                       capture_output=True, text=True, cwd=tmp_path)
+    runs = re.search(r"Done (\d+) runs", r.stderr)
+    print(f"fuzzing: {runs.group(1) if runs else '?'} inputs in {FUZZ_SECONDS} s")
+    assert r.returncode == 0 and runs and int(runs.group(1)) > 1000, r.stderr[-3000:]
+
+
+def test_c_harness_under_valgrind(tmp_path):
+    assert shutil.which("valgrind"), "valgrind missing: `make test` installs it"
+    exe = tmp_path / "harness"
+    subprocess.run(["gcc", *STRICT, "-g", "-O1", f"-I{GENERATED}", str(CSRC / "harness" / "harness.c"),
+                    *map(str, RUNTIME), "-lm", "-o", str(exe)], check=True)
+    r = subprocess.run(["valgrind", "-q", "--error-exitcode=1", "--leak-check=full", str(exe)], capture_output=True,
+                       text=True)
+    assert r.returncode == 0 and "0 failures" in r.stdout, r.stdout + r.stderr
+
+
+# --- numerical edge: M singular at γ₂ = ±π/2 -----------------------------------------------------
+
+def exact_fdyn(xi1, xi2, F, p):
+    """ξ̇₂ in 50-digit arithmetic (mpmath), from the reference's M, C, G."""
+    with mpmath.workdps(50):
+        x1 = [mpmath.mpf(v) for v in xi1]
+        s1, c1, s2, c2 = mpmath.sin(x1[3]), mpmath.cos(x1[3]), mpmath.sin(x1[4]), mpmath.cos(x1[4])
+        m_q, m_p, l, g = [mpmath.mpf(v) for v in p]
+        d1, d2 = mpmath.mpf(xi2[3]), mpmath.mpf(xi2[4])
+        M = mpmath.matrix([[m_q + m_p, 0, 0, m_p * l * c1 * c2, -m_p * l * s1 * s2],
+                           [0, m_q + m_p, 0, 0, m_p * l * c2],
+                           [0, 0, m_q + m_p, m_p * l * s1 * c2, m_p * l * c1 * s2],
+                           [m_p * l * c1 * c2, 0, m_p * l * s1 * c2, m_p * l**2 * c2**2, 0],
+                           [-m_p * l * s1 * s2, m_p * l * c2, m_p * l * c1 * s2, 0, m_p * l**2]])
+        Cm = mpmath.matrix([[0, 0, 0, -m_p * l * (d1 * s1 * c2 + d2 * c1 * s2), -m_p * l * (d1 * c1 * s2 + d2 * s1 * c2)],
+                            [0, 0, 0, 0, -m_p * l * d2 * s2],
+                            [0, 0, 0, m_p * l * (d1 * c1 * c2 - d2 * s1 * s2), m_p * l * (d2 * c1 * c2 - d1 * s1 * s2)],
+                            [0, 0, 0, -m_p * l**2 * d2 * c2 * s2, -m_p * l**2 * d1 * c2 * s2],
+                            [0, 0, 0, m_p * l**2 * d1 * c2 * s2, 0]])
+        G = mpmath.matrix([0, 0, (m_q + m_p) * g, m_p * g * l * s1 * c2, m_p * g * l * c1 * s2])
+        u = mpmath.matrix([F[0], F[1], F[2], 0, 0])
+        a = mpmath.lu_solve(M, u - Cm * mpmath.matrix([mpmath.mpf(v) for v in xi2]) - G)
+        return np.array([float(v) for v in a])
+
+
+def edge_errors(delta, lib, n=20, seed=0):
+    """(arithmetic error, total error) of fdyn at |γ₂| = π/2 − δ, relative, worst of n random states.
+
+    arithmetic: exact fdyn at the inputs as this precision stores them (the code's own error);
+    total: exact fdyn at the double inputs, i.e. including the rounding of the state to this precision,
+    which the condition number ~ 2 tan γ₂ amplifies.
+    """
+    rng = np.random.default_rng(seed)
+    arithmetic = total = 0.0
+    p = np.array([1.121, 0.2, 1.0, 9.81])
+    F = np.array([0.0, 0.0, 13.0])
+    for _ in range(n):
+        g2 = (math.pi / 2 - delta) * rng.choice([-1, 1])
+        xi1 = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1.2, 1.2), g2])
+        xi2 = rng.uniform(-1, 1, 5)
+        stored = [np.asarray(v, dtype=lib.dtype).astype(float) for v in (xi1, xi2, F, p)]
+        got = lib.call("usps_fdyn", *stored)
+        want_stored, want_true = exact_fdyn(*stored), exact_fdyn(xi1, xi2, F, p)
+        arithmetic = max(arithmetic, np.linalg.norm(got - want_stored) / np.linalg.norm(want_stored))
+        total = max(total, np.linalg.norm(got - want_true) / np.linalg.norm(want_true))
+    return arithmetic, total
+
+
+def test_error_growth_towards_the_singularity_and_the_guard():
+    """fdyn as γ₂ → π/2 in double and float: the block-elimination arithmetic stays at rounding level;
+    what grows is the conditioning (state rounding × 2 tan γ₂). The guard USPS_SWING_LIMIT is where
+    single precision's total error is still ≤ 1e-5."""
+    guard_delta = math.pi / 2 - layout.SWING_LIMIT
+    deltas = (1e-1, guard_delta, 1e-2, 1e-3, 1e-4, 1e-6)
+    rows = [(d, edge_errors(d, L), edge_errors(d, bindings.lib("single"))) for d in deltas]
+    print("\n pi/2-|g2|   double arith.  double total   single arith.  single total")
+    for d, (da, dt_), (sa, st_) in rows:
+        print(f" {d:9.2e}   {da:11.2e}   {dt_:11.2e}   {sa:11.2e}   {st_:11.2e}")
+    for _, (da, _), (sa, _) in rows:
+        assert da < 1e-14 and sa < 1e-6  # no algorithmic loss even at 1e-6 rad from the singularity
+    guard = rows[1]
+    assert guard[1][1] < 1e-13 and guard[2][1] < 1e-5
+    assert rows[-1][2][1] > 100 * guard[2][1]  # the conditioning loss past the guard is real
+
+
+# --- concurrency ------------------------------------------------------------------------------
+
+def test_batch_from_several_threads_equals_serial():
+    sc = scenarios.load("fig2a")
+    cfg = sc.config("nested-sat")
+    rng = np.random.default_rng(3)
+    x0 = np.tile(sc.initial_state(cfg), (16, 1))
+    x0[:, 0:3] += rng.uniform(-0.5, 0.5, (16, 3))
+    serial = [L.batch([cfg], x0[i:i + 4], 0.005, 2000) for i in range(0, 16, 4)]
+    results = [None] * 4
+
+    def work(k):
+        results[k] = L.batch([cfg], x0[4 * k:4 * k + 4], 0.005, 2000)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for a, b in zip(serial, results):
+        assert np.array_equal(a["x_final"], b["x_final"]) and np.array_equal(a["status"], b["status"])
