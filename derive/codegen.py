@@ -21,6 +21,15 @@ _UNARY = {
 }
 
 
+def reciprocal(x):
+    """1/x that later products keep as a multiplication.
+
+    CasADi rewrites a*(1/x) into a/x, so every use of a shared denominator would cost a division;
+    0.5*(2/x) is exactly 1/x in binary floating point and is not rewritten.
+    """
+    return 0.5 * (2 / x)
+
+
 class SympyToCasadi:
     """Structural conversion with memoisation, so equal SymPy sub-trees become one SX node."""
 
@@ -43,7 +52,7 @@ class SympyToCasadi:
         if e.is_Integer or e.is_Float:
             return ca.SX(float(e))
         if e.is_Rational:
-            return ca.SX(float(e.p)) / float(e.q)
+            return ca.SX(float(e.p) / float(e.q))
         if e.is_Symbol:
             raise KeyError(f"symbol {e} has no CasADi input")
         if e.is_Add:
@@ -64,7 +73,7 @@ class SympyToCasadi:
             if exponent == 2:
                 return b * b
             if exponent == -1:
-                return 1 / b
+                return reciprocal(b)
             if exponent == sp.Rational(1, 2):
                 return ca.sqrt(b)
             if exponent.is_Integer and 0 < exponent <= 4:
@@ -73,7 +82,11 @@ class SympyToCasadi:
                     out = out * b
                 return out
             if exponent.is_Integer and -4 <= exponent < 0:
-                return 1 / self(base ** (-exponent))
+                r = self(base ** -1)
+                out = r
+                for _ in range(int(-exponent) - 1):
+                    out = out * r
+                return out
             return b ** self(exponent)
         if e.func in _UNARY:
             return _UNARY[e.func](self(e.args[0]))

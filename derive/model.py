@@ -129,19 +129,27 @@ def mass_matrix_inverse():
     return sp.BlockMatrix([[top_left, top_right], [top_right.T, Sinv]]).as_explicit()
 
 
-def accelerations(force=F):
-    """ξ̇₂ = M⁻¹(u − C ξ₂ − G), by block elimination (two scalar divisions).
-
-    Returns expressions sharing sub-terms so that CasADi's CSE finds them.
-    """
+@cache
+def _accelerations():
     _, B, _ = mass_blocks()
     S = schur_complement()
-    r = input_vector(force) - coriolis_matrix() * xi2 - gravity_vector()
+    r = input_vector() - coriolis_matrix() * xi2 - gravity_vector()
     r_q, r_g = r[:3, 0], r[3:, 0]
-    w = r_g - B.T * r_q / m_t
-    gdd = sp.Matrix([w[0] / S[0, 0], w[1] / S[1, 1]])
-    qdd = (r_q - B * gdd) / m_t
+    # γ̈ = S⁻¹(r_γ − Bᵀ r_q / m_t) = (m_t r_γ − Bᵀ r_q) / (m_t S): gravity cancels, each entry simplifies
+    w = m_t * r_g - B.T * r_q
+    gdd = sp.Matrix([sp.factor_terms(sp.cancel(simplify_entries(sp.Matrix([w[i]]))[0] / (m_t * S[i, i])))
+                     for i in range(2)])
+    # q̈ = (r_q − B γ̈) / m_t, kept in this form: the simplified r_q and γ̈ are shared sub-terms
+    qdd = (simplify_entries(r_q) - B * gdd) / m_t
     return qdd.col_join(gdd)
+
+
+def accelerations(force=F):
+    """ξ̇₂ = M⁻¹(u − C ξ₂ − G) in closed form by block elimination of the position block."""
+    acc = _accelerations()
+    if force is F:
+        return acc
+    return acc.subs(dict(zip(F, force)), simultaneous=True)
 
 
 def payload_acceleration(xi2dot_expr):

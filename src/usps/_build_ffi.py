@@ -11,8 +11,11 @@ from cffi import FFI
 
 ROOT = pathlib.Path.cwd()  # setuptools runs build scripts from the project root
 GENERATED = ROOT / "generated"
-HEADERS = ("usps_types.h", "usps_controller.h", "usps_sim.h")
-SOURCES = ("usps_dynamics.c", "usps_control_kernels.c", "usps_controller.c", "usps_sim.c")
+CSRC = ROOT / "csrc"
+HEADERS = (GENERATED / "usps_types.h", GENERATED / "usps_controller.h", GENERATED / "usps_sim.h",
+           CSRC / "usps_packed.h")
+SOURCES = tuple(GENERATED / s for s in ("usps_dynamics.c", "usps_control_kernels.c", "usps_controller.c",
+                                          "usps_sim.c")) + (CSRC / "usps_packed.c",)
 # the strict flags are enforced by the tests on the generated sources alone; cffi's glue is not pedantic-clean
 CFLAGS = ["-O2"]
 _CASADI_DECL = re.compile(r"^int (usps_\w+)\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
@@ -21,8 +24,8 @@ _CASADI_DECL = re.compile(r"^int (usps_\w+)\(const casadi_real\*\* arg, casadi_r
 
 def cdef_blocks():
     out = []
-    for name in HEADERS:
-        text = (GENERATED / name).read_text()
+    for path in HEADERS:
+        text = path.read_text()
         out += re.findall(r"/\* usps-cdef-begin \*/\n(.*?)/\* usps-cdef-end \*/", text, re.S)
     return "\n".join(out)
 
@@ -44,12 +47,13 @@ def casadi_cdef():
 
 def make(module, real, defines=()):
     ffi = FFI()
-    ffi.cdef(f"typedef {real} usps_real;\n" + cdef_blocks() + "\n" + casadi_cdef())
+    casadi_fn = "typedef int (*usps_casadi_fn)(const usps_real** arg, usps_real** res, int* iw, usps_real* w, int mem);"
+    ffi.cdef(f"typedef {real} usps_real;\n{casadi_fn}\n" + cdef_blocks() + "\n" + casadi_cdef())
     ffi.set_source(
         module,
-        '#include "usps_sim.h"\n#include "usps_dynamics.h"\n',
-        sources=[str((GENERATED / s).relative_to(ROOT)) for s in SOURCES],
-        include_dirs=[str(GENERATED.relative_to(ROOT))],
+        '#include "usps_sim.h"\n#include "usps_dynamics.h"\n#include "usps_packed.h"\n',
+        sources=[str(s.relative_to(ROOT)) for s in SOURCES],
+        include_dirs=[str(GENERATED.relative_to(ROOT)), str(CSRC.relative_to(ROOT))],
         define_macros=[(d, None) for d in defines],
         extra_compile_args=CFLAGS,
         libraries=["m"],

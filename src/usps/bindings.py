@@ -71,6 +71,35 @@ class Lib:
         out = [o.reshape((c, r)).T if c > 1 else o for o, (r, c) in zip(outs, shapes_out)]
         return out[0] if len(out) == 1 else out
 
+    def packed(self, name):
+        """A fast single-state caller: f(z) with all inputs packed into one contiguous array z.
+
+        One buffer conversion and one C call (csrc/usps_packed.c) per evaluation, no allocation. The
+        returned array is reused by the next call: copy it to keep it.
+        """
+        shapes_in, shapes_out = self._casadi_signature(name)
+        if len(shapes_out) != 1:
+            raise UspsError(name, "packed calls support one output")
+        sizes = [r * c for r, c in shapes_in]
+        n_in = sum(sizes)
+        ffi = self.ffi
+        offsets = ffi.new("int[]", [sum(sizes[:k]) for k in range(len(sizes))])
+        fn = ffi.addressof(self.lib, name)
+        r, c = shapes_out[0]
+        out = np.zeros(r * c, dtype=self.dtype)
+        out_c = ffi.from_buffer("usps_real[]", out)
+        view = out if c == 1 else out.reshape((c, r)).T
+        from_buffer, call_packed, n_args, dtype = ffi.from_buffer, self.lib.usps_call_packed, len(sizes), self.dtype
+
+        def call(z):
+            if z.size != n_in or z.dtype != dtype:
+                raise UspsError(name, f"packed input must be a {self.precision} array of {n_in} entries")
+            call_packed(fn, from_buffer("usps_real[]", z), offsets, n_args, out_c)
+            return view
+
+        call.n_in = n_in
+        return call
+
     # --- structs ----------------------------------------------------------------------
 
     def params(self, p):

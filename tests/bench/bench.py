@@ -1,0 +1,301 @@
+"""`make bench`: usps against what a user would pick instead, side by side in one run.
+
+Writes out/bench.md and out/bench.json: medians over repeated runs, min–max spread, ratios against
+baselines measured in the same run (the machine is shared and noisy), and the machine it ran on.
+"""
+
+import json
+import os
+import pathlib
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+OUT = ROOT / "out"
+CSRC = ROOT / "csrc"
+GENERATED = ROOT / "generated"
+CFLAGS = ["-O2", "-std=c99"]
+REPEATS = int(os.environ.get("USPS_BENCH_REPEATS", "11"))
+
+
+def spread(samples):
+    return {"median": statistics.median(samples), "min": min(samples), "max": max(samples), "n": len(samples)}
+
+
+def timed(f, repeats=REPEATS, inner=1):
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        out.append((time.perf_counter() - t0) / inner)
+    return spread(out)
+
+
+def run(cmd, **kw):
+    return subprocess.run([str(c) for c in cmd], check=True, capture_output=True, text=True, **kw).stdout
+
+
+# --- 1. forward dynamics in a C timing loop ---------------------------------------------------
+
+def symforce_fdyn(tmp):
+    """SymForce C++ of the same closed-form ξ̇₂ (the derivation's expressions), generated here."""
+    import symforce
+
+    symforce.set_symbolic_api("sympy")
+    import symforce.symbolic as sf
+    from symforce import codegen
+
+    from derive import model
+
+    def fdyn(xi1: sf.V5, xi2: sf.V5, F: sf.V3, p: sf.V4) -> sf.V5:
+        subs = {}
+        for k in range(5):
+            subs[model.xi1[k]] = xi1[k]
+            subs[model.xi2[k]] = xi2[k]
+        for k in range(3):
+            subs[model.F[k]] = F[k]
+        for k, s in enumerate(model.PARAMS):
+            subs[s] = p[k]
+        return sf.V5(model.accelerations().xreplace(subs))
+
+    cg = codegen.Codegen.function(fdyn, config=codegen.CppConfig())
+    out = cg.generate_function(output_dir=tmp / "symforce", skip_directory_nesting=True)
+    return pathlib.Path(out.generated_files[0]).parent
+
+
+def casadi_generic_fdyn(tmp):
+    """CasADi's own C of a generic solve M \\ (u − C ξ₂ − G) from the same M, C, G."""
+    import casadi as ca
+
+    from derive import dynamics, model
+
+    conv = dynamics.converter()
+    M = conv(model.mass_matrix())
+    rhs = conv(model.input_vector() - model.coriolis_matrix() * model.xi2 - model.gravity_vector())
+    f = ca.Function("casadi_solve_fdyn", [dynamics.xi1, dynamics.xi2, dynamics.F, dynamics.p], [ca.solve(M, rhs)])
+    cg = ca.CodeGenerator("casadi_solve_fdyn.c", {"with_header": True})
+    cg.add(f)
+    d = tmp / "casadi"
+    d.mkdir(exist_ok=True)
+    cwd = os.getcwd()
+    os.chdir(d)
+    try:
+        cg.generate()
+    finally:
+        os.chdir(cwd)
+    from derive import codegen
+    return d, codegen.op_counts(f)
+
+
+
+
+def c_fdyn(tmp):
+    import casadi as ca  # noqa: F401  (installed: the generic solve is generated here)
+
+    src = CSRC / "bench" / "bench_fdyn.c"
+    sf_dir = symforce_fdyn(tmp)
+    cs_dir, cs_ops = casadi_generic_fdyn(tmp)
+    variants = {
+        "usps_fdyn (double)": (["gcc", *CFLAGS, "-DIMPL_USPS", f"-I{GENERATED}", src, GENERATED / "usps_dynamics.c"], []),
+        "usps_fdyn (single)": (["gcc", *CFLAGS, "-DIMPL_USPS", "-DUSPS_SINGLE_PRECISION", f"-I{GENERATED}", src,
+                                GENERATED / "usps_dynamics.c"], []),
+        "SymForce C++ (closed form)": (["g++", "-O2", "-x", "c++", "-DIMPL_SYMFORCE", "-I/usr/include/eigen3",
+                                        f"-I{sf_dir}", "-include", "Eigen/Dense", "-include", "cstdlib", src], []),
+        "CasADi C, generic solve": (["gcc", *CFLAGS, "-DIMPL_CASADI", f"-I{cs_dir}", src,
+                                     cs_dir / "casadi_solve_fdyn.c"], []),
+        "floor: sin+cos of the two swing angles": (["gcc", *CFLAGS, src], []),
+    }
+    results = {}
+    for name, (cmd, _) in variants.items():
+        exe = tmp / f"bench_{len(results)}"
+        run([*cmd, "-DREPS=" + str(REPEATS), "-o", exe, "-lm"])
+        samples = [float(x) for x in run([exe, "2000000"]).split()]
+        results[name] = spread(samples)
+    from derive import codegen, dynamics
+
+    ops = {"usps_fdyn": codegen.op_counts(dynamics.forward_dynamics()), "CasADi generic solve": cs_ops}
+    return results, ops
+
+
+# --- 2. Python-level single-state call ---------------------------------------------------------
+
+def python_call():
+    import casadi as ca
+    import sympy as sp
+
+    from derive import dynamics, model
+    from usps import bindings, reference
+
+    L = bindings.lib()
+    rng = np.random.default_rng(0)
+    states = [np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 5), [0, 0, 13.0],
+                              [1.121, 0.2, 1.0, 9.81]]) for _ in range(256)]
+    packed = L.packed("usps_fdyn")
+    f_ca = dynamics.forward_dynamics()
+    f_sp = sp.lambdify((model.xi1, model.xi2, model.F, model.PARAMS), model.accelerations())
+    n = 20000
+
+    def loop(g, count):
+        def go():
+            for k in range(count):
+                g(states[k & 255])
+        return go
+
+    out = {
+        "usps binding, packed (bindings.Lib.packed)": timed(loop(packed, n), inner=n),
+        "usps binding, generic (bindings.Lib.call)": timed(loop(lambda z: L.call("usps_fdyn", z[:5], z[5:10], z[10:13],
+                                                                                   z[13:]), n // 10), inner=n // 10),
+        "CasADi Function call": timed(loop(lambda z: f_ca(z[:5], z[5:10], z[10:13], z[13:]), n // 10), inner=n // 10),
+        "NumPy reference (numpy.linalg.solve)": timed(loop(lambda z: reference.accelerations(
+            list(z[:5]), list(z[5:10]), list(z[10:13]), list(z[13:])), n // 10), inner=n // 10),
+        "SymPy lambdify": timed(loop(lambda z: f_sp(z[:5], z[5:10], z[10:13], z[13:]), n // 10), inner=n // 10),
+    }
+    return {k: {kk: (vv * 1e9 if kk != "n" else vv) for kk, vv in v.items()} for k, v in out.items()}
+
+
+# --- 3. closed-loop RK4 step --------------------------------------------------------------------
+
+def closed_loop():
+    import casadi as ca
+
+    from derive import controllers, dynamics
+    from usps import bindings, reference, scenarios
+
+    sc = scenarios.load("fig2a")
+    cfg = sc.config("nested-sat")
+    x0 = sc.initial_state(cfg)
+    dt = 1e-3
+    L = bindings.lib()
+
+    n_c = 30000
+    c = timed(lambda: L.run(cfg, x0, dt, n_c, n_c), repeats=5)
+    n_ref = 50
+    ref = timed(lambda: reference.simulate(cfg, x0, dt, n_ref), repeats=3)
+
+    # the same closed loop in CasADi's VM: kernel (20) + plant, one RK4 step, mapaccum over N steps
+    kernel = controllers.control_kernel("payload", 20, "tanh")
+    plant = dynamics.payload_plant()
+    P = ca.DM(cfg.params.vector)
+    J = ca.DM(list(cfg.params.J))
+    gains = cfg.gains
+    k = ca.DM([*gains.kc1, *gains.kc2, *gains.kc3, *gains.ki, *gains.ktau1, *gains.ktau2, gains.alpha,
+               gains.sat_level])
+    r = ca.DM([*cfg.trajectory.center] + [0.0] * 15)
+    x = ca.SX.sym("x", 19)
+    out = kernel(x[0:16], x[16:19], r, ca.DM.zeros(3), P, J, k)
+    F, tau, dchibar = out[1], out[6], out[7]
+    f = ca.Function("f", [x], [ca.vertcat(plant(x[0:16], F, tau, ca.DM.zeros(3), P, J), dchibar)])
+    X = ca.SX.sym("X", 19)
+    k1 = f(X)
+    k2 = f(X + dt / 2 * k1)
+    k3 = f(X + dt / 2 * k2)
+    k4 = f(X + dt * k3)
+    step = ca.Function("step", [X], [X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    n_vm = 2000
+    acc = step.mapaccum("acc", n_vm)
+    vm = timed(lambda: acc(x0), repeats=3)
+    # the VM's last state agrees with the C simulator's
+    _, _, Xc, _ = L.run(cfg, x0, dt, n_vm, n_vm)
+    agree = float(np.abs(np.array(acc(x0))[:, -1] - Xc[-1]).max())
+    per_step = {"C simulator (usps_sim_run)": c["median"] / n_c, "CasADi VM (mapaccum)": vm["median"] / n_vm,
+                "NumPy reference": ref["median"] / n_ref}
+    return {name: {"s_per_step": v, "sim_s_per_wall_s": dt / v} for name, v in per_step.items()}, agree
+
+
+# --- 4. Monte Carlo ------------------------------------------------------------------------------
+
+def monte_carlo():
+    from usps import montecarlo
+
+    t0 = time.perf_counter()
+    table = montecarlo.run("fig2a", "pd", n=10000, duration=30.0, dt=0.005, threads=2)
+    wall = time.perf_counter() - t0
+    return {"runs": 10000, "wall_s": wall, "converged": int(table["converged"].sum())}
+
+
+# --- 5. make derive -----------------------------------------------------------------------------
+
+def derive_time():
+    samples = []
+    for _ in range(3):
+        with tempfile.TemporaryDirectory() as d:
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "derive", "--out", d], cwd=ROOT, check=True, capture_output=True,
+                           env=dict(os.environ, PYTHONHASHSEED="0"))
+            samples.append(time.perf_counter() - t0)
+    return spread(samples)
+
+
+def machine():
+    cpu = "unknown"
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
+            "gcc": run(["gcc", "-dumpfullversion"]).strip()}
+
+
+def main():
+    OUT.mkdir(exist_ok=True)
+    result = {"machine": machine(), "repeats": REPEATS}
+    with tempfile.TemporaryDirectory() as d:
+        tmp = pathlib.Path(d)
+        print("1. forward dynamics, C timing loop ...", file=sys.stderr)
+        result["fdyn_ns"], result["op_counts"] = c_fdyn(tmp)
+    print("2. Python single-state call ...", file=sys.stderr)
+    result["python_call_ns"] = python_call()
+    print("3. closed-loop RK4 step ...", file=sys.stderr)
+    result["closed_loop"], result["closed_loop_vm_vs_c_max_diff"] = closed_loop()
+    print("4. Monte Carlo, 10 000 runs ...", file=sys.stderr)
+    result["monte_carlo"] = monte_carlo()
+    print("5. make derive ...", file=sys.stderr)
+    result["derive_s"] = derive_time()
+    (OUT / "bench.json").write_text(json.dumps(result, indent=1) + "\n")
+    (OUT / "bench.md").write_text(report(result))
+    print((OUT / "bench.md").read_text())
+
+
+def report(r):
+    f = r["fdyn_ns"]
+    base = f["SymForce C++ (closed form)"]["median"]
+    lines = [f"# usps benchmarks\n\nMachine: {r['machine']['cpu']}, {r['machine']['cores']} cores, Python "
+             f"{r['machine']['python']}, gcc {r['machine']['gcc']}. Medians of {r['repeats']} repeats unless said; "
+             "[min–max]. Ratios are within this run.\n",
+             "## 1. Forward dynamics ξ̇₂, C timing loop (inputs varied per call, results consumed)\n",
+             "| implementation | ns/eval | [min–max] | vs SymForce |", "|---|---|---|---|"]
+    for name, s in f.items():
+        lines.append(f"| {name} | {s['median']:.1f} | [{s['min']:.1f}–{s['max']:.1f}] | {s['median'] / base:.2f}× |")
+    lines.append("\nOp counts: " + "; ".join(f"{k}: {v['total']} ({', '.join(f'{n} {kk}' for kk, n in v.items() if kk != 'total' and n)})"
+                                              for k, v in r["op_counts"].items()))
+    p = r["python_call_ns"]
+    ca_call = p["CasADi Function call"]["median"]
+    lines += ["\n## 2. Python-level single-state call of ξ̇₂\n", "| call | ns/call | [min–max] | speed-up vs CasADi Function |",
+              "|---|---|---|---|"]
+    for name, s in p.items():
+        lines.append(f"| {name} | {s['median']:.0f} | [{s['min']:.0f}–{s['max']:.0f}] | {ca_call / s['median']:.1f}× |")
+    c = r["closed_loop"]
+    lines += ["\n## 3. Closed-loop RK4 step (slung payload, (20) + (17) + exact Θ̇_c, Θ̈_c), dt = 1 ms\n",
+              "| implementation | µs/step | simulated s per wall s | C speed-up |", "|---|---|---|---|"]
+    cs = c["C simulator (usps_sim_run)"]["s_per_step"]
+    for name, s in c.items():
+        lines.append(f"| {name} | {s['s_per_step'] * 1e6:.2f} | {s['sim_s_per_wall_s']:.1f} | {s['s_per_step'] / cs:.0f}× |")
+    lines.append(f"\nCasADi VM and C simulator agree to {r['closed_loop_vm_vs_c_max_diff']:.1e} after 2 s.")
+    m = r["monte_carlo"]
+    d = r["derive_s"]
+    lines += [f"\n## 4. Monte Carlo\n\n{m['runs']} Fig. 2(a)-style runs (random initial positions ± 0.5 m, swing ± 10°), "
+              f"30 s at dt = 5 ms, batch C API on 2 threads: **{m['wall_s']:.1f} s** wall, {m['converged']} converged.",
+              f"\n## 5. make derive\n\n{d['median']:.1f} s [{d['min']:.1f}–{d['max']:.1f}] over {d['n']} runs.\n",
+              "Reproduce: `make bench` (installs SymForce and Eigen for the comparison).\n"]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
