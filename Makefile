@@ -56,5 +56,11 @@ FUZZ_SECONDS ?= 600
 fuzz: toolchain deps
 	USPS_FUZZ_SECONDS=$(FUZZ_SECONDS) $(PY) -m pytest -q -s tests/test_robustness.py -k fuzz
 
+# benchmarks against the peers (SymForce C++, CasADi): out/bench.md, out/bench.json (not part of make test)
+bench: toolchain deps
+	@dpkg -s libeigen3-dev >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends libeigen3-dev >/dev/null; }
+	$(PY) -m pip install --quiet 'symforce==0.12.0'
+	$(PY) tests/bench/bench.py
+
 clean:
 	rm -rf build out .pytest_cache src/*.egg-info

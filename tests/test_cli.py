@@ -127,3 +127,11 @@ def pathlib_bin():
     import pathlib
 
     return pathlib.Path(sys.executable).parent
+
+
+def test_animate_writes_a_gif(tmp_path, capsys):
+    out = tmp_path / "a.gif"
+    code, err = run(["animate", "--scenario", "fig2a", "--controller", "pd", "--duration", "1", "--out", str(out)],
+                    capsys)
+    assert code == 0, err
+    assert out.read_bytes()[:6] in (b"GIF89a", b"GIF87a")

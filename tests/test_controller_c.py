@@ -247,3 +247,18 @@ def test_single_precision_build_runs_the_same_closed_loop():
     status, _, Xs, _ = single.run(cfg, x0, 0.005, 6000, 200)
     assert status == 0
     assert np.abs(Xs[:, 0:3] - Xd[:, 0:3]).max() < 1e-3
+
+
+def test_thrust_and_torque_limits_are_applied():
+    base = payload_config("pd")
+    cfg = SimConfig(params=P, gains=base.gains, trajectory=base.trajectory, thrust_max=14.0,
+                    torque_max=(0.002, 0.002, 0.001))
+    status, _, X, A = L.run(cfg, fig2a_state(cfg), 0.005, 2000, 1)
+    assert status == 0
+    F = A[:, layout_index("F")]
+    tau = A[:, layout_index("tau"):layout_index("tau") + 3]
+    assert F.max() == pytest.approx(14.0) and F.max() <= 14.0
+    assert np.all(np.abs(tau) <= np.array([0.002, 0.002, 0.001]))
+    assert np.abs(tau[:, 0]).max() == pytest.approx(0.002)  # the limit is reached, so it was exercised
+    _, _, X_free, _ = L.run(base, fig2a_state(base), 0.005, 2000, 1)
+    assert np.abs(X_free[-1] - X[-1]).max() > 1e-3

@@ -136,3 +136,27 @@ def test_single_precision_trajectory_bound():
         worst = max(worst, np.abs(s.position - d.position).max())
     print(f"single vs double, Fig. 2(a), worst position difference: {worst:.2e} m")
     assert worst < 1e-4
+
+
+def test_packed_fast_path_equals_generic_call():
+    f = L.packed("usps_fdyn")
+    rng = np.random.default_rng(9)
+    for _ in range(100):
+        xi1, xi2, F, p = random_args(rng)
+        z = np.concatenate([xi1, xi2, F, p])
+        assert np.array_equal(f(z), L.call("usps_fdyn", xi1, xi2, F, p))
+
+
+def test_command_feedforward_matters():
+    """The exact Θ̇_c, Θ̈_c are load-bearing (reference ablation, Fig. 2(a) with (18), 10 s at dt = 10 ms)."""
+    sc = scenarios.load("fig2a")
+    cfg = sc.config("pd")
+    x0 = sc.initial_state(cfg)
+    full = R.simulate(cfg, x0, 0.01, 1000)
+    no_accel = R.simulate(cfg, x0, 0.01, 1000, feedforward=("rate",))
+    no_rate = R.simulate(cfg, x0, 0.01, 1000, feedforward=("accel",))
+    n = min(len(full), len(no_accel))
+    d_accel = np.abs(no_accel[:n, 0:5] - full[:n, 0:5]).max()
+    print(f"without Theta_c_ddot: max deviation {d_accel:.3f}; without Theta_c_dot: "
+          f"{len(no_rate) - 1} of 1000 steps, final |q - q_d| {np.linalg.norm(no_rate[-1, 0:3] - [0.5, 1, 2.5]):.3f} m")
+    assert len(full) == 1001 and d_accel > 1e-2

@@ -334,10 +334,15 @@ class Commands:
     __slots__ = ("Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar")
 
 
-def control(gains, P, J, x, chibar, qd, psi, d=(0.0, 0.0, 0.0)):
+FEEDFORWARD = ("rate", "accel")
+
+
+def control(gains, P, J, x, chibar, qd, psi, d=(0.0, 0.0, 0.0), feedforward=FEEDFORWARD):
     """The whole cascade step on the plant state x (16 with payload, 12 without).
 
     d: known disturbance acceleration on q̈; Θ_c is differentiated along the flow including it.
+    feedforward: which command derivatives the attitude loop uses; dropping "rate" (Θ̇_c) or "accel"
+    (Θ̈_c) is an ablation for studying the cascade, not a controller of the paper.
     """
     K = gains
     eq = K.equation
@@ -402,8 +407,8 @@ def control(gains, P, J, x, chibar, qd, psi, d=(0.0, 0.0, 0.0)):
     out.Fc = np.array(Fc0, float)
     out.F = F0
     out.theta_c = np.array(theta0, float)
-    out.dtheta_c = np.array([t.c1 for t in theta2])
-    out.ddtheta_c = np.array([t.accel for t in theta2])
+    out.dtheta_c = np.array([t.c1 for t in theta2]) if "rate" in feedforward else np.zeros(3)
+    out.ddtheta_c = np.array([t.accel for t in theta2]) if "accel" in feedforward else np.zeros(3)
     out.tau_hat = homogeneous_pd(np.asarray(Theta) - out.theta_c, Thetadot - out.dtheta_c, K)
     out.tau = input_transformation(np.asarray(Theta), Thetadot, out.ddtheta_c, out.tau_hat, J)
     out.dchibar = np.array(chi1) if eq == 31 else np.zeros(3)
@@ -412,14 +417,14 @@ def control(gains, P, J, x, chibar, qd, psi, d=(0.0, 0.0, 0.0)):
 
 # --- closed loop and RK4 -----------------------------------------------------------------
 
-def closed_loop(cfg, t, x):
+def closed_loop(cfg, t, x, feedforward=FEEDFORWARD):
     """x' of plant + χ̄ (the simulator's state layout), and the commands."""
     P = cfg.params.vector
     J = np.asarray(cfg.params.J, float)
     payload = cfg.gains.has_payload
     n_plant = layout.N_PAYLOAD_STATE if payload else layout.N_UAV_STATE
     qd, psi = reference_at(cfg.trajectory, t)
-    c = control(cfg.gains, P, J, x[:n_plant], x[n_plant:], qd, psi, cfg.disturbance)
+    c = control(cfg.gains, P, J, x[:n_plant], x[n_plant:], qd, psi, cfg.disturbance, feedforward)
     F = min(c.F, cfg.thrust_max) if cfg.thrust_max > 0 else c.F
     tau = np.array([np.clip(c.tau[i], -m, m) if m > 0 else c.tau[i] for i, m in enumerate(cfg.torque_max)])
     d = np.asarray(cfg.disturbance, float)
@@ -444,16 +449,27 @@ def rk4_step(f, t, x, dt):
     return x + dt / 6 * (k1 + 2 * (k2 + k3) + k4)
 
 
-def simulate(cfg, x0, dt, n_steps, every=1):
-    """RK4 with the controller evaluated at every stage; returns the sampled states (n_samples × n_x)."""
+def simulate(cfg, x0, dt, n_steps, every=1, feedforward=FEEDFORWARD):
+    """RK4 with the controller evaluated at every stage; returns the sampled states (n_samples × n_x).
+
+    Stops early (shorter result) if the state leaves the model's domain or stops being finite.
+    """
     x = np.array(x0, float)
     out = [x.copy()]
 
     def f(t, y):
-        return closed_loop(cfg, t, y)[0]
+        return closed_loop(cfg, t, y, feedforward)[0]
 
+    swing = [i for i, n in enumerate(cfg.state_names) if n in ("g1", "g2")]
+    pitch = cfg.state_names.index("theta")
     for step in range(n_steps):
-        x = rk4_step(f, step * dt, x, dt)
+        try:
+            x = rk4_step(f, step * dt, x, dt)
+        except (ValueError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError):
+            break
+        if not np.all(np.isfinite(x)) or np.any(np.abs(x[swing]) >= layout.SWING_LIMIT) or \
+                abs(x[pitch]) >= layout.PITCH_LIMIT:
+            break
         if (step + 1) % every == 0:
             out.append(x.copy())
     return np.array(out)
