@@ -148,15 +148,20 @@ def test_packed_fast_path_equals_generic_call():
 
 
 def test_command_feedforward_matters():
-    """The exact Θ̇_c, Θ̈_c are load-bearing (reference ablation, Fig. 2(a) with (18), 10 s at dt = 10 ms)."""
+    """The exact Θ̇_c, Θ̈_c are load-bearing (reference ablation, Fig. 2(a) with (18), 30 s at dt = 10 ms):
+    without Θ̈_c the response changes visibly, without Θ̇_c the position error grows without bound."""
     sc = scenarios.load("fig2a")
     cfg = sc.config("pd")
     x0 = sc.initial_state(cfg)
-    full = R.simulate(cfg, x0, 0.01, 1000)
-    no_accel = R.simulate(cfg, x0, 0.01, 1000, feedforward=("rate",))
-    no_rate = R.simulate(cfg, x0, 0.01, 1000, feedforward=("accel",))
-    n = min(len(full), len(no_accel))
-    d_accel = np.abs(no_accel[:n, 0:5] - full[:n, 0:5]).max()
-    print(f"without Theta_c_ddot: max deviation {d_accel:.3f}; without Theta_c_dot: "
-          f"{len(no_rate) - 1} of 1000 steps, final |q - q_d| {np.linalg.norm(no_rate[-1, 0:3] - [0.5, 1, 2.5]):.3f} m")
-    assert len(full) == 1001 and d_accel > 1e-2
+    target = np.array(cfg.trajectory.center)
+    full = R.simulate(cfg, x0, 0.01, 3000)
+    no_accel = R.simulate(cfg, x0, 0.01, 3000, feedforward=("rate",))
+    no_rate = R.simulate(cfg, x0, 0.01, 3000, feedforward=("accel",))
+    assert len(full) == len(no_accel) == len(no_rate) == 3001
+    d_accel = np.abs(no_accel[:, 0:3] - full[:, 0:3]).max()
+    err = np.linalg.norm(no_rate[:, 0:3] - target, axis=1)
+    print(f"without Theta_c_ddot: max position deviation {d_accel:.3f} m; without Theta_c_dot: |q - q_d| = "
+          f"{err[1000]:.2f}, {err[2000]:.2f}, {err[3000]:.2f} m at 10, 20, 30 s "
+          f"(full: {np.linalg.norm(full[3000, 0:3] - target):.1e} m)")
+    assert d_accel > 0.01
+    assert err[3000] > 1.5 * err[2000] > 1.5 * 1.5 * err[1000] and err[3000] > 1.0

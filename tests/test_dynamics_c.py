@@ -12,7 +12,7 @@ from tests.cbuild import GENERATED, CasadiLib, compile_shared
 N_STATES = 1000
 GAMMA_MAX = np.deg2rad(80.0)
 # worst single-precision relative error against double at |γ| ≤ 80°, per function (see the issue note)
-SINGLE_BOUND = 5e-5  # measured 6.7e-6 over 300 states x 7 functions
+SINGLE_BOUND = 5e-6  # measured 6.5e-7 (M⁻¹ at |γ₂| ≈ 80°); tension taken relative to its terms
 
 
 @pytest.fixture(scope="module")
@@ -70,14 +70,23 @@ def test_every_function_matches_sympy_in_double(libs):
     assert max(worst.values()) <= 1e-12, worst
 
 
+def tension_scale(args):
+    """The size of the terms the tension is the difference of: m_p (g + |F|/m_t + l |γ̇|²)."""
+    _, xi2, F, p = args
+    return p[1] * (p[3] + np.linalg.norm(F) / (p[0] + p[1]) + p[2] * (xi2[3] ** 2 + xi2[4] ** 2))
+
+
 def test_single_precision_error_is_bounded(libs):
+    """Relative to each output's norm; the tension, which crosses zero, relative to its terms' size."""
     dbl, sgl = libs
-    worst = 0.0
+    worst = {}
     for name, (_, pick) in lambdified().items():
         for args in random_states(300, seed=7):
-            worst = max(worst, rel_err(sgl(name, *pick(args))[0], dbl(name, *pick(args))[0]))
-    print(f"worst single-precision relative error: {worst:.2e}")
-    assert worst <= SINGLE_BOUND
+            got, want = sgl(name, *pick(args))[0], dbl(name, *pick(args))[0]
+            scale = max(np.linalg.norm(want), tension_scale(args) if name == "usps_tension" else 0.0)
+            worst[name] = max(worst.get(name, 0.0), np.linalg.norm(got - want) / scale)
+    print("worst single-precision relative error: " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+    assert max(worst.values()) <= SINGLE_BOUND
 
 
 def test_mass_matrix_symmetric_and_inverse(libs):
