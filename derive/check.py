@@ -44,6 +44,11 @@ def _numerically_nonzero(expr, points=4, seed=7):
     return False
 
 
+def _str(expr):
+    """One-line SymPy text (matrices as nested lists), for JSON and Markdown table cells."""
+    return sp.sstr(expr.tolist() if isinstance(expr, sp.MatrixBase) else expr)
+
+
 def _is_zero(expr):
     """Identically zero: cheap numeric refutation first, a symbolic proof only when it survives."""
     expr = sp.expand(expr)
@@ -65,8 +70,8 @@ def _judge(item, equation, printed, derived, printed_latex, derived_latex, how="
         if why:
             notes.append(why)
         if not isinstance(printed, bool):
-            notes.append(f"printed - derived = {sp.sstr(sp.factor(sp.simplify(printed - derived)))}")
-        notes.append(f"correct form: {sp.sstr(derived)}")
+            notes.append(f"printed - derived = {_str(sp.factor(sp.simplify(printed - derived)))}")
+        notes.append(f"correct form: {_str(derived)}")
     elif item in WHY:
         raise AssertionError(f"{item}: explained as an erratum but it matches")
     if extra_note:
@@ -74,8 +79,8 @@ def _judge(item, equation, printed, derived, printed_latex, derived_latex, how="
     return {
         "item": item,
         "equation": equation,
-        "printed": printed_latex if isinstance(printed, bool) else sp.sstr(printed),
-        "derived": sp.sstr(derived),
+        "printed": printed_latex if isinstance(printed, bool) else _str(printed),
+        "derived": _str(derived),
         "status": status,
         "note": " ".join(notes),
         # kept for the Markdown table only
@@ -197,7 +202,7 @@ def judge_input_transformation():
     return [_judge(
         "eq9", "9", holds, derived_tau, paper.INPUT_TRANSFORMATION_LATEX,
         r"\tau = \omega\times J\omega + J\dot W\dot\Theta + J W(\ddot\Theta_c + \hat\tau),\ W = \Pi^{-1}",
-        extra_note=(f"tau_printed - tau_correct = {sp.sstr(difference.T)}. "
+        extra_note=(f"tau_printed - tau_correct = {_str(difference)}. "
                     f"With the printed Pi of (3) the residual is {'zero' if literal_ok else 'non-zero as well'}."),
     )]
 
