@@ -16,14 +16,8 @@ p = ca.SX.sym("p", 4)
 
 def converter(**extra):
     """SymPy → SX with the model's symbols bound to the function inputs above."""
-    mapping = {}
-    for k in range(5):
-        mapping[model.xi1[k]] = xi1[k]
-        mapping[model.xi2[k]] = xi2[k]
-    for k in range(3):
-        mapping[model.F[k]] = F[k]
-    for k, s in enumerate(model.PARAMS):
-        mapping[s] = p[k]
+    mapping = model.bind([xi1[k] for k in range(5)], [xi2[k] for k in range(5)], [F[k] for k in range(3)],
+                         [p[k] for k in range(4)])
     mapping.update(extra)
     return SympyToCasadi(mapping)
 

@@ -36,6 +36,12 @@ phi, theta, psi = Theta
 e_z = sp.Matrix([0, 0, 1])
 
 
+def bind(xi1_values, xi2_values, force_values, param_values):
+    """Substitution map from the model's symbols to the entries of a code generator's inputs."""
+    pairs = list(zip(xi1, xi1_values)) + list(zip(xi2, xi2_values)) + list(zip(F, force_values))
+    return dict(pairs + list(zip(PARAMS, param_values)))
+
+
 def simplify_entries(m):
     """Per-entry trigsimp: fast, and canonical enough for equality tests."""
     return m.applyfunc(lambda e: sp.factor_terms(sp.expand_trig(sp.trigsimp(sp.expand(e)))))

@@ -152,7 +152,7 @@ def test_fuzz_entry_points_under_sanitizers(tmp_path):
 def test_c_harness_under_valgrind(tmp_path):
     assert shutil.which("valgrind"), "valgrind missing: `make test` installs it"
     exe = tmp_path / "harness"
-    subprocess.run(["gcc", *STRICT, "-g", "-O1", f"-I{GENERATED}", str(CSRC / "harness" / "harness.c"),
+    subprocess.run(["gcc", *STRICT, "-g", "-O1", f"-I{GENERATED}", f"-I{CSRC}", str(CSRC / "harness" / "harness.c"),
                     *map(str, RUNTIME), "-lm", "-o", str(exe)], check=True)
     r = subprocess.run(["valgrind", "-q", "--error-exitcode=1", "--leak-check=full", str(exe)], capture_output=True,
                        text=True)

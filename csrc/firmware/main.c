@@ -8,41 +8,13 @@
  */
 #include <stdint.h>
 #include <stdio.h>
-#include <string.h>
 
+#include "paper_config.h"
 #include "usps_sim.h"
 
 #define N_X (USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR)
 #define PAINT_WORDS 2048
 #define PAINT 0xA5A5A5A5u
-
-static void fig2a_pd(usps_sim_config* cfg) {
-  int i;
-  memset(cfg, 0, sizeof(*cfg));
-  cfg->params.m_q = USPS_R(1.121);
-  cfg->params.m_p = USPS_R(0.2);
-  cfg->params.l = USPS_R(1.0);
-  cfg->params.g = USPS_R(9.81);
-  cfg->params.J[0] = USPS_R(0.01);
-  cfg->params.J[1] = USPS_R(0.0082);
-  cfg->params.J[2] = USPS_R(0.0148);
-  cfg->gains.controller = USPS_CTRL_PD_18;
-  cfg->gains.saturation = USPS_SAT_TANH;
-  for (i = 0; i < 3; ++i) {
-    cfg->gains.kc1[i] = USPS_R(2.0);
-    cfg->gains.kc2[i] = USPS_R(4.0);
-    cfg->gains.kc3[i] = USPS_R(4.0);
-    cfg->gains.ki[i] = USPS_R(0.2);
-    cfg->gains.ktau1[i] = USPS_R(2.0);
-    cfg->gains.ktau2[i] = USPS_R(4.0);
-  }
-  cfg->gains.alpha = USPS_R(0.8);
-  cfg->gains.sat_level = USPS_R(1.0);
-  cfg->traj.center[0] = USPS_R(0.5);
-  cfg->traj.center[1] = USPS_R(1.0);
-  cfg->traj.center[2] = USPS_R(2.5);
-  cfg->stop_on_slack = 1;
-}
 
 static long micro(usps_real v) { return (long)(v * USPS_R(1e6)); }
 
@@ -89,7 +61,7 @@ int main(void) {
   step_ctx ctx;
   unsigned ctrl_stack, sim_stack;
 
-  fig2a_pd(&cfg);
+  usps_paper_config(&cfg, USPS_CTRL_PD_18);
   for (i = 0; i < N_X; ++i) x0[i] = USPS_R(0.0);
   x0[USPS_P_QX] = USPS_R(-0.5);
   x0[USPS_P_QZ] = USPS_R(1.5);

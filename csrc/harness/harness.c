@@ -7,6 +7,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "paper_config.h"
 #include "usps_sim.h"
 
 static int failures = 0;
@@ -19,33 +20,6 @@ static int failures = 0;
     }                                                                  \
   } while (0)
 
-static void config(usps_sim_config* c, int controller) {
-  int i;
-  memset(c, 0, sizeof *c);
-  c->params.m_q = USPS_R(1.121);
-  c->params.m_p = controller < 28 ? USPS_R(0.2) : USPS_R(0.0);
-  c->params.l = USPS_R(1.0);
-  c->params.g = USPS_R(9.81);
-  c->params.J[0] = USPS_R(0.01);
-  c->params.J[1] = USPS_R(0.0082);
-  c->params.J[2] = USPS_R(0.0148);
-  c->gains.controller = controller;
-  for (i = 0; i < 3; ++i) {
-    c->gains.kc1[i] = USPS_R(2.0);
-    c->gains.kc2[i] = USPS_R(4.0);
-    c->gains.kc3[i] = USPS_R(4.0);
-    c->gains.ki[i] = USPS_R(0.2);
-    c->gains.ktau1[i] = USPS_R(2.0);
-    c->gains.ktau2[i] = USPS_R(4.0);
-  }
-  c->gains.alpha = USPS_R(0.8);
-  c->gains.sat_level = USPS_R(1.0);
-  c->traj.center[0] = USPS_R(0.5);
-  c->traj.center[1] = USPS_R(1.0);
-  c->traj.center[2] = USPS_R(2.5);
-  c->stop_on_slack = 1;
-}
-
 int main(void) {
   static const int controllers[] = {18, 19, 20, 21, 28, 29, 30, 31};
   usps_sim_config c, batch_cfg[4];
@@ -54,7 +28,7 @@ int main(void) {
 
   for (k = 0; k < 8; ++k) {
     int nx;
-    config(&c, controllers[k]);
+    usps_paper_config(&c, controllers[k]);
     nx = usps_sim_state_size(c.gains.controller);
     EXPECT(nx == (controllers[k] < 28 ? 19 : 15));
     for (i = 0; i < nx; ++i) x0[i] = USPS_R(0.0);
@@ -67,7 +41,7 @@ int main(void) {
 
   /* batch: four runs, one config per run */
   for (k = 0; k < 4; ++k) {
-    config(&batch_cfg[k], 20);
+    usps_paper_config(&batch_cfg[k], 20);
     for (i = 0; i < 19; ++i) x0[k * 19 + i] = USPS_R(0.0);
     x0[k * 19 + 3] = USPS_R(0.05) * (usps_real)k;
   }
@@ -76,7 +50,7 @@ int main(void) {
   for (k = 0; k < 4; ++k) EXPECT(st[k] == USPS_OK && stop_steps[k] == 500 && mt[k] > 0);
 
   /* error paths */
-  config(&c, 18);
+  usps_paper_config(&c, 18);
   for (i = 0; i < 19; ++i) x0[i] = USPS_R(0.0);
   EXPECT(usps_sim_run(NULL, x0, USPS_R(0.01), 10, 1, NULL, NULL, &n, &stop) == USPS_E_NULL);
   EXPECT(usps_sim_run(&c, x0, USPS_R(0.0), 10, 1, NULL, NULL, &n, &stop) == USPS_E_CONFIG);
@@ -91,12 +65,12 @@ int main(void) {
   x0[11] = USPS_R(0.0);
   c.params.l = USPS_R(-1.0);
   EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_PARAM);
-  config(&c, 18);
+  usps_paper_config(&c, 18);
   c.gains.alpha = USPS_R(0.0);
   EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_GAIN);
-  config(&c, 27);
+  usps_paper_config(&c, 27);
   EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_CONFIG);
-  config(&c, 18);
+  usps_paper_config(&c, 18);
   x0[2] = USPS_R(20.0); /* 17.5 m above the target: (18) commands F_cz < 0 */
   EXPECT(usps_sim_run(&c, x0, USPS_R(0.01), 10, 1, x_log, aux, &n, &stop) == USPS_E_THRUST_DIR);
   EXPECT(strcmp(usps_status_str(USPS_E_SLACK), "") != 0 && strcmp(usps_status_str(99), "unknown status") == 0);

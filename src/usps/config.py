@@ -187,17 +187,36 @@ class SimConfig:
         return plant + ("chibar_x", "chibar_y", "chibar_z")
 
 
+# initial-state names besides the state's own: rate aliases, and Euler-angle rates (converted to ω = W Θ̇)
+RATE_ALIASES = {"dqx": "vqx", "dqy": "vqy", "dqz": "vqz"}
+EULER_RATES = ("dphi", "dtheta", "dpsi")
+
+
 def initial_state(config, **values):
-    """The simulation state vector from named plant entries (others 0), checked against the model's domain."""
+    """The simulation state vector from named entries (others 0, SI units, radians), checked against the
+    model's domain. Names: the plant's state names, dqx/dqy/dqz, and Euler rates dphi/dtheta/dpsi."""
     import numpy as np
 
     names = config.state_names
     x = np.zeros(len(names))
+    euler_rates = np.zeros(3)
     for name, value in values.items():
-        if name not in names:
-            raise UspsError(name, f"is not a state of this plant; known: {', '.join(names)}")
-        x[names.index(name)] = _finite(name, value)
+        name = RATE_ALIASES.get(name, name)
+        if name in EULER_RATES:
+            euler_rates[EULER_RATES.index(name)] = _finite(name, value)
+        elif name in names and not name.startswith("chibar"):
+            x[names.index(name)] = _finite(name, value)
+        else:
+            known = [n for n in names if not n.startswith("chibar")] + list(EULER_RATES)
+            raise UspsError(name, f"is not an initial-state name of this plant; known: {', '.join(known)}")
     check_state(names, x)
+    if euler_rates.any():
+        phi, theta = x[names.index("phi")], x[names.index("theta")]
+        # ω = W(Θ) Θ̇, the body-rate matrix the paper prints as Π in (3)
+        W = np.array([[1, 0, -np.sin(theta)], [0, np.cos(phi), np.sin(phi) * np.cos(theta)],
+                      [0, -np.sin(phi), np.cos(phi) * np.cos(theta)]])
+        i = names.index("wx")
+        x[i:i + 3] += W @ euler_rates
     return x
 
 

@@ -177,7 +177,7 @@ def build_example(out, single):
     elf = out / "fig2a_pd.elf"
     sources = [FIRMWARE / "startup.S", FIRMWARE / "main.c"] + sorted(GENERATED.glob("*.c"))
     run([CC, *MCU, *STRICT, *SECTIONS, *precision_flags(single), "-DUSPS_ONLY_CONTROLLER=18", f"-I{GENERATED}",
-         *sources, *LINK, *LIBS, "-o", elf])
+         f"-I{ROOT / 'csrc'}", *sources, *LINK, *LIBS, "-o", elf])
     return elf
 
 

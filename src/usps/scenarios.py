@@ -1,6 +1,5 @@
 """Scenarios: the paper's cases as TOML files (src/usps/scenarios/*.toml), and user TOML files of the same form."""
 
-import math
 import pathlib
 from dataclasses import dataclass, field
 
@@ -9,10 +8,8 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-import numpy as np
-
 from usps import layout
-from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, check_state
+from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial_state
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = ("payload", "uav")
@@ -21,9 +18,6 @@ _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "d
 PARAM_NAMES = ("m_q", "m_p", "l", "g", "Jxx", "Jyy", "Jzz")
 GAIN_NAMES = layout.GAIN_VECTORS + layout.GAIN_SCALARS
 TRAJECTORY_NAMES = ("center", "amplitude", "omega", "phase", "velocity", "psi0", "psi_rate")
-# --init names: the state's own names, plus Euler-angle rates (converted to body rates ω = W Θ̇)
-RATE_ALIASES = {"dqx": "vqx", "dqy": "vqy", "dqz": "vqz"}
-EULER_RATES = ("dphi", "dtheta", "dpsi")
 
 
 def builtin_names():
@@ -73,34 +67,7 @@ class Scenario:
 
     def initial_state(self, config, init=None):
         """Simulation state vector from the scenario's [initial] table and --init overrides (SI, radians)."""
-        from usps.reference import body_rates  # W(Θ): ω = W Θ̇
-
-        values = {**self.initial, **(init or {})}
-        names = config.state_names
-        x = np.zeros(len(names))
-        euler_rates = np.zeros(3)
-        for name, v in values.items():
-            name = RATE_ALIASES.get(name, name)
-            try:
-                v = float(v)
-            except (TypeError, ValueError):
-                raise UspsError(name, f"must be a number, got {v!r}") from None
-            if not math.isfinite(v):
-                raise UspsError(name, "must be finite")
-            if name in EULER_RATES:
-                euler_rates[EULER_RATES.index(name)] = v
-            elif name in names and not name.startswith("chibar"):
-                x[names.index(name)] = v
-            else:
-                known = [n for n in names if not n.startswith("chibar")] + list(EULER_RATES)
-                raise UspsError(name, f"is not an initial-state name of a {self.family} scenario; known: "
-                                      f"{', '.join(known)}")
-        check_state(names, x)
-        if euler_rates.any():
-            i = names.index("wx")
-            Theta = x[names.index("phi"):names.index("phi") + 3]
-            x[i:i + 3] += np.array(body_rates(list(Theta)), float) @ euler_rates
-        return x
+        return initial_state(config, **{**self.initial, **(init or {})})
 
 
 def _number(where, v):

@@ -55,14 +55,8 @@ def symforce_fdyn(tmp):
     from derive import model
 
     def fdyn(xi1: sf.V5, xi2: sf.V5, F: sf.V3, p: sf.V4) -> sf.V5:
-        subs = {}
-        for k in range(5):
-            subs[model.xi1[k]] = xi1[k]
-            subs[model.xi2[k]] = xi2[k]
-        for k in range(3):
-            subs[model.F[k]] = F[k]
-        for k, s in enumerate(model.PARAMS):
-            subs[s] = p[k]
+        subs = model.bind([xi1[k] for k in range(5)], [xi2[k] for k in range(5)], [F[k] for k in range(3)],
+                          [p[k] for k in range(4)])
         return sf.V5(model.accelerations().xreplace(subs))
 
     cg = codegen.Codegen.function(fdyn, config=codegen.CppConfig())
