@@ -36,6 +36,15 @@ def test_object_check_catches_a_violation(tmp_path):
     assert any("malloc" in p for p in problems) and any("counter" in p for p in problems)
 
 
+def test_double_check_catches_double_arithmetic(tmp_path):
+    src = tmp_path / "dbl.c"
+    src.write_text("#include <math.h>\nfloat f(float x) { return (float)sin((double)x * 2.0); }\n")
+    obj = tmp_path / "dbl.o"
+    firmware.run([firmware.CC, *firmware.MCU, "-O2", "-c", src, "-o", obj])
+    problems = firmware.check_objects([obj], single=True)
+    assert any("(sin)" in p for p in problems) and any("__aeabi_d" in p for p in problems), problems
+
+
 def test_single_precision_budgets(report):
     s = report["single"]
     assert s["control_flash"] <= firmware.BUDGET["control_flash"], s["control_flash"]

@@ -110,8 +110,14 @@ def compile_objects(out, single):
     return objs
 
 
-def check_objects(objs):
-    """No heap, no I/O, no mutable static state: nm on each object."""
+# Cortex-M4F has a single-precision FPU only: double arithmetic becomes __aeabi_d* calls, and the
+# double libm functions would be linked
+DOUBLE = re.compile(r"^(__aeabi_d\w+|__aeabi_f2d|__aeabi_i2d|__aeabi_l2d|sin|cos|tan|asin|acos|atan|atan2|sqrt|pow|"
+                    r"exp|log|tanh|fabs|fmax|fmin)$")
+
+
+def check_objects(objs, single=False):
+    """No heap, no I/O, no mutable static state (and in single precision no double arithmetic): nm."""
     problems = []
     for obj in objs:
         for line in run(["arm-none-eabi-nm", obj]).splitlines():
@@ -119,6 +125,8 @@ def check_objects(objs):
             kind, name = (parts[0], parts[1]) if len(parts) == 2 else (parts[1], parts[2])
             if kind == "U" and FORBIDDEN.match(name):
                 problems.append(f"{obj.name}: references {name}")
+            if single and kind == "U" and DOUBLE.match(name):
+                problems.append(f"{obj.name}: double arithmetic in single precision ({name})")
             if kind in "DdBbCGgSs":
                 problems.append(f"{obj.name}: mutable static object {name} ({kind})")
     return problems
@@ -202,7 +210,7 @@ def build_all(out):
         control_own, control_total = flash_of(d, "control_only", CONTROL_ONLY, single, own)
         sim_own, sim_total = flash_of(d, "sim_only", SIM_ONLY, single, own)
         report[precision] = {
-            "object_problems": check_objects(objs),
+            "object_problems": check_objects(objs, single),
             "control_flash": control_own, "control_flash_with_libm": control_total,
             "sim_flash": sim_own, "sim_flash_with_libm": sim_total,
             "stack_static": {f: su[f][0] for f in ("usps_control_payload", "control_step", "usps_sim_run", "integrate",

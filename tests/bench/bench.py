@@ -211,7 +211,11 @@ def monte_carlo():
     t0 = time.perf_counter()
     table = montecarlo.run("fig2a", "pd", n=10000, duration=30.0, dt=0.005, threads=2)
     wall = time.perf_counter() - t0
-    return {"runs": 10000, "wall_s": wall, "converged": int(table["converged"].sum())}
+    # the batch call releases the GIL: two threads against one on the same 1000 runs
+    one = timed(lambda: montecarlo.run("fig2a", "pd", n=1000, duration=30.0, dt=0.005, threads=1), repeats=3)
+    two = timed(lambda: montecarlo.run("fig2a", "pd", n=1000, duration=30.0, dt=0.005, threads=2), repeats=3)
+    return {"runs": 10000, "wall_s": wall, "converged": int(table["converged"].sum()),
+            "thread_speedup": one["median"] / two["median"]}
 
 
 # --- 5. make derive -----------------------------------------------------------------------------
@@ -285,7 +289,8 @@ def report(r):
     m = r["monte_carlo"]
     d = r["derive_s"]
     lines += [f"\n## 4. Monte Carlo\n\n{m['runs']} Fig. 2(a)-style runs (random initial positions ± 0.5 m, swing ± 10°), "
-              f"30 s at dt = 5 ms, batch C API on 2 threads: **{m['wall_s']:.1f} s** wall, {m['converged']} converged.",
+              f"30 s at dt = 5 ms, batch C API on 2 threads: **{m['wall_s']:.1f} s** wall, {m['converged']} converged. "
+              f"Two threads against one on 1000 runs: {m['thread_speedup']:.2f}× (the C call releases the GIL).",
               f"\n## 5. make derive\n\n{d['median']:.1f} s [{d['min']:.1f}–{d['max']:.1f}] over {d['n']} runs.\n",
               "Reproduce: `make bench` (installs SymForce and Eigen for the comparison).\n"]
     return "\n".join(lines)
