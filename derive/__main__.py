@@ -41,9 +41,10 @@ def paper_outputs():
         "PAPER_CHECK.md.j2",
         banner=" ".join(provenance.banner_lines("derive/check.py, derive/paper.py, derive/model.py")),
         items=items, errata=errata, n_items=len(items), n_match=len(items) - len(errata), n_erratum=len(errata),
-        M=sp.latex(M), C=sp.latex(model.coriolis_matrix()), G=sp.latex(model.gravity_vector()),
-        S=sp.latex(model.schur_complement()), detM=sp.latex(sp.factor(sp.trigsimp(M.det(method="berkowitz")))),
-        W=sp.latex(model.body_rate_matrix()), Pi=sp.latex(model.euler_rate_matrix()), A=sp.latex(A), B=sp.latex(B),
+        M=check.latex(M), C=check.latex(model.coriolis_matrix()), G=check.latex(model.gravity_vector()),
+        S=check.latex(model.schur_complement()), detM=check.latex(sp.factor(sp.trigsimp(M.det(method="berkowitz")))),
+        W=check.latex(model.body_rate_matrix()), Pi=check.latex(model.euler_rate_matrix()), A=check.latex(A),
+        B=check.latex(B),
     )
     return {"paper_check.json": json.dumps(public, indent=1, ensure_ascii=False) + "\n", "PAPER_CHECK.md": md}
 

@@ -44,6 +44,17 @@ def _numerically_nonzero(expr, points=4, seed=7):
     return False
 
 
+# the paper's notation in the Markdown: γ for the swing angles (g is gravity), dots for rates
+LATEX_NAMES = {model.g1: r"\gamma_1", model.g2: r"\gamma_2", model.dg1: r"\dot\gamma_1",
+               model.dg2: r"\dot\gamma_2", model.v[0]: r"\dot q_x", model.v[1]: r"\dot q_y",
+               model.v[2]: r"\dot q_z", model.Thetadot[0]: r"\dot\phi", model.Thetadot[1]: r"\dot\theta",
+               model.Thetadot[2]: r"\dot\psi"}
+
+
+def latex(expr):
+    return sp.latex(expr, symbol_names=LATEX_NAMES)
+
+
 def _str(expr):
     """One-line SymPy text (matrices as nested lists), for JSON and Markdown table cells."""
     return sp.sstr(expr.tolist() if isinstance(expr, sp.MatrixBase) else expr)
@@ -92,13 +103,13 @@ def judge_matrix(name, printed_entries, derived):
     out = []
     for (i, j), e in sorted(printed_entries.items()):
         d = derived[i - 1, j - 1]
-        out.append(_judge(f"{name}[{i},{j}]", "2", e["expr"], d, e["latex"], sp.latex(d), e["how"]))
+        out.append(_judge(f"{name}[{i},{j}]", "2", e["expr"], d, e["latex"], latex(d), e["how"]))
     return out
 
 
 def judge_gravity():
     derived = model.gravity_vector()
-    return [_judge(f"G[{i}]", "2", e["expr"], derived[i - 1], e["latex"], sp.latex(derived[i - 1]))
+    return [_judge(f"G[{i}]", "2", e["expr"], derived[i - 1], e["latex"], latex(derived[i - 1]))
             for i, e in sorted(paper.gravity_vector_entries().items())]
 
 
@@ -106,14 +117,14 @@ def judge_euler_rates():
     """(3): each entry of Π, then the relation Θ̇ = Π ω as a whole."""
     printed, derived = paper.euler_rate_matrix(), model.euler_rate_matrix()
     out = [
-        _judge(f"Pi[{i + 1},{j + 1}]", "3", printed[i, j], derived[i, j], sp.latex(printed[i, j]), sp.latex(derived[i, j]))
+        _judge(f"Pi[{i + 1},{j + 1}]", "3", printed[i, j], derived[i, j], latex(printed[i, j]), latex(derived[i, j]))
         for i in range(3) for j in range(3)
     ]
     relation_holds = all(_is_zero(e) for e in printed - derived)
     is_inverse = all(_is_zero(e) for e in printed - model.body_rate_matrix())
     out.append(_judge(
         "eq3", "3", relation_holds, derived, paper.EULER_RATE_LATEX,
-        r"\dot\Theta = " + sp.latex(derived) + r"\,\omega",
+        r"\dot\Theta = " + latex(derived) + r"\,\omega",
         extra_note="The printed matrix equals the derived W exactly." if is_inverse else "",
     ))
     return out
@@ -124,7 +135,7 @@ def judge_thrust_direction():
     angles = sp.Matrix([paper.phi_c, paper.theta_c, paper.psi_c])
     printed, derived = paper.thrust_direction(), model.thrust_direction(angles)
     holds = all(_is_zero(e) for e in printed - derived)
-    return [_judge("eq5", "5", holds, derived, paper.THRUST_DIRECTION_LATEX, sp.latex(derived))]
+    return [_judge("eq5", "5", holds, derived, paper.THRUST_DIRECTION_LATEX, latex(derived))]
 
 
 def judge_thrust_magnitude():
