@@ -124,15 +124,15 @@ def build_all():
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m derive")
     ap.add_argument("--out", type=pathlib.Path, default=GENERATED, help="output folder (default generated/)")
-    ap.add_argument("--stale", action="store_true", help="exit 1 if generated/ was made from other inputs")
+    ap.add_argument("--stale", action="store_true", help="exit 1 if the output folder was made from other inputs")
     args = ap.parse_args(argv)
     if args.stale:
         current = provenance.input_hash()
-        stale = [p.name for p in sorted(GENERATED.glob("usps_*")) if provenance.stamped_hash(p.read_text()) != current]
+        stale = [p.name for p in sorted(args.out.glob("usps_*")) if provenance.stamped_hash(p.read_text()) != current]
         if stale:
             print("stale (run `make derive`): " + ", ".join(stale))
             return 1
-        print(f"generated/ is up to date (input hash {current})")
+        print(f"{args.out} is up to date (input hash {current})")
         return 0
     t0 = time.perf_counter()
     files = build_all()

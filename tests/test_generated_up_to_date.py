@@ -26,6 +26,12 @@ def test_regeneration_is_byte_identical(tmp_path, request):
     assert not mismatch and not errors, f"stale generated files (run `make derive`): {mismatch + errors}"
 
 
-def test_stamped_hash_matches_inputs():
+def test_stamped_hash_matches_inputs(tmp_path):
     r = subprocess.run([sys.executable, "-m", "derive", "--stale"], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+    # and the check can fail: a file stamped from other inputs is reported
+    stale = tmp_path / "usps_dynamics.h"
+    stale.write_text((ROOT / "generated" / "usps_dynamics.h").read_text().replace("Input hash: ", "Input hash: 0"))
+    r = subprocess.run([sys.executable, "-m", "derive", "--stale", "--out", str(tmp_path)], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "usps_dynamics.h" in r.stdout
