@@ -165,3 +165,14 @@ def test_command_feedforward_matters():
           f"(full: {np.linalg.norm(full[3000, 0:3] - target):.1e} m)")
     assert d_accel > 0.01
     assert err[3000] > 1.5 * err[2000] > 1.5 * 1.5 * err[1000] and err[3000] > 1.0
+
+
+def test_simulate_accepts_a_config_and_initial_state():
+    sc = scenarios.load("fig2a")
+    cfg = sc.config("nested-sat")
+    by_scenario = sim.simulate(sc, "nested-sat", duration=5.0, dt=0.005)
+    by_config = sim.simulate(cfg, x0=sc.initial_state(cfg), duration=5.0, dt=0.005)
+    by_names = sim.simulate(cfg, x0=dict(sc.initial), duration=5.0, dt=0.005)
+    assert np.array_equal(by_scenario.x, by_config.x) and np.array_equal(by_config.x, by_names.x)
+    with pytest.raises(Exception, match="x0"):
+        sim.simulate(cfg, x0=np.zeros(3), duration=1.0, dt=0.01)

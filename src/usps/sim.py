@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from usps import bindings, layout, scenarios
-from usps.config import SimConfig, UspsError
+from usps.config import SimConfig, UspsError, check_state, initial_state
 
 
 def _log_slices():
@@ -110,14 +110,31 @@ def _positive_time(name, v):
     return v
 
 
-def simulate(scenario, controller=None, *, saturation=None, duration=None, dt=None, sample_dt=0.01, params=None,
-             gains=None, init=None, precision="double"):
-    """Run a scenario (name, TOML path or Scenario) through the generated C simulator."""
-    sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
-    cfg = sc.config(controller, saturation, params, gains)
-    x0 = sc.initial_state(cfg, init)
-    duration = _positive_time("duration", sc.duration if duration is None else duration)
-    dt = _positive_time("dt", sc.dt if dt is None else dt)
+def simulate(scenario, controller=None, *, x0=None, saturation=None, duration=None, dt=None, sample_dt=0.01,
+             params=None, gains=None, init=None, precision="double"):
+    """Run a closed loop through the generated C simulator.
+
+    scenario: a built-in name, a TOML path or a Scenario (controller, saturation, params, gains and init
+    override its fields); or a SimConfig, with x0 (a state vector or a dict of initial-state names), duration
+    and dt given here.
+    """
+    if isinstance(scenario, SimConfig):
+        cfg, name = scenario, "custom"
+        if duration is None or dt is None:
+            raise UspsError("duration", "and dt are required with a SimConfig")
+        if x0 is None:
+            raise UspsError("x0", "is required with a SimConfig")
+        x0 = initial_state(cfg, **x0) if isinstance(x0, dict) else np.asarray(x0, dtype=float)
+        if x0.shape != (len(cfg.state_names),) or not np.all(np.isfinite(x0)):
+            raise UspsError("x0", f"must be {len(cfg.state_names)} finite numbers ({', '.join(cfg.state_names)})")
+        check_state(cfg.state_names, x0)
+    else:
+        sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
+        cfg, name = sc.config(controller, saturation, params, gains), sc.name
+        x0 = sc.initial_state(cfg, init)
+        duration, dt = (sc.duration if duration is None else duration), (sc.dt if dt is None else dt)
+    duration = _positive_time("duration", duration)
+    dt = _positive_time("dt", dt)
     n_steps = int(round(duration / dt))
     if n_steps < 1:
         raise UspsError("dt", "must not exceed the duration")
@@ -126,4 +143,4 @@ def simulate(scenario, controller=None, *, saturation=None, duration=None, dt=No
     t = np.arange(len(X)) * every * dt
     stop_time = (stop + 1) * dt if status else n_steps * dt
     return Result(t=t, x=X, aux=A, state_names=cfg.state_names, config=cfg, status=status, stop_time=stop_time,
-                  scenario=sc.name)
+                  scenario=name)
