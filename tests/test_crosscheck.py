@@ -176,3 +176,11 @@ def test_simulate_accepts_a_config_and_initial_state():
     assert np.array_equal(by_scenario.x, by_config.x) and np.array_equal(by_config.x, by_names.x)
     with pytest.raises(Exception, match="x0"):
         sim.simulate(cfg, x0=np.zeros(3), duration=1.0, dt=0.01)
+
+
+def test_result_npz_round_trip(tmp_path):
+    res = sim.simulate("fig2b", "sat-pd", duration=2.0)
+    res.to_npz(tmp_path / "r.npz")
+    z = np.load(tmp_path / "r.npz")
+    assert np.array_equal(z["x"], res.x) and np.array_equal(z["aux"], res.aux) and np.array_equal(z["t"], res.t)
+    assert list(z["state_names"]) == list(res.state_names) and int(z["status"]) == 0

@@ -175,3 +175,15 @@ def test_literal_reading_refutes_a_wrong_entry():
     """The judge must not be lenient: a perturbed printed entry is an erratum."""
     it = check._judge("X", "2", model.m_p * model.l * sp.cos(model.g2) + model.l, model.mass_matrix()[1, 4], "", "")
     assert it["status"] == "erratum"
+
+
+def test_committed_paper_check_json_schema():
+    import json
+    import pathlib
+
+    data = json.loads((pathlib.Path(__file__).resolve().parents[1] / "generated" / "paper_check.json").read_text())
+    assert isinstance(data, list) and len(data) == 69
+    for it in data:
+        assert set(it) == {"item", "equation", "printed", "derived", "status", "note"}
+        assert it["status"] in ("match", "erratum") and all(isinstance(v, str) for v in it.values())
+    assert sum(it["status"] == "erratum" for it in data) == 9
