@@ -70,11 +70,10 @@ def c_api_context():
     """What the C templates need, all of it read from layout.py and the kernels themselves."""
     from derive import controllers, layout
 
-    kernels = controllers.kernels()
+    by_key = controllers.kernels()
+    kernels = list(by_key.values())
     by_equation = {}
-    for f in kernels:
-        equation = int(f.name().split("_")[3])
-        saturation = f.name().split("_")[4] if f.name().count("_") > 3 else None
+    for (equation, saturation), f in by_key.items():
         by_equation.setdefault(equation, []).append((saturation, f.name()))
     table = []
     for family, ctrls in (("payload", layout.PAYLOAD_CONTROLLERS), ("uav", layout.UAV_CONTROLLERS)):
@@ -83,10 +82,7 @@ def c_api_context():
                           "doc": f"({eq}) {name}", "kernels": by_equation[eq]})
     k0 = kernels[0]
     control_out = [(k0.name_out(i), k0.size1_out(i)) for i in range(k0.n_out())]
-    offsets, log_fields = 0, []
-    for name, n in layout.LOG:
-        log_fields.append((name, offsets, n))
-        offsets += n
+    log_fields = [(name, s.start, s.stop - s.start) for name, s in layout.log_slices().items()]
     return kernels, dict(
         payload_state=layout.PAYLOAD_STATE, uav_state=layout.UAV_STATE, n_payload=layout.N_PAYLOAD_STATE,
         n_uav=layout.N_UAV_STATE, n_chibar=layout.N_CHIBAR, n_log=layout.N_LOG, n_reference=layout.N_REFERENCE,

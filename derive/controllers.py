@@ -168,7 +168,7 @@ def control_kernel(family, equation, saturation):
     tau_hat = homogeneous_pd(Theta - theta_c, Thetadot - dtheta_c)
     tau = input_transformation(Theta, Thetadot, ddtheta_c, tau_hat)
 
-    name = f"usps_ctrl_{family}_{equation}" + ("" if equation in (18, 28, 31) else f"_{saturation}")
+    name = f"usps_ctrl_{family}_{equation}" + (f"_{saturation}" if equation in layout.SATURATED else "")
     outs = [Fc, F, theta_c, dtheta_c, ddtheta_c, tau_hat, tau, dchibar]
     out_names = ["Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar"]
     outs = ca.cse([ca.densify(o) for o in outs])
@@ -177,10 +177,10 @@ def control_kernel(family, equation, saturation):
 
 
 def kernels():
-    """Every controller × saturation (the unsaturated ones once)."""
-    out = []
+    """{(equation, saturation): kernel} for every controller × saturation (the unsaturated ones once)."""
+    out = {}
     for family, table in (("payload", layout.PAYLOAD_CONTROLLERS), ("uav", layout.UAV_CONTROLLERS)):
-        for _, equation in table.items():
-            sats = ("tanh",) if equation in (18, 28, 31) else layout.SATURATIONS
-            out += [control_kernel(family, equation, s) for s in sats]
+        for equation in table.values():
+            for s in layout.saturations_of(equation):
+                out[(equation, s)] = control_kernel(family, equation, s)
     return out

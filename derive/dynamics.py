@@ -60,7 +60,7 @@ def forward_dynamics():
 def tether_tension():
     """Tether tension from the payload's Newton equation along the tether (N, > 0 when taut)."""
     acc = forward_dynamics_sx()
-    conv = converter(**{})
+    conv = converter()
     for k in range(5):
         conv.memo[model.xi2dot[k]] = acc[k]
     return _function("usps_tension", [xi1, xi2, F, p], ["xi1", "xi2", "F", "p"],

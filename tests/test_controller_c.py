@@ -8,6 +8,8 @@ import pytest
 from usps import bindings, config, layout
 from usps.config import Gains, Params, SimConfig, Trajectory
 
+LOG = layout.log_slices()
+
 L = bindings.lib()
 P = Params()
 TARGET = (0.5, 1.0, 2.5)
@@ -33,10 +35,8 @@ def fig3_state(cfg):
     return config.initial_state(cfg, qz=1.0, theta=math.radians(10))
 
 
-PAYLOAD_CASES = [(n, s) for n, eq in layout.PAYLOAD_CONTROLLERS.items()
-                 for s in (("tanh",) if eq == 18 else layout.SATURATIONS)]
-UAV_CASES = [(n, s) for n, eq in layout.UAV_CONTROLLERS.items()
-             for s in (("tanh",) if eq in (28, 31) else layout.SATURATIONS)]
+PAYLOAD_CASES = [(n, s) for n, eq in layout.PAYLOAD_CONTROLLERS.items() for s in layout.saturations_of(eq)]
+UAV_CASES = [(n, s) for n, eq in layout.UAV_CONTROLLERS.items() for s in layout.saturations_of(eq)]
 
 
 def test_gravity_compensated_hover_is_an_exact_equilibrium():
@@ -62,12 +62,7 @@ def test_payload_controllers_reach_the_target(name, sat):
 
 
 def layout_index(name):
-    offset = 0
-    for n, size in layout.LOG:
-        if n == name:
-            return offset
-        offset += size
-    raise KeyError(name)
+    return LOG[name].start
 
 
 @pytest.mark.parametrize("name,sat", UAV_CASES)

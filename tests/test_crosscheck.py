@@ -68,7 +68,7 @@ def test_fdyn_property_against_reference(gammas, rest, m_p, l):
 
 
 VARIANTS = [(fam, name, sat) for fam, table in (("payload", layout.PAYLOAD_CONTROLLERS), ("uav", layout.UAV_CONTROLLERS))
-            for name, eq in table.items() for sat in (("tanh",) if eq in (18, 28, 31) else layout.SATURATIONS)]
+            for name, eq in table.items() for sat in layout.saturations_of(eq)]
 
 
 def test_controller_against_reference_at_random_states():

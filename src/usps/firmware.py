@@ -213,7 +213,7 @@ def build_all(out):
             "object_problems": check_objects(objs, single),
             "control_flash": control_own, "control_flash_with_libm": control_total,
             "sim_flash": sim_own, "sim_flash_with_libm": sim_total,
-            "stack_static": {f: su[f][0] for f in ("usps_control_payload", "control_step", "usps_sim_run", "integrate",
+            "stack_static": {f: su[f][0] for f in ("usps_control_payload", "control_eval", "usps_sim_run", "integrate",
                                                     "usps_sim_derivative") if f in su},
             "kernel_stack_max": max(v[0] for k, v in su.items() if KERNEL.match(k)),
             "example": {k: v for k, v in ex.items() if k != "output"},

@@ -54,11 +54,26 @@ PAYLOAD_CONTROLLERS = {"pd": 18, "sat-pd": 19, "nested-sat": 20, "nested-sat2": 
 UAV_CONTROLLERS = {"pd": 28, "sat-pd": 29, "nested-sat": 30, "pid": 31}
 # smooth C² saturations with bounded derivatives; tanh is the default
 SATURATIONS = ("tanh", "algebraic")
+# the controllers that contain σ; the others exist once, with no saturation choice
+SATURATED = (19, 20, 21, 29, 30)
+
+
+def saturations_of(equation):
+    return SATURATIONS if equation in SATURATED else SATURATIONS[:1]
 
 # what the simulator logs per sample besides the state
 LOG = (("Fc", 3), ("F", 1), ("theta_c", 3), ("dtheta_c", 3), ("ddtheta_c", 3), ("tau_hat", 3), ("tau", 3),
        ("tension", 1), ("qd", 3))
 N_LOG = sum(n for _, n in LOG)
+
+
+def log_slices():
+    """Where each logged quantity sits in one log row."""
+    out, offset = {}, 0
+    for name, n in LOG:
+        out[name] = slice(offset, offset + n)
+        offset += n
+    return out
 
 # status codes of every C entry point: (name, meaning); the code is the position
 STATUS = (

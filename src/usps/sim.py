@@ -10,15 +10,7 @@ from usps import bindings, layout, scenarios
 from usps.config import SimConfig, UspsError, check_state, initial_state
 
 
-def _log_slices():
-    out, offset = {}, 0
-    for name, n in layout.LOG:
-        out[name] = slice(offset, offset + n)
-        offset += n
-    return out
-
-
-LOG_SLICES = _log_slices()
+LOG_SLICES = layout.log_slices()
 
 
 @dataclass
