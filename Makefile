@@ -35,7 +35,7 @@ deps: $(BOOTSTRAP)
 	$(PY) -m pip install --quiet '.[test]'
 
 derive: $(BOOTSTRAP)
-	$(PY) -m pip install --quiet 'sympy==1.14.0' 'mpmath==1.3.0' 'casadi==3.8.2' 'jinja2==3.1.6' 'markupsafe==3.0.4'
+	$(PY) -m pip install --quiet $$($(PY) -m derive --requirements)  # pyproject's derive extra
 	$(PY) -m derive --out generated
 
 test: toolchain deps

@@ -1,4 +1,5 @@
 #include "usps_packed.h"
+#include "usps_types.h"
 
 #include <stddef.h>
 
@@ -8,8 +9,8 @@ int usps_call_packed(usps_casadi_fn f, const usps_real* z, const int* offsets, i
   const usps_real* arg[USPS_PACKED_MAX_IN];
   usps_real* res[1];
   int k;
-  if (f == NULL || z == NULL || offsets == NULL || out == NULL) return 1;
-  if (n_in < 0 || n_in > USPS_PACKED_MAX_IN) return 9;
+  if (f == NULL || z == NULL || offsets == NULL || out == NULL) return USPS_E_NULL;
+  if (n_in < 0 || n_in > USPS_PACKED_MAX_IN) return USPS_E_CONFIG;
   for (k = 0; k < n_in; ++k) arg[k] = z + offsets[k];
   res[0] = out;
   return f(arg, res, NULL, NULL, 0);

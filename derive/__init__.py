@@ -1,0 +1,12 @@
+"""The SymPy/CasADi pipeline behind `make derive`.
+
+The spec the derivation reads (``usps.spec``) is imported from this checkout's ``src/``, never from an
+installed copy: what generated/ is made from must be the source tree its input hash covers.
+"""
+
+import pathlib
+import sys
+
+_SRC = str(pathlib.Path(__file__).resolve().parents[1] / "src")
+if _SRC not in sys.path:
+    sys.path.insert(0, _SRC)

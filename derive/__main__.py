@@ -46,7 +46,9 @@ def paper_outputs():
         W=check.latex(model.body_rate_matrix()), Pi=check.latex(model.euler_rate_matrix()), A=check.latex(A),
         B=check.latex(B),
     )
-    return {"paper_check.json": json.dumps(public, indent=1, ensure_ascii=False) + "\n", "PAPER_CHECK.md": md}
+    data = {"generated_by": " ".join(provenance.banner_lines("derive/check.py, derive/paper.py, derive/model.py")),
+            "items": public}
+    return {"paper_check.json": json.dumps(data, indent=1, ensure_ascii=False) + "\n", "PAPER_CHECK.md": md}
 
 
 def dynamics_outputs():
@@ -62,48 +64,49 @@ def precision_header():
                                   math=codegen._MATH)}
 
 
-CONTROLLER_ENUMS = {18: "PD_18", 19: "SAT_PD_19", 20: "NESTED_SAT_20", 21: "NESTED_SAT2_21",
-                    28: "UAV_PD_28", 29: "UAV_SAT_PD_29", 30: "UAV_NESTED_SAT_30", 31: "UAV_PID_31"}
-
-
 def c_api_context():
-    """What the C templates need, all of it read from layout.py and the kernels themselves."""
-    from derive import controllers, layout
+    """What the C templates need, all of it read from spec.py and the kernels themselves."""
+    from derive import controllers
+    from usps import spec
 
     by_key = controllers.kernels()
-    kernels = list(by_key.values())
     by_equation = {}
     for (equation, saturation), f in by_key.items():
         by_equation.setdefault(equation, []).append((saturation, f.name()))
-    table = []
-    for family, ctrls in (("payload", layout.PAYLOAD_CONTROLLERS), ("uav", layout.UAV_CONTROLLERS)):
-        for name, eq in ctrls.items():
-            table.append({"enum": "USPS_CTRL_" + CONTROLLER_ENUMS[eq], "equation": eq, "payload": family == "payload",
-                          "doc": f"({eq}) {name}", "kernels": by_equation[eq]})
-    k0 = kernels[0]
+    table = [{"enum": "USPS_CTRL_" + c.enum, "equation": c.equation, "payload": c.has_payload,
+              "doc": f"({c.equation}) {c.name}", "kernels": by_equation[c.equation]} for c in spec.CONTROLLERS]
+    k0 = next(iter(by_key.values()))
     control_out = [(k0.name_out(i), k0.size1_out(i)) for i in range(k0.n_out())]
-    log_fields = [(name, s.start, s.stop - s.start) for name, s in layout.log_slices().items()]
-    return kernels, dict(
-        payload_state=layout.PAYLOAD_STATE, uav_state=layout.UAV_STATE, n_payload=layout.N_PAYLOAD_STATE,
-        n_uav=layout.N_UAV_STATE, n_chibar=layout.N_CHIBAR, n_log=layout.N_LOG, n_reference=layout.N_REFERENCE,
-        n_gains=layout.N_GAINS, statuses=layout.STATUS, controllers=table, saturations=layout.SATURATIONS,
-        gain_vectors=layout.GAIN_VECTORS, gain_scalars=layout.GAIN_SCALARS, reference=layout.REFERENCE,
-        reference_yaw=layout.REFERENCE_YAW, control_out=control_out, log_fields=log_fields,
-        swing_limit=layout.SWING_LIMIT, pitch_limit=layout.PITCH_LIMIT,
+    log_fields = [(name, s.start, s.stop - s.start) for name, s in spec.log_slices().items()]
+    return by_key, dict(
+        payload_state=spec.PAYLOAD_STATE, uav_state=spec.UAV_STATE, n_payload=spec.N_PAYLOAD_STATE,
+        n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_log=spec.N_LOG, n_reference=spec.N_REFERENCE,
+        n_gains=spec.N_GAINS, statuses=spec.STATUS, controllers=table, saturations=spec.SATURATIONS,
+        gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, reference=spec.REFERENCE,
+        reference_yaw=spec.REFERENCE_YAW, control_out=control_out, log_fields=log_fields,
+        swing_limit=spec.SWING_LIMIT, pitch_limit=spec.PITCH_LIMIT, params=spec.PARAMS,
+        paper_params=spec.PAPER_PARAMS, paper_gains=spec.PAPER_GAINS, fig2_target=spec.FIG2_TARGET,
+        trajectory_vectors=spec.TRAJECTORY_VECTORS, trajectory_scalars=spec.TRAJECTORY_SCALARS,
     )
 
 
 def controller_outputs():
-    from derive import codegen
+    from derive import codegen, controllers
 
-    kernels, ctx = c_api_context()
-    files = codegen.generate(kernels, "usps_control_kernels", "usps_ck_", "derive/controllers.py")
+    by_key, ctx = c_api_context()
+    kernels = list(by_key.values())
+    files = {}
+    for (equation, saturation), f in by_key.items():
+        files.update(codegen.generate([f], f.name(), f.name(), "derive/controllers.py, derive/equations.py",
+                                      doc=controllers.kernel_doc(f, equation, saturation)))
     # CasADi reports VM work sizes (sz_w), but its SX C code keeps every temporary in locals: size the
     # caller's work arrays by what the emitted code actually indexes, so firmware stacks stay small
-    uses_work = re.search(r"\bw\[|\biw\[", files["usps_control_kernels.c"]) is not None
+    uses_work = any(re.search(r"\bw\[|\biw\[", files[f.name() + ".c"]) for f in kernels)
     ctx["sz_w"] = max(int(f.sz_w()) for f in kernels) if uses_work else 0
     ctx["sz_iw"] = max(int(f.sz_iw()) for f in kernels) if uses_work else 0
-    for name in ("usps_types.h", "usps_controller.h", "usps_controller.c", "usps_sim.h", "usps_sim.c"):
+    ctx["kernel_headers"] = [f.name() + ".h" for f in kernels]
+    for name in ("usps_types.h", "usps_controller.h", "usps_controller.c", "usps_sim.h", "usps_sim.c",
+                 "usps_paper_config.h"):
         files[name] = render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), **ctx)
     return files
 
@@ -121,22 +124,37 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m derive")
     ap.add_argument("--out", type=pathlib.Path, default=GENERATED, help="output folder (default generated/)")
     ap.add_argument("--stale", action="store_true", help="exit 1 if the output folder was made from other inputs")
+    ap.add_argument("--requirements", action="store_true", help="print the pinned tools (pyproject's derive extra)")
     args = ap.parse_args(argv)
+    if args.requirements:
+        print(" ".join(f"{k}=={v}" for k, v in provenance.pins().items()))
+        return 0
     if args.stale:
         current = provenance.input_hash()
-        stale = [p.name for p in sorted(args.out.glob("usps_*")) if provenance.stamped_hash(p.read_text()) != current]
+        stale = [p.name for p in generated_files(args.out) if provenance.stamped_hash(p.read_text()) != current]
         if stale:
             print("stale (run `make derive`): " + ", ".join(stale))
             return 1
         print(f"{args.out} is up to date (input hash {current})")
         return 0
+    provenance.check_pins()
     t0 = time.perf_counter()
     files = build_all()
     args.out.mkdir(parents=True, exist_ok=True)
     for name, text in sorted(files.items()):
         (args.out / name).write_text(text)
-    print(f"wrote {len(files)} files to {args.out} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    # the output folder holds exactly what this run generates: a kernel or file that is gone is deleted
+    removed = [p.name for p in generated_files(args.out) if p.name not in files]
+    for name in removed:
+        (args.out / name).unlink()
+    print(f"wrote {len(files)} files to {args.out} in {time.perf_counter() - t0:.1f} s"
+          + (f", deleted {', '.join(removed)}" if removed else ""), file=sys.stderr)
     return 0
+
+
+def generated_files(folder):
+    """The files of a generated/ folder: every one carries the input hash in its banner."""
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix in {".c", ".h", ".md", ".json"})
 
 
 if __name__ == "__main__":

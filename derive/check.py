@@ -11,7 +11,7 @@ import random
 
 import sympy as sp
 
-from derive import model, paper
+from derive import equations, model, paper
 
 # Human explanations of errata, keyed by item.  They never decide a status.
 WHY = {
@@ -170,13 +170,26 @@ def judge_attitude_extraction(samples=200, seed=1):
         ph, th = f(*a)
         worst = max(worst, abs(ph - a[1]), abs(th - a[2]))
     holds = bool(asin_arg_ok and atan_arg_ok and worst < 1e-12)
+    emitted_ok = emitted_attitude_extraction_is_printed()
+    assert emitted_ok or not holds, "(7) holds as printed but the emitted form differs from it"
     return [_judge(
         "eq7", "7", holds, sp.Matrix([paper.phi_c, paper.theta_c]), paper.ATTITUDE_EXTRACTION_LATEX,
         r"\phi_c = \mathrm{asin}(s_{\phi_c}),\ \theta_c = \mathrm{atan}(t_{\theta_c})",
         extra_note=(f"Substituting (5): the asin argument is exactly sin(phi_c), the atan argument exactly "
                     f"tan(theta_c); round trip error {worst:.1e} over {samples} random commands. Valid only for "
-                    f"|phi_c|, |theta_c| < pi/2 and F_cz > 0 (atan, not atan2): F_cz <= 0 is outside the map."),
+                    f"|phi_c|, |theta_c| < pi/2 and F_cz > 0 (atan, not atan2): F_cz <= 0 is outside the map. "
+                    f"The emitted (6), (7) (derive/equations.py) are the printed expressions"
+                    f"{'' if emitted_ok else ' NOT'}."),
     )]
+
+
+def emitted_attitude_extraction_is_printed():
+    """The (6), (7) the kernels emit, at a generic F_c, against the printed (7) with F = ||F_c||."""
+    Fc = sp.Matrix(sp.symbols("F_cx F_cy F_cz", real=True))
+    F, angles = equations.attitude_command(equations.SYMPY, Fc, paper.psi_c)
+    phi_cmd, theta_cmd = paper.attitude_extraction(Fc, sp.sqrt(Fc[0]**2 + Fc[1]**2 + Fc[2]**2), paper.psi_c)
+    return all(_is_zero(a - b) for a, b in zip(angles, [phi_cmd, theta_cmd, paper.psi_c])) and \
+        _is_zero(F - sp.sqrt(Fc[0]**2 + Fc[1]**2 + Fc[2]**2))
 
 
 def rotational_residual(tau):

@@ -159,8 +159,12 @@ def portable_c(code):
     return "\n".join(out) + "\n"
 
 
-def generate(functions, basename, prefix, source, header_extra=""):
-    """Emit ``basename``.c/.h for CasADi functions; returns {filename: text}."""
+def generate(functions, basename, prefix, source, doc=""):
+    """Emit ``basename``.c/.h for CasADi functions; returns {filename: text}.
+
+    doc: the header's docstring (what the functions compute, their inputs and outputs); the header
+    always states each function's operation count.
+    """
     import os
     import tempfile
 
@@ -182,8 +186,8 @@ def generate(functions, basename, prefix, source, header_extra=""):
     banner = provenance.c_banner(source)
     guard = basename.upper() + "_H"
     ops = "".join(f" * {f.name()}: {describe_ops(op_counts(f))}\n" for f in functions)
-    h = (banner + f"#ifndef {guard}\n#define {guard}\n\n#include \"usps_real.h\"\n\n"
-         + "/* Operation counts per call:\n" + ops + " */\n\n" + header_extra + portable_c(h_text)
+    h = (banner + f"#ifndef {guard}\n#define {guard}\n\n#include \"usps_real.h\"\n\n" + doc
+         + "/* Operation counts per call:\n" + ops + " */\n\n" + portable_c(h_text)
          + f"\n#endif /* {guard} */\n")
     c = banner + f"#include \"{basename}.h\"\n" + portable_c(c_text)
     return {basename + ".c": c, basename + ".h": h}

@@ -1,35 +1,39 @@
 """The paper's cascade controller as CasADi kernels, one per controller and saturation.
 
 Each kernel maps (plant state, χ̄, reference, p, J, gains) to the whole control
-step: F_c, F, Θ_c, Θ̇_c, Θ̈_c, τ̂, τ and χ̄̇.  Θ̇_c and Θ̈_c are exact total time
-derivatives along the closed-loop flow, by CasADi forward-mode AD (jtimes);
-never finite differences.
+step: F_c, F, Θ_c, Θ̇_c, Θ̈_c, τ̂, τ and χ̄̇.  The equations themselves are those of
+``derive/equations.py`` (the forms the paper check proves); this module only wires
+them to the kernel's inputs and takes Θ̇_c and Θ̈_c as exact total time derivatives
+along the closed-loop flow, by CasADi forward-mode AD (jtimes), never finite differences.
 """
 
 import casadi as ca
 
-from derive import dynamics, layout
+from derive import dynamics
+from derive import equations as eq
+from derive.equations import CASADI as b
+from usps import spec
 
 p, Jd = dynamics.p, dynamics.Jd
 # known disturbance acceleration on the UAV's q̈: the commands are differentiated along the flow including it
 d_known = ca.SX.sym("d", 3)
-chibar = ca.SX.sym("chibar", layout.N_CHIBAR)
-ref = ca.SX.sym("r", layout.N_REFERENCE)
-gains = ca.SX.sym("k", layout.N_GAINS)
+chibar = ca.SX.sym("chibar", spec.N_CHIBAR)
+ref = ca.SX.sym("r", spec.N_REFERENCE)
+gains = ca.SX.sym("k", spec.N_GAINS)
 
 
 def gain(name):
-    if name in layout.GAIN_VECTORS:
-        i = 3 * layout.GAIN_VECTORS.index(name)
+    if name in spec.GAIN_VECTORS:
+        i = 3 * spec.GAIN_VECTORS.index(name)
         return gains[i:i + 3]
-    return gains[3 * len(layout.GAIN_VECTORS) + layout.GAIN_SCALARS.index(name)]
+    return gains[3 * len(spec.GAIN_VECTORS) + spec.GAIN_SCALARS.index(name)]
 
 
 def reference(name):
-    if name in layout.REFERENCE:
-        i = 3 * layout.REFERENCE.index(name)
+    if name in spec.REFERENCE:
+        i = 3 * spec.REFERENCE.index(name)
         return ref[i:i + 3]
-    return ref[3 * len(layout.REFERENCE) + layout.REFERENCE_YAW.index(name)]
+    return ref[3 * len(spec.REFERENCE) + spec.REFERENCE_YAW.index(name)]
 
 
 def reference_rate():
@@ -39,125 +43,41 @@ def reference_rate():
                       reference("dpsi_c"), reference("ddpsi_c"), 0)
 
 
-# --- saturations (Section II-A): smooth, strictly increasing, C², bounded derivatives ----------
-
-def tanh_sat(s):
-    return ca.tanh(s)
-
-
-def algebraic_sat(s):
-    """s / sqrt(1 + s²): C^∞, |σ| < 1, σ'(0) = 1 like tanh, slower tails."""
-    return s / ca.sqrt(1 + s * s)
-
-
-SATURATION = {"tanh": tanh_sat, "algebraic": algebraic_sat}
-
-
-def saturated(sigma):
-    """σ scaled to the level d₀ = sat_level: d₀ σ(s/d₀), so |σ| ≤ d₀ and σ'(0) = 1."""
-    d0 = gain("sat_level")
-    return lambda s: d0 * sigma(s / d0)
-
-
-# --- translational force controllers for the slung payload, (18)–(21) ---------------------
-
-def payload_force(equation, sigma, q, qdot):
-    q_tilde = q - reference("qd")
-    m_t = p[0] + p[1]
-    gravity = m_t * p[3] * ca.vertcat(0, 0, 1)
-    k1, k2, k3 = gain("kc1"), gain("kc2"), gain("kc3")
-    if equation == 18:  # (18) PD + gravity compensation
-        return -k1 * q_tilde - k2 * qdot + gravity
-    if equation == 19:  # (19) saturated PD
-        return -k1 * sigma(q_tilde) - k2 * sigma(qdot) + gravity
-    if equation == 20:  # (20) nested saturation
-        return -k1 * sigma(q_tilde + k2 * qdot) + gravity
-    if equation == 21:  # (21) doubly nested saturation
-        return -k1 * sigma(k2 * q_tilde + k3 * sigma(qdot)) + gravity
-    raise ValueError(equation)
-
-
-# --- UAV tracking, (27)–(31) ----------------------------------------------------------
-
-def uav_force(equation, sigma, q, qdot):
-    """(27) F_c = μ(χ) + m_q g e_z + m_q q̈_d, χ = (q − q_d, q̇ − q̇_d)."""
-    chi1, chi2 = q - reference("qd"), qdot - reference("dqd")
-    k1, k2, k3 = gain("kc1"), gain("kc2"), gain("kc3")
-    if equation == 28:  # (28) μ = K χ with K = −[diag(k_c1) diag(k_c2)]
-        mu = -k1 * chi1 - k2 * chi2
-    elif equation == 29:  # (29)
-        mu = -k1 * sigma(chi1) - k2 * sigma(chi2)
-    elif equation == 30:  # (30)
-        mu = -k1 * sigma(k2 * chi1 + k3 * chi2)
-    elif equation == 31:  # (31) PID: μ = K₁ χ̄ + K χ, χ̄̇ = χ₁, K₁ = −diag(k_i)
-        mu = -gain("ki") * chibar - k1 * chi1 - k2 * chi2
-    else:
-        raise ValueError(equation)
-    return mu + p[0] * p[3] * ca.vertcat(0, 0, 1) + p[0] * reference("ddqd")
-
-
-def integrator_rate(equation, q):
-    return q - reference("qd") if equation == 31 else ca.SX.zeros(3)
-
-
-# --- attitude extraction (5)–(7) ---------------------------------------------------------
-
-def attitude_command(Fc):
-    """(6) F = ‖F_c‖, (7) φ_c = asin[(F_cx s_ψ − F_cy c_ψ)/F], θ_c = atan[(F_cx c_ψ + F_cy s_ψ)/F_cz]."""
-    psi_c = reference("psi_c")
-    F = ca.norm_2(Fc)
-    phi_c = ca.asin((Fc[0] * ca.sin(psi_c) - Fc[1] * ca.cos(psi_c)) / F)
-    theta_c = ca.atan((Fc[0] * ca.cos(psi_c) + Fc[1] * ca.sin(psi_c)) / Fc[2])
-    return F, ca.vertcat(phi_c, theta_c, psi_c)
-
-
-# --- attitude loop: (17) and the corrected (9) --------------------------------------------
-
-def sig(x, a):
-    """sig^a(x) = sign(x)|x|^a, elementwise (Section II-A)."""
-    return ca.sign(x) * ca.fabs(x) ** a
-
-
-def homogeneous_pd(e, edot):
-    """(17) τ̂ = −k_τ1 sig^α(e_Θ) − k_τ2 sig^{2α/(1+α)}(ė_Θ)."""
-    alpha = gain("alpha")
-    return -gain("ktau1") * sig(e, alpha) - gain("ktau2") * sig(edot, 2 * alpha / (1 + alpha))
-
-
-def input_transformation(Theta, Thetadot, ddtheta_c, tau_hat):
-    """(9) as derived: τ = ω × Jω + J Ẇ Θ̇ + J W (Θ̈_c + τ̂), ω = W Θ̇."""
-    att = dynamics.attitude_sx(Theta, Thetadot)
-    w = att["W"] @ Thetadot
-    return ca.cross(w, Jd * w) + Jd * (att["Wdot"] @ Thetadot) + Jd * (att["W"] @ (ddtheta_c + tau_hat))
+def gain_table():
+    """The gains of the equations, as slices of the gain input k."""
+    return {name: gain(name) for name in spec.GAIN_VECTORS + spec.GAIN_SCALARS}
 
 
 # --- the whole step -----------------------------------------------------------------
 
 def control_kernel(family, equation, saturation):
     """One kernel: family 'payload' (16-state plant) or 'uav' (12-state plant)."""
-    sigma = saturated(SATURATION[saturation])
+    k = gain_table()
+    sigma = eq.saturation(b, saturation, k["sat_level"])
+    blocks = spec.state_slices(family == "payload")
+    x = dynamics.x_payload if family == "payload" else dynamics.x_uav
+    q, qdot, Theta, w = (x[blocks[name]] for name in ("q", "v", "Theta", "omega"))
+    m_q, m_p, g = p[0], p[1], p[3]
     if family == "payload":
-        x = dynamics.x_payload
-        q, qdot, Theta, w = x[0:3], x[5:8], x[10:13], x[13:16]
-        Fc = payload_force(equation, sigma, q, qdot)
+        Fc = eq.payload_force(b, equation, sigma, q - reference("qd"), qdot, k, m_q + m_p, g)
     else:
-        x = dynamics.x_uav
-        q, qdot, Theta, w = x[0:3], x[3:6], x[6:9], x[9:12]
-        Fc = uav_force(equation, sigma, q, qdot)
-    F, theta_c = attitude_command(Fc)
+        Fc = eq.uav_force(b, equation, sigma, q - reference("qd"), qdot - reference("dqd"), chibar, k, m_q, g,
+                          reference("ddqd"))
+    F, theta_c = eq.attitude_command(b, Fc, reference("psi_c"))
     att = dynamics.attitude_sx(Theta)
     Thetadot = att["Pi"] @ w
 
     # the closed-loop flow the commands move along: thrust F along the actual R e_z plus the known
     # disturbance d; ω̇ is not needed since Θ̇_c does not depend on ω (asserted)
+    thrust = F * att["R"][:, 2]
     if family == "payload":
-        acc = dynamics.payload_acceleration_sx(x[0:5], x[5:10], F * att["R"][:, 2], p)
+        acc = dynamics.payload_acceleration_sx(x[blocks["xi1"]], x[blocks["xi2"]], thrust, p)
         acc[0:3] = acc[0:3] + d_known
-        xdot = ca.vertcat(x[5:10], acc, Thetadot, ca.SX.zeros(3))
+        xdot = ca.vertcat(x[blocks["xi2"]], acc, Thetadot, ca.SX.zeros(3))
     else:
-        acc = F * att["R"][:, 2] / p[0] - ca.vertcat(0, 0, p[3]) + d_known
-        xdot = ca.vertcat(x[3:6], acc, Thetadot, ca.SX.zeros(3))
-    dchibar = integrator_rate(equation, q)
+        acc = eq.uav_acceleration(b, thrust, m_q, g, d_known)
+        xdot = ca.vertcat(qdot, acc, Thetadot, ca.SX.zeros(3))
+    dchibar = eq.integrator_rate(b, equation, q - reference("qd"))
     z = ca.vertcat(x, chibar, ref)
     zdot = ca.vertcat(xdot, dchibar, reference_rate())
     dtheta_c = ca.jtimes(theta_c, z, zdot)
@@ -165,22 +85,58 @@ def control_kernel(family, equation, saturation):
     assert not ca.depends_on(dtheta_c, ca.vertcat(reference("d4qd"), reference("ddpsi_c"))), "Θ̇_c: order"
     ddtheta_c = ca.jtimes(dtheta_c, z, zdot)
 
-    tau_hat = homogeneous_pd(Theta - theta_c, Thetadot - dtheta_c)
-    tau = input_transformation(Theta, Thetadot, ddtheta_c, tau_hat)
+    tau_hat = eq.homogeneous_pd(b, Theta - theta_c, Thetadot - dtheta_c, k["ktau1"], k["ktau2"], k["alpha"])
+    att = dynamics.attitude_sx(Theta, Thetadot)
+    tau = eq.input_transformation(b, att["W"], att["Wdot"], Thetadot, Jd, ddtheta_c, tau_hat)
 
-    name = f"usps_ctrl_{family}_{equation}" + (f"_{saturation}" if equation in layout.SATURATED else "")
+    name = kernel_name(family, equation, saturation)
     outs = [Fc, F, theta_c, dtheta_c, ddtheta_c, tau_hat, tau, dchibar]
-    out_names = ["Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar"]
     outs = ca.cse([ca.densify(o) for o in outs])
     return ca.Function(name, [x, chibar, ref, d_known, p, Jd, gains], outs, ["x", "chibar", "r", "d", "p", "J", "k"],
-                       out_names)
+                       CONTROL_OUT)
+
+
+# what one control step returns, in the order of usps_control's fields
+CONTROL_OUT = ["Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar"]
+
+
+def _entries(names, width=3):
+    return ", ".join(f"{n}[{width}]" if width > 1 else n for n in names)
+
+
+def kernel_doc(f, equation, saturation):
+    """The docstring of one kernel's header: its equations, inputs and outputs with their layout."""
+    c = spec.controller(equation)
+    plant = spec.PAYLOAD_STATE if c.has_payload else spec.UAV_STATE
+    force = "(18)-(21) family" if c.has_payload else "(27) with mu of (28)-(31)"
+    sat = f", sigma = {saturation}" if c.saturated else ""
+    inputs = [
+        (f"x[{len(plant)}]", f"{'slung-payload' if c.has_payload else 'UAV'} plant state: {', '.join(plant)}"),
+        (f"chibar[{spec.N_CHIBAR}]", "PID integrator state (read by (31) only)"),
+        (f"r[{spec.N_REFERENCE}]", f"reference: {_entries(spec.REFERENCE)}, {_entries(spec.REFERENCE_YAW, 1)}"),
+        ("d[3]", "known disturbance acceleration on q''"),
+        (f"p[{len(spec.PARAMS)}]", ", ".join(spec.PARAMS)),
+        ("J[3]", "diag(J)"),
+        (f"k[{spec.N_GAINS}]", f"gains: {_entries(spec.GAIN_VECTORS)}, {_entries(spec.GAIN_SCALARS, 1)}"),
+    ]
+    lines = [
+        f"{f.name()}: one step of the cascade with {c.label}{sat} ({force}),",
+        "attitude extraction (5)-(7), Theta_c' and Theta_c'' by forward-mode AD along the closed-loop flow,",
+        "homogeneous attitude PD (17) and the corrected input transformation (9) (derive/equations.py).",
+        "",
+        "Inputs:",
+        *(f"  {name:<10} {what}" for name, what in inputs),
+        "Outputs (usps_control's fields, in order):",
+        "  " + ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}]" if f.size1_out(i) > 1 else f.name_out(i)
+                         for i in range(f.n_out())),
+    ]
+    return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines) + " */\n"
+
+
+def kernel_name(family, equation, saturation):
+    return f"usps_ctrl_{family}_{equation}" + (f"_{saturation}" if spec.controller(equation).saturated else "")
 
 
 def kernels():
     """{(equation, saturation): kernel} for every controller × saturation (the unsaturated ones once)."""
-    out = {}
-    for family, table in (("payload", layout.PAYLOAD_CONTROLLERS), ("uav", layout.UAV_CONTROLLERS)):
-        for equation in table.values():
-            for s in layout.saturations_of(equation):
-                out[(equation, s)] = control_kernel(family, equation, s)
-    return out
+    return {(c.equation, s): control_kernel(c.family, c.equation, s) for c in spec.CONTROLLERS for s in c.saturations}

@@ -1,12 +1,15 @@
 """The translational dynamics (2) as CasADi functions: one function per generated C entry point.
 
-Inputs follow ``src/usps/layout.py``: ξ₁[5], ξ₂[5], F[3] (inertial thrust F R e_z), p[4] = (m_q, m_p, l, g).
+Inputs follow ``usps.spec``: ξ₁[5], ξ₂[5], F[3] (inertial thrust F R e_z), p[4] = (m_q, m_p, l, g).
 """
 
 import casadi as ca
 
+from derive import equations as eq
 from derive import model
 from derive.codegen import SympyToCasadi
+from derive.equations import CASADI as b
+from usps import spec
 
 xi1 = ca.SX.sym("xi1", 5)
 xi2 = ca.SX.sym("xi2", 5)
@@ -105,11 +108,6 @@ def payload_acceleration_sx(xi1_, xi2_, force, params):
     return ca.substitute(forward_dynamics_sx(), ca.vertcat(xi1, xi2, F, p), ca.vertcat(xi1_, xi2_, force, params))
 
 
-def rigid_body_sx(w, tau, Jd):
-    """J ω̇ + ω × J ω = τ, J = diag(Jd)."""
-    return (tau - ca.cross(w, Jd * w)) / Jd
-
-
 x_payload = ca.SX.sym("x", 16)
 x_uav = ca.SX.sym("x", 12)
 thrust = ca.SX.sym("thrust")
@@ -121,23 +119,23 @@ Jd = ca.SX.sym("J", 3)
 def payload_plant():
     """ẋ of the 16-state slung-payload plant (ξ₁, ξ₂, Θ, ω): thrust F along the actual R e_z, torque τ,
     disturbance acceleration d added to q̈."""
-    x = x_payload
-    Theta, w = x[10:13], x[13:16]
+    x, blocks = x_payload, spec.PAYLOAD
+    Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
     att = attitude_sx(Theta)
-    acc = payload_acceleration_sx(x[0:5], x[5:10], thrust * att["R"][:, 2], p)
+    acc = payload_acceleration_sx(x[blocks["xi1"]], x[blocks["xi2"]], thrust * att["R"][:, 2], p)
     acc[0:3] = acc[0:3] + dist
-    xdot = ca.vertcat(x[5:10], acc, att["Pi"] @ w, rigid_body_sx(w, tau, Jd))
+    xdot = ca.vertcat(x[blocks["xi2"]], acc, att["Pi"] @ w, eq.body_acceleration(b, w, tau, Jd))
     return _function("usps_plant_payload", [x, thrust, tau, dist, p, Jd], ["x", "F", "tau", "d", "p", "J"],
                      [xdot], ["xdot"])
 
 
 def uav_plant():
     """ẋ of the 12-state payload-free UAV (23): q̈ = F R e_z / m_q − g e_z + d, plus attitude."""
-    x = x_uav
-    Theta, w = x[6:9], x[9:12]
+    x, blocks = x_uav, spec.UAV
+    Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
     att = attitude_sx(Theta)
-    acc = thrust * att["R"][:, 2] / p[0] - ca.vertcat(0, 0, p[3]) + dist
-    xdot = ca.vertcat(x[3:6], acc, att["Pi"] @ w, rigid_body_sx(w, tau, Jd))
+    acc = eq.uav_acceleration(b, thrust * att["R"][:, 2], p[0], p[3], dist)
+    xdot = ca.vertcat(x[blocks["v"]], acc, att["Pi"] @ w, eq.body_acceleration(b, w, tau, Jd))
     return _function("usps_plant_uav", [x, thrust, tau, dist, p, Jd], ["x", "F", "tau", "d", "p", "J"],
                      [xdot], ["xdot"])
 

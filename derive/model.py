@@ -10,28 +10,29 @@ from functools import cache
 
 import sympy as sp
 
-from derive import layout
+from derive import equations
+from usps import spec
 
 # --- symbols --------------------------------------------------------------------------
 
 t = sp.Symbol("t", real=True)
-m_q, m_p, l, g = sp.symbols(" ".join(layout.PARAMS), positive=True)
-Jxx, Jyy, Jzz = sp.symbols(" ".join(layout.INERTIA), positive=True)
+m_q, m_p, l, g = sp.symbols(" ".join(spec.PARAMS), positive=True)
+Jxx, Jyy, Jzz = sp.symbols(" ".join(spec.INERTIA), positive=True)
 PARAMS = sp.Matrix([m_q, m_p, l, g])
 J = sp.diag(Jxx, Jyy, Jzz)
 m_t = m_q + m_p  # total mass, as the paper writes it in (18)
 
-xi1 = sp.Matrix(sp.symbols(" ".join(layout.XI1), real=True))
-xi2 = sp.Matrix(sp.symbols(" ".join(layout.XI2), real=True))
+xi1 = sp.Matrix(sp.symbols(" ".join(spec.XI1), real=True))
+xi2 = sp.Matrix(sp.symbols(" ".join(spec.XI2), real=True))
 xi2dot = sp.Matrix(sp.symbols("aqx aqy aqz ddg1 ddg2", real=True))
 q, v = xi1[:3, 0], xi2[:3, 0]
 g1, g2 = xi1[3], xi1[4]
 dg1, dg2 = xi2[3], xi2[4]
 F = sp.Matrix(sp.symbols("Fx Fy Fz", real=True))  # thrust in the inertial frame, F R e_z
 
-Theta = sp.Matrix(sp.symbols(" ".join(layout.THETA), real=True))
+Theta = sp.Matrix(sp.symbols(" ".join(spec.THETA), real=True))
 Thetadot = sp.Matrix(sp.symbols("dphi dtheta dpsi", real=True))
-omega = sp.Matrix(sp.symbols(" ".join(layout.OMEGA), real=True))
+omega = sp.Matrix(sp.symbols(" ".join(spec.OMEGA), real=True))
 phi, theta, psi = Theta
 e_z = sp.Matrix([0, 0, 1])
 
@@ -171,10 +172,6 @@ def tether_tension(xi2dot_expr):
     return (m_p * (payload_acceleration(xi2dot_expr) + g * e_z).T * n)[0]
 
 
-def energy():
-    return kinetic_energy() + potential_energy()
-
-
 # --- hover linearisation -------------------------------------------------------------
 
 def hover_linearisation():
@@ -221,11 +218,6 @@ def euler_rate_matrix():
     return body_rate_matrix().inv().applyfunc(lambda e: sp.simplify(sp.trigsimp(e)))
 
 
-def rigid_body_torque(omega_dot, w=omega):
-    """J ω̇ + ω × J ω = τ."""
-    return J * omega_dot + w.cross(J * w)
-
-
 def body_rate_matrix_dot():
     """Ẇ = Σ_k ∂W/∂Θ_k Θ̇_k."""
     return body_rate_matrix().applyfunc(lambda e: time_derivative(e, Theta, Thetadot))
@@ -234,11 +226,11 @@ def body_rate_matrix_dot():
 def input_transformation(theta_c_ddot, tau_hat):
     """(9), corrected: τ = ω × Jω + J Ẇ Θ̇ + J W (Θ̈_c + τ̂), with ω = W Θ̇ = Π⁻¹ Θ̇.
 
-    Substituted into J ω̇ + ω × Jω = τ it gives ë_Θ = τ̂ exactly (checked in check.py).
+    Substituted into J ω̇ + ω × Jω = τ it gives ë_Θ = τ̂ exactly (checked in check.py). The formula is
+    ``equations.input_transformation``, the one the controller kernels emit.
     """
-    W = body_rate_matrix()
-    w = W * Thetadot
-    return w.cross(J * w) + J * body_rate_matrix_dot() * Thetadot + J * W * (theta_c_ddot + tau_hat)
+    return equations.input_transformation(equations.SYMPY, body_rate_matrix(), body_rate_matrix_dot(), Thetadot,
+                                          J.diagonal().T, theta_c_ddot, tau_hat)
 
 
 def thrust_direction(angles=Theta):

@@ -1,29 +1,45 @@
 """Pinned tool versions and the input hash stamped into every generated file.
 
-The hash covers the derivation sources, the templates, the layout module and
+The hash covers the derivation sources, the templates, the spec module and
 the tool versions, so a stale file in ``generated/`` is detectable by hashing
-alone (``python -m derive --stale``), without running SymPy.
+alone (``python -m derive --stale``), without running SymPy. The pins themselves
+are the ``derive`` extra of pyproject.toml, their one place.
 """
 
 import hashlib
+import re
 import pathlib
 from importlib import metadata
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DERIVE = ROOT / "derive"
 
-# the tools whose versions shape generated output; pyproject.toml pins the same
-PINNED = ("sympy", "mpmath", "casadi", "jinja2", "markupsafe")
+def pins():
+    """{tool: version} of the ``derive`` extra in pyproject.toml: the tools whose versions shape generated/."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    extra = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["derive"]
+    return dict(requirement.split("==") for requirement in extra)
 
 
 def tool_versions():
-    return {name: metadata.version(name) for name in PINNED}
+    return {name: metadata.version(name) for name in pins()}
+
+
+def check_pins():
+    """Refuse to generate with other tool versions than the pinned ones: the output would differ."""
+    wrong = [f"{k} {v} (pinned {pins()[k]})" for k, v in tool_versions().items() if v != pins()[k]]
+    if wrong:
+        raise SystemExit("installed tools differ from the pins in pyproject.toml: " + ", ".join(wrong)
+                         + "; run `make derive`")
 
 
 def input_files():
     files = sorted(p for p in DERIVE.rglob("*") if p.is_file() and p.suffix in {".py", ".j2"}
                    and "__pycache__" not in p.parts)
-    return files + [ROOT / "src" / "usps" / "layout.py"]
+    return files + [ROOT / "src" / "usps" / "spec.py"]
 
 
 def input_hash():
@@ -54,7 +70,5 @@ def c_banner(source):
 
 def stamped_hash(text):
     """The input hash recorded in a generated file's banner, or None."""
-    for line in text.splitlines()[:12]:
-        if "Input hash: " in line:
-            return line.split("Input hash: ", 1)[1].split()[0].strip()
-    return None
+    m = re.search(r"Input hash: ([0-9a-f]+)", "\n".join(text.splitlines()[:12]))
+    return m.group(1) if m else None

@@ -4,6 +4,8 @@ import sys
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 # derive/ is a top-level folder, not an installed package
 sys.path.insert(0, str(ROOT))
+# the installed usps (with its compiled extensions) first: derive/ would otherwise import the source tree's
+import usps  # noqa: E402,F401
 
 
 def pytest_addoption(parser):

@@ -9,7 +9,8 @@ import pytest
 from tests.cbuild import GENERATED, STRICT
 
 SOURCES = sorted(p.name for p in GENERATED.glob("*.c"))
-COMPILERS = [c for c in ("gcc", "clang") if shutil.which(c)]
+# clang comes with `make test`'s Debian tools; gcc is always there
+COMPILERS = ["gcc", pytest.param("clang", marks=pytest.mark.toolchain)]
 
 
 @pytest.mark.parametrize("cc", COMPILERS)

@@ -5,15 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from usps import bindings, config, layout
+from usps import bindings, config, spec
 from usps.config import Gains, Params, SimConfig, Trajectory
 
-LOG = layout.log_slices()
+LOG = spec.log_slices()
 
 L = bindings.lib()
 P = Params()
 TARGET = (0.5, 1.0, 2.5)
-S = {name: code for code, (name, _) in enumerate(layout.STATUS)}
+S = {name: code for code, (name, _) in enumerate(spec.STATUS)}
 
 
 def payload_config(name, saturation="tanh", **kw):
@@ -35,8 +35,8 @@ def fig3_state(cfg):
     return config.initial_state(cfg, qz=1.0, theta=math.radians(10))
 
 
-PAYLOAD_CASES = [(n, s) for n, eq in layout.PAYLOAD_CONTROLLERS.items() for s in layout.saturations_of(eq)]
-UAV_CASES = [(n, s) for n, eq in layout.UAV_CONTROLLERS.items() for s in layout.saturations_of(eq)]
+PAYLOAD_CASES = [(n, s) for n, eq in spec.PAYLOAD_CONTROLLERS.items() for s in spec.saturations_of(eq)]
+UAV_CASES = [(n, s) for n, eq in spec.UAV_CONTROLLERS.items() for s in spec.saturations_of(eq)]
 
 
 def test_gravity_compensated_hover_is_an_exact_equilibrium():
@@ -88,7 +88,7 @@ def test_pid_removes_the_steady_error_that_pd_keeps_under_disturbance():
     assert errs["pd"] > 0.05 and errs["pid"] < 0.1 * errs["pd"], errs
 
 
-@pytest.mark.parametrize("sat", layout.SATURATIONS)
+@pytest.mark.parametrize("sat", spec.SATURATIONS)
 def test_nested_saturation_force_never_exceeds_its_bound(sat):
     cfg = payload_config("nested-sat", sat)
     bound = np.array(cfg.gains.kc1) * cfg.gains.sat_level
@@ -137,7 +137,7 @@ def call_control(params=P, gains=None, x=None, qd=None):
     gains = gains or Gains.for_controller("payload", "pd")
     x = np.zeros(16) if x is None else x
     qd = np.zeros((5, 3)) if qd is None else qd
-    return L.control(params, gains, qd, x)[0]
+    return L.control(params, gains, x, qd)[0]
 
 
 def raw_params(**kw):
@@ -167,7 +167,7 @@ def control_with(p=None, k=None, x=None, r=None, kind="payload"):
 def bad_gains(**kw):
     k = L.gains(Gains.for_controller("payload", "pd"))
     for name, v in kw.items():
-        if name in layout.GAIN_VECTORS:
+        if name in spec.GAIN_VECTORS:
             getattr(k, name)[1] = v
         else:
             setattr(k, name, v)
@@ -177,7 +177,7 @@ def bad_gains(**kw):
 def state(**kw):
     x = np.zeros(16)
     for n, v in kw.items():
-        x[layout.PAYLOAD_STATE.index(n)] = v
+        x[spec.PAYLOAD_STATE.index(n)] = v
     return x
 
 

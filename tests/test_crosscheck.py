@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from usps import bindings, layout, reference as R, scenarios, sim
+from usps import bindings, reference as R, scenarios, sim, spec
 from usps.config import Gains, Params
 
 L = bindings.lib()
@@ -61,14 +61,14 @@ def test_fdyn_property_against_reference(gammas, rest, m_p, l):
     xi1 = [rest[0], rest[1], rest[2], gammas[0], gammas[1]]
     xi2 = rest[3:8]
     F = [rest[0], -rest[1], 10 + rest[2]]
-    p = [1.121, m_p, l, 9.81]
+    p = Params(m_p=m_p, l=l).vector
     got = L.call("usps_fdyn", xi1, xi2, F, p)
     want = R.accelerations(xi1, xi2, F, p)
     assert np.allclose(got, want, rtol=1e-11, atol=1e-11 * max(1.0, np.abs(want).max()))
 
 
-VARIANTS = [(fam, name, sat) for fam, table in (("payload", layout.PAYLOAD_CONTROLLERS), ("uav", layout.UAV_CONTROLLERS))
-            for name, eq in table.items() for sat in layout.saturations_of(eq)]
+VARIANTS = [(fam, name, sat) for fam, table in (("payload", spec.PAYLOAD_CONTROLLERS), ("uav", spec.UAV_CONTROLLERS))
+            for name, eq in table.items() for sat in spec.saturations_of(eq)]
 
 
 def test_controller_against_reference_at_random_states():
@@ -79,22 +79,22 @@ def test_controller_against_reference_at_random_states():
     for fam, name, sat in VARIANTS:
         P = Params(m_p=rng.uniform(0.05, 1.0)) if fam == "payload" else Params(m_p=0.0)
         K = Gains.for_controller(fam, name, saturation=sat)
-        n = layout.N_PAYLOAD_STATE if fam == "payload" else layout.N_UAV_STATE
+        n = spec.N_PAYLOAD_STATE if fam == "payload" else spec.N_UAV_STATE
         for _ in range(per_variant):
             x = rng.uniform(-0.6, 0.6, n)
             qd = rng.uniform(-0.6, 0.6, (5, 3))
             chibar, psi, d = rng.uniform(-1, 1, 3), tuple(rng.uniform(-0.6, 0.6, 3)), rng.uniform(-0.3, 0.3, 3)
-            status, got = L.control(P, K, qd, x, chibar, psi, d)
+            status, got = L.control(P, K, x, qd, psi, chibar, d)
             assert status == 0
-            want = R.control(K, P.vector, P.J, x, chibar, qd, psi, d)
+            want = R.control(P, K, x, qd, psi, chibar, d)
             for field, value in got.items():
                 e = rel_err(value, np.atleast_1d(getattr(want, field)))
                 worst[field] = max(worst.get(field, 0.0), e)
     assert max(worst.values()) <= 1e-12, worst
 
 
-TRAJECTORY_CASES = [(sc, c) for sc in ("fig2a", "fig2b") for c in layout.PAYLOAD_CONTROLLERS] + \
-                   [(sc, c) for sc in ("fig3a", "fig3b") for c in layout.UAV_CONTROLLERS]
+TRAJECTORY_CASES = [(sc, c) for sc in ("fig2a", "fig2b") for c in spec.PAYLOAD_CONTROLLERS] + \
+                   [(sc, c) for sc in ("fig3a", "fig3b") for c in spec.UAV_CONTROLLERS]
 CROSS_DT = 0.01  # both sides integrate with the same fixed step; the reference is ~0.4 ms per evaluation
 
 
@@ -129,7 +129,7 @@ def test_rk4_integration_error_against_solve_ivp():
 def test_single_precision_trajectory_bound():
     """Single vs double over the whole Fig. 2(a) run of every payload controller: positions within 1e-4 m."""
     worst = 0.0
-    for controller in layout.PAYLOAD_CONTROLLERS:
+    for controller in spec.PAYLOAD_CONTROLLERS:
         d = sim.simulate("fig2a", controller)
         s = sim.simulate("fig2a", controller, precision="single")
         assert s.ok and len(s.t) == len(d.t)

@@ -5,7 +5,7 @@ import random
 import pytest
 import sympy as sp
 
-from derive import check, model
+from derive import check, equations, model
 
 
 def is_zero_matrix(m):
@@ -106,7 +106,9 @@ def test_appendix_b_lie_derivative_of_pd_lyapunov_function():
     k2 = sp.diag(*sp.symbols("k2x k2y k2z", positive=True))
     qd = sp.Matrix(sp.symbols("qdx qdy qdz", real=True))
     qt = model.q - qd
-    Fc = -k1 * qt - k2 * model.v + model.m_t * model.g * model.e_z  # (18)
+    gains = {"kc1": k1.diagonal().T, "kc2": k2.diagonal().T, "kc3": None}
+    # (18) as the kernels emit it (derive/equations.py), not restated here
+    Fc = equations.payload_force(equations.SYMPY, 18, None, qt, model.v, gains, model.m_t, model.g)
     M = model.mass_matrix()
     V = ((model.xi2.T * M * model.xi2)[0] / 2 + model.m_p * model.g * model.l * (1 - sp.cos(model.g1) * sp.cos(model.g2))
          + (qt.T * k1 * qt)[0] / 2)
@@ -132,12 +134,14 @@ def test_hover_linearisation_matches_numeric_jacobian():
     import numpy as np
 
     A, B = model.hover_linearisation()
-    params = {model.m_q: 1.121, model.m_p: 0.2, model.l: 1.0, model.g: 9.81}
+    from usps import spec
+
+    params = dict(zip(model.PARAMS, (spec.PAPER_PARAMS[n] for n in spec.PARAMS)))
     A = np.array(A.subs(params), dtype=float)
     B = np.array(B.subs(params), dtype=float)
     f = sp.lambdify((model.xi1, model.xi2, model.F), model.accelerations().subs(params))
     x0 = np.zeros(10)
-    u0 = np.array([0, 0, (1.121 + 0.2) * 9.81])
+    u0 = np.array([0, 0, (params[model.m_q] + params[model.m_p]) * params[model.g]])
 
     def rhs(x, u):
         return np.concatenate([x[5:], np.array(f(x[:5], x[5:], u), dtype=float).ravel()])
@@ -182,6 +186,8 @@ def test_committed_paper_check_json_schema():
     import pathlib
 
     data = json.loads((pathlib.Path(__file__).resolve().parents[1] / "generated" / "paper_check.json").read_text())
+    assert set(data) == {"generated_by", "items"} and "Input hash: " in data["generated_by"]
+    data = data["items"]
     assert isinstance(data, list) and len(data) == 69
     for it in data:
         assert set(it) == {"item", "equation", "printed", "derived", "status", "note"}

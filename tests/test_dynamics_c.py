@@ -7,7 +7,8 @@ import pytest
 import sympy as sp
 
 from derive import model
-from tests.cbuild import GENERATED, CasadiLib, compile_shared
+from usps import bindings
+from usps.config import Params
 
 N_STATES = 1000
 GAMMA_MAX = np.deg2rad(80.0)
@@ -15,11 +16,21 @@ GAMMA_MAX = np.deg2rad(80.0)
 SINGLE_BOUND = 5e-6  # measured 6.5e-7 (M⁻¹ at |γ₂| ≈ 80°); tension taken relative to its terms
 
 
+class AllOutputs:
+    """The bindings' generic call, every output as a list (the strict builds are test_c_builds.py's)."""
+
+    def __init__(self, precision):
+        self.L = bindings.lib(precision)
+        self.lib = self.L.lib
+
+    def __call__(self, name, *inputs):
+        out = self.L.call(name, *inputs)
+        return [np.asarray(o, float) for o in (out if isinstance(out, list) else [out])]
+
+
 @pytest.fixture(scope="module")
-def libs(tmp_path_factory):
-    d = tmp_path_factory.mktemp("dyn")
-    src = [GENERATED / "usps_dynamics.c"]
-    return CasadiLib(compile_shared(d, src)), CasadiLib(compile_shared(d, src, single=True), single=True)
+def libs():
+    return AllOutputs("double"), AllOutputs("single")
 
 
 def random_states(n, seed=0):
@@ -53,8 +64,7 @@ def rel_err(a, b):
     return np.linalg.norm(a - b) / max(np.linalg.norm(b), 1e-300)
 
 
-def test_strict_builds_both_precisions(libs):
-    # the fixture compiled with -Werror in both precisions; the symbols are there
+def test_both_precisions_are_built(libs):
     dbl, sgl = libs
     assert dbl.lib.usps_fdyn_n_in() == 4 and sgl.lib.usps_fdyn_n_in() == 4
 
@@ -118,7 +128,7 @@ def rk4(f, x, dt):
 
 def test_energy_conserved_without_thrust(libs):
     dbl, _ = libs
-    p = np.array([1.121, 0.2, 1.0, 9.81])
+    p = np.array(Params().vector)
     x = np.array([0, 0, 0, 0.6, -0.4, 0.3, -0.2, 0.1, 0.5, -0.8])
 
     def f(x):
@@ -138,7 +148,7 @@ def test_energy_conserved_without_thrust(libs):
 def test_tension_at_hover_and_through_zero(libs):
     """At rest with γ = 0 the payload feels T = m_p F_z / m_t (hand derivation): m_p g at hover, 0 at F_z = 0."""
     dbl, _ = libs
-    p = np.array([1.121, 0.2, 1.0, 9.81])
+    p = np.array(Params().vector)
     m_t = p[0] + p[1]
     rest = np.zeros(5)
     assert dbl("usps_tension", rest, rest, [0, 0, m_t * p[3]], p)[0][0] == pytest.approx(p[1] * p[3], rel=1e-14)
@@ -150,7 +160,7 @@ def test_tension_at_hover_and_through_zero(libs):
 
 def test_hover_linearisation_function(libs):
     dbl, _ = libs
-    p = np.array([1.121, 0.2, 1.0, 9.81])
+    p = np.array(Params().vector)
     A, B = dbl("usps_hover_AB", p)
     x0, u0 = np.zeros(10), np.array([0, 0, (p[0] + p[1]) * p[3]])
 

@@ -7,6 +7,7 @@ import pytest
 
 from usps import firmware, sim
 
+pytestmark = [pytest.mark.slow, pytest.mark.toolchain]
 
 
 @pytest.fixture(scope="module")

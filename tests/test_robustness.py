@@ -11,11 +11,11 @@ import mpmath
 import numpy as np
 import pytest
 
-from usps import bindings, layout, scenarios, sim
+from usps import bindings, scenarios, sim, spec
 from usps.config import Gains, Params, SimConfig, Trajectory, UspsError
 from tests.cbuild import CSRC, GENERATED, STRICT
 
-RUNTIME = [GENERATED / f for f in ("usps_sim.c", "usps_controller.c", "usps_control_kernels.c", "usps_dynamics.c")]
+RUNTIME = sorted(GENERATED.glob("*.c"))
 FUZZ_SECONDS = int(os.environ.get("USPS_FUZZ_SECONDS", "30"))
 
 # --- the Python API: one case per rule ---------------------------------------------------------
@@ -84,7 +84,7 @@ def payload(**gains):
 
 
 L = bindings.lib()
-S = {name: code for code, (name, _) in enumerate(layout.STATUS)}
+S = {name: code for code, (name, _) in enumerate(spec.STATUS)}
 
 
 def run_until_stop(cfg, x0, dt=0.001, n=20000):
@@ -134,6 +134,8 @@ def test_slack_tether_scenario():
 
 # --- fuzzing under ASan + UBSan, memcheck ------------------------------------------------------
 
+@pytest.mark.slow
+@pytest.mark.toolchain
 def test_fuzz_entry_points_under_sanitizers(tmp_path):
     assert shutil.which("clang"), "clang missing: `make test` installs it"
     exe = tmp_path / "fuzz"
@@ -149,6 +151,8 @@ def test_fuzz_entry_points_under_sanitizers(tmp_path):
     assert r.returncode == 0 and runs and int(runs.group(1)) > 1000, r.stderr[-3000:]
 
 
+@pytest.mark.slow
+@pytest.mark.toolchain
 def test_c_harness_under_valgrind(tmp_path):
     assert shutil.which("valgrind"), "valgrind missing: `make test` installs it"
     exe = tmp_path / "harness"
@@ -193,7 +197,7 @@ def edge_errors(delta, lib, n=20, seed=0):
     """
     rng = np.random.default_rng(seed)
     arithmetic = total = 0.0
-    p = np.array([1.121, 0.2, 1.0, 9.81])
+    p = np.array(Params().vector)
     F = np.array([0.0, 0.0, 13.0])
     for _ in range(n):
         g2 = (math.pi / 2 - delta) * rng.choice([-1, 1])
@@ -211,7 +215,7 @@ def test_error_growth_towards_the_singularity_and_the_guard():
     """fdyn as γ₂ → π/2 in double and float: the block-elimination arithmetic stays at rounding level;
     what grows is the conditioning (state rounding × 2 tan γ₂). The guard USPS_SWING_LIMIT is where
     single precision's total error is still ≤ 1e-5."""
-    guard_delta = math.pi / 2 - layout.SWING_LIMIT
+    guard_delta = math.pi / 2 - spec.SWING_LIMIT
     deltas = (1e-1, guard_delta, 1e-2, 1e-3, 1e-4, 1e-6)
     rows = [(d, edge_errors(d, L), edge_errors(d, bindings.lib("single"))) for d in deltas]
     print("\n pi/2-|g2|   double arith.  double total   single arith.  single total")

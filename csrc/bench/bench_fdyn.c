@@ -10,6 +10,7 @@
 #include <time.h>
 #include <string.h>
 #include <stdlib.h>
+#include "usps_paper_config.h" /* the paper's parameters, from usps.spec */
 #ifdef IMPL_USPS
 #include "usps_dynamics.h"
 typedef usps_real real;
@@ -31,7 +32,7 @@ int main(int argc, char** argv) {
   int i, j, rep;
   volatile double sink = 0;
   for (i = 0; i < NS; ++i) for (j = 0; j < 17; ++j) { s = s * 1103515245u + 12345u; S[i][j] = (real)((s >> 8) % 10000) / (real)10000.0 - (real)0.5; }
-  for (i = 0; i < NS; ++i) { S[i][3] *= 2; S[i][4] *= 2; S[i][12] += 13; S[i][13] = 1.121; S[i][14] = 0.2; S[i][15] = 1; S[i][16] = 9.81; }
+  for (i = 0; i < NS; ++i) { S[i][3] *= 2; S[i][4] *= 2; S[i][12] += 13; S[i][13] = USPS_PAPER_M_Q; S[i][14] = USPS_PAPER_M_P; S[i][15] = USPS_PAPER_L; S[i][16] = USPS_PAPER_G; }
   for (rep = 0; rep < REPS; ++rep) {
     double t0 = now(), acc = 0;
     for (k = 0; k < iters; ++k) {

@@ -9,7 +9,7 @@
 #include <stdint.h>
 #include <stdio.h>
 
-#include "paper_config.h"
+#include "usps_paper_config.h"
 #include "usps_sim.h"
 
 #define N_X (USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR)

@@ -56,7 +56,8 @@ static int finite_all(const usps_real* v, int n) {
   return 1;
 }
 
-static const int controllers[] = {18, 19, 20, 21, 28, 29, 30, 31};
+#define USPS_LIST_ITEM(c) c,
+static const int controllers[] = {USPS_FOR_EACH_CONTROLLER(USPS_LIST_ITEM)};
 
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   reader r = {data, size, 0};
@@ -69,7 +70,7 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   uint8_t sel = take_byte(&r);
 
   memset(&cfg, 0, sizeof cfg);
-  cfg.gains.controller = controllers[sel % 8];
+  cfg.gains.controller = controllers[sel % USPS_N_CONTROLLERS];
   cfg.gains.saturation = (sel >> 3) & 1;
   with_payload = usps_controller_has_payload(cfg.gains.controller);
   /* parameters and gains: offset to be mostly valid, but the fuzzer can reach any value */

@@ -7,7 +7,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "paper_config.h"
+#include "usps_paper_config.h"
 #include "usps_sim.h"
 
 static int failures = 0;
@@ -21,16 +21,18 @@ static int failures = 0;
   } while (0)
 
 int main(void) {
-  static const int controllers[] = {18, 19, 20, 21, 28, 29, 30, 31};
+#define USPS_LIST_ITEM(c) c,
+  static const int controllers[] = {USPS_FOR_EACH_CONTROLLER(USPS_LIST_ITEM)};
   usps_sim_config c, batch_cfg[4];
   usps_real x0[4 * 19], xf[4 * 19], x_log[11 * 19], aux[11 * USPS_N_LOG], ms[4], mt[4], ts[4];
   int st[4], stop_steps[4], n, stop, k, i, s;
 
-  for (k = 0; k < 8; ++k) {
+  for (k = 0; k < USPS_N_CONTROLLERS; ++k) {
     int nx;
     usps_paper_config(&c, controllers[k]);
     nx = usps_sim_state_size(c.gains.controller);
-    EXPECT(nx == (controllers[k] < 28 ? 19 : 15));
+    EXPECT(nx == (usps_controller_has_payload(controllers[k]) ? USPS_N_PAYLOAD_STATE : USPS_N_UAV_STATE) +
+                     USPS_N_CHIBAR);
     for (i = 0; i < nx; ++i) x0[i] = USPS_R(0.0);
     x0[0] = USPS_R(-0.5);
     x0[2] = USPS_R(1.5);

@@ -14,8 +14,8 @@ GENERATED = ROOT / "generated"
 CSRC = ROOT / "csrc"
 HEADERS = (GENERATED / "usps_types.h", GENERATED / "usps_controller.h", GENERATED / "usps_sim.h",
            CSRC / "usps_packed.h")
-SOURCES = tuple(GENERATED / s for s in ("usps_dynamics.c", "usps_control_kernels.c", "usps_controller.c",
-                                          "usps_sim.c")) + (CSRC / "usps_packed.c",)
+# every generated source: the dynamics, one file per controller kernel, the controller and the simulator
+SOURCES = tuple(sorted(GENERATED.glob("*.c"))) + (CSRC / "usps_packed.c",)
 # the strict flags are enforced by the tests on the generated sources alone; cffi's glue is not pedantic-clean
 CFLAGS = ["-O2"]
 _CASADI_DECL = re.compile(r"^int (usps_\w+)\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "

@@ -6,8 +6,8 @@ The C calls release the GIL (cffi does so for every call), so batches can run on
 
 import numpy as np
 
-from usps import layout
-from usps.config import UspsError
+from usps import spec
+from usps.config import Gains, Params, SimConfig, Trajectory, UspsError
 
 
 def _module(precision):
@@ -25,12 +25,12 @@ class CError(RuntimeError):
 
     def __init__(self, status, where=""):
         self.status = status
-        self.name = layout.STATUS[status][0] if 0 <= status < len(layout.STATUS) else str(status)
+        self.name = spec.STATUS[status][0] if 0 <= status < len(spec.STATUS) else str(status)
         super().__init__(f"{where}: {self.name}: {status_message(status)}")
 
 
 def status_message(status):
-    return layout.STATUS[status][1] if 0 <= status < len(layout.STATUS) else "unknown status"
+    return spec.STATUS[status][1] if 0 <= status < len(spec.STATUS) else "unknown status"
 
 
 class Lib:
@@ -59,7 +59,7 @@ class Lib:
         shapes_in, shapes_out = self._casadi_signature(name)
         if len(inputs) != len(shapes_in):
             raise UspsError(name, f"takes {len(shapes_in)} inputs, got {len(inputs)}")
-        ins = [np.ascontiguousarray(np.asarray(x, dtype=self.dtype).reshape(-1)) for x in inputs]
+        ins = [_array(f"{name} input {k}", x, None, self.dtype).reshape(-1) for k, x in enumerate(inputs)]
         for x, (r, c), k in zip(ins, shapes_in, range(len(ins))):
             if x.size != r * c:
                 raise UspsError(f"{name} input {k}", f"must have {r * c} entries, got {x.size}")
@@ -102,37 +102,59 @@ class Lib:
 
     # --- structs ----------------------------------------------------------------------
 
-    def params(self, p):
+    def params(self, p: Params):
+        """A usps_params struct of a validated Params."""
         s = self.ffi.new("usps_params*")
-        s.m_q, s.m_p, s.l, s.g = p.m_q, p.m_p, p.l, p.g
+        for name in spec.PARAMS:
+            setattr(s, name, getattr(p, name))
         s.J = list(p.J)
         return s
 
-    def gains(self, k):
+    def gains(self, k: Gains):
+        """A usps_gains struct of validated Gains."""
         s = self.ffi.new("usps_gains*")
         s.controller = k.equation
-        s.saturation = layout.SATURATIONS.index(k.saturation)
-        for name in layout.GAIN_VECTORS:
+        s.saturation = spec.SATURATIONS.index(k.saturation)
+        for name in spec.GAIN_VECTORS:
             setattr(s, name, list(getattr(k, name)))
         s.alpha, s.sat_level = k.alpha, k.sat_level
         return s
 
     def reference(self, qd_derivs, psi=(0.0, 0.0, 0.0)):
-        """qd_derivs: 5×3 (q_d and its derivatives to 4th order)."""
+        """A usps_reference struct; qd_derivs: 5×3 (q_d and its derivatives to 4th order), psi: 3."""
+        qd = _array("qd", qd_derivs, (len(spec.REFERENCE), 3), np.float64)
+        psi = _array("psi", psi, (len(spec.REFERENCE_YAW),), np.float64)
         s = self.ffi.new("usps_reference*")
-        for name, row in zip(layout.REFERENCE, np.asarray(qd_derivs, dtype=float)):
+        for name, row in zip(spec.REFERENCE, qd):
             setattr(s, name, list(row))
-        s.psi_c, s.dpsi_c, s.ddpsi_c = psi
+        for name, v in zip(spec.REFERENCE_YAW, psi):
+            setattr(s, name, float(v))
         return s
 
-    def sim_config(self, cfg):
+    def trajectory(self, t: Trajectory):
+        """A usps_trajectory struct of a validated Trajectory."""
+        s = self.ffi.new("usps_trajectory*")
+        for name in spec.TRAJECTORY_VECTORS:
+            setattr(s, name, list(getattr(t, name)))
+        for name in spec.TRAJECTORY_SCALARS:
+            setattr(s, name, getattr(t, name))
+        return s
+
+    def reference_at(self, traj: Trajectory, t: float):
+        """q_d and its 4 derivatives (5×3) and (ψ_c, ψ̇_c, ψ̈_c) at time t, by the generated evaluator."""
+        r = self.ffi.new("usps_reference*")
+        status = self.lib.usps_trajectory_eval(self.trajectory(traj), float(t), r)
+        if status != 0:
+            raise CError(status, "usps_trajectory_eval")
+        qd = np.array([list(getattr(r, name)) for name in spec.REFERENCE], dtype=float)
+        return qd, np.array([getattr(r, name) for name in spec.REFERENCE_YAW], dtype=float)
+
+    def sim_config(self, cfg: SimConfig):
+        """A usps_sim_config struct of a validated SimConfig."""
         s = self.ffi.new("usps_sim_config*")
         s.params = self.params(cfg.params)[0]
         s.gains = self.gains(cfg.gains)[0]
-        t = cfg.trajectory
-        for name in ("center", "amplitude", "omega", "phase", "velocity"):
-            setattr(s.traj, name, list(getattr(t, name)))
-        s.traj.psi0, s.traj.psi_rate = t.psi0, t.psi_rate
+        s.traj = self.trajectory(cfg.trajectory)[0]
         s.d = list(cfg.disturbance)
         s.thrust_max = cfg.thrust_max
         s.torque_max = list(cfg.torque_max)
@@ -140,20 +162,32 @@ class Lib:
         return s
 
     # --- controller and simulator ---------------------------------------------------
+    # Every array is converted, then its shape checked against the size the C code reads or writes
+    # before the call: a wrong length is an error naming the argument, never an out-of-bounds access.
 
-    def control(self, params, gains, qd_derivs, x, chibar=(0.0, 0.0, 0.0), psi=(0.0, 0.0, 0.0), d=(0.0, 0.0, 0.0)):
-        """One controller step; returns (status, dict of outputs)."""
-        ffi = self.ffi
-        x = np.ascontiguousarray(x, dtype=self.dtype)
-        chibar = np.ascontiguousarray(chibar, dtype=self.dtype)
-        db = ffi.from_buffer("usps_real[]", np.ascontiguousarray(d, dtype=self.dtype))
+    def _state_size(self, gains: Gains) -> int:
+        return spec.N_PAYLOAD_STATE if gains.has_payload else spec.N_UAV_STATE
+
+    def control(self, params: Params, gains: Gains, x, qd_derivs, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0),
+                d=(0.0, 0.0, 0.0)):
+        """One controller step on the plant state x; returns (status, {output name: array}).
+
+        The argument order of ``reference.control``. qd_derivs: q_d and its 4 derivatives (5×3);
+        psi: (ψ_c, ψ̇_c, ψ̈_c); chibar: the PID integrator (UAV controllers); d: known disturbance on q̈.
+        """
+        ffi, buf = self.ffi, self.ffi.from_buffer
+        _require(params, Params, "params")
+        _require(gains, Gains, "gains")
+        x = _array("x", x, (self._state_size(gains),), self.dtype)
+        chibar = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype)
+        d = _array("d", d, (3,), self.dtype)
         out = ffi.new("usps_control*")
         p, k, r = self.params(params), self.gains(gains), self.reference(qd_derivs, psi)
-        xb = ffi.from_buffer("usps_real[]", x)
         if gains.has_payload:
-            status = self.lib.usps_control_payload(p, k, r, xb, db, out)
+            status = self.lib.usps_control_payload(p, k, r, buf("usps_real[]", x), buf("usps_real[]", d), out)
         else:
-            status = self.lib.usps_control_uav(p, k, r, xb, ffi.from_buffer("usps_real[]", chibar), db, out)
+            status = self.lib.usps_control_uav(p, k, r, buf("usps_real[]", x), buf("usps_real[]", chibar),
+                                               buf("usps_real[]", d), out)
         values = {name: np.array(ffi.unpack(getattr(out, name), n) if n > 1 else [getattr(out, name)], float)
                   for name, n in self._control_fields()}
         return status, values
@@ -161,37 +195,59 @@ class Lib:
     def _control_fields(self):
         return [(f[0], f[1].type.length if f[1].type.kind == "array" else 1) for f in self.ffi.typeof("usps_control").fields]
 
-    def derivative(self, cfg, t, x):
+    def derivative(self, cfg: SimConfig, t: float, x):
+        """usps_sim_derivative: (status, x', log row) at the simulator state x (plant, then χ̄)."""
+        _require(cfg, SimConfig, "cfg")
         s = self.sim_config(cfg)
-        x = np.ascontiguousarray(x, dtype=self.dtype)
+        x = _array("x", x, (len(cfg.state_names),), self.dtype)
         xdot = np.zeros_like(x)
-        log = np.zeros(layout.N_LOG, dtype=self.dtype)
+        log = np.zeros(spec.N_LOG, dtype=self.dtype)
         f = self.ffi.from_buffer
-        status = self.lib.usps_sim_derivative(s, t, f("usps_real[]", x), f("usps_real[]", xdot), f("usps_real[]", log))
+        status = self.lib.usps_sim_derivative(s, _number("t", t), f("usps_real[]", x), f("usps_real[]", xdot),
+                                              f("usps_real[]", log))
         return status, xdot.astype(float), log.astype(float)
 
-    def run(self, cfg, x0, dt, n_steps, every=1):
-        """usps_sim_run: returns (status, stop_step, x_log[n_samples, n_x], aux_log[n_samples, N_LOG])."""
+    def run(self, cfg: SimConfig, x0, dt: float, n_steps: int, every: int = 1):
+        """usps_sim_run: returns (status, stop_step, x_log[n_samples, n_x], aux_log[n_samples, N_LOG]).
+
+        A run that leaves the model's domain is an outcome (its status is returned, with the samples before
+        it); arguments the C refuses before integrating raise CError, as in ``batch``.
+        """
+        _require(cfg, SimConfig, "cfg")
         s = self.sim_config(cfg)
-        n_x = self.lib.usps_sim_state_size(cfg.gains.equation)
-        x0 = np.ascontiguousarray(x0, dtype=self.dtype)
-        if x0.size != n_x:
-            raise UspsError("x0", f"must have {n_x} entries, got {x0.size}")
+        x0 = _array("x0", x0, (len(cfg.state_names),), self.dtype)
+        n_steps, every = _count("n_steps", n_steps, 0), _count("every", every, 1)
         capacity = n_steps // every + 1
-        x_log = np.zeros((capacity, n_x), dtype=self.dtype)
-        aux_log = np.zeros((capacity, layout.N_LOG), dtype=self.dtype)
+        x_log = np.zeros((capacity, x0.size), dtype=self.dtype)
+        aux_log = np.zeros((capacity, spec.N_LOG), dtype=self.dtype)
         n_samples, stop_step = self.ffi.new("int*"), self.ffi.new("int*")
         f = self.ffi.from_buffer
-        status = self.lib.usps_sim_run(s, f("usps_real[]", x0), dt, n_steps, every, f("usps_real[]", x_log),
-                                       f("usps_real[]", aux_log), n_samples, stop_step)
+        status = self.lib.usps_sim_run(s, f("usps_real[]", x0), _number("dt", dt), n_steps, every,
+                                       f("usps_real[]", x_log), f("usps_real[]", aux_log), n_samples, stop_step)
+        if status in _CALL_ERRORS:
+            raise CError(status, "usps_sim_run")
         n = n_samples[0]
         return status, stop_step[0], x_log[:n].astype(float), aux_log[:n].astype(float)
 
-    def batch(self, cfgs, x0, dt, n_steps, settle_tol=0.02):
-        """usps_sim_batch over rows of x0 with one config or one per row; returns a dict of arrays."""
+    def batch(self, cfgs, x0, dt: float, n_steps: int, settle_tol: float = 0.02) -> dict:
+        """usps_sim_batch over the rows of x0 with one config or one per row; returns a dict of arrays.
+
+        Per-run outcomes are in "status"; arguments the C refuses before integrating raise CError.
+        """
         cfgs = list(cfgs)
-        x0 = np.ascontiguousarray(np.atleast_2d(x0), dtype=self.dtype)
-        n_runs, n_x = x0.shape
+        if not cfgs:
+            raise UspsError("cfgs", "must hold at least one SimConfig")
+        for i, c in enumerate(cfgs):
+            _require(c, SimConfig, f"cfgs[{i}]")
+        n_x = len(cfgs[0].state_names)
+        if any(len(c.state_names) != n_x for c in cfgs):
+            raise UspsError("cfgs", "must all drive the same plant (payload or UAV)")
+        x0 = np.atleast_2d(_array("x0", x0, None, self.dtype))
+        if x0.ndim != 2 or x0.shape[1] != n_x:
+            raise UspsError("x0", f"must have shape (n_runs, {n_x}), got {x0.shape}")
+        n_runs = x0.shape[0]
+        if len(cfgs) not in (1, n_runs):
+            raise UspsError("cfgs", f"must hold 1 or n_runs = {n_runs} configs, got {len(cfgs)}")
         arr = self.ffi.new("usps_sim_config[]", len(cfgs))
         for i, c in enumerate(cfgs):
             arr[i] = self.sim_config(c)[0]
@@ -200,7 +256,8 @@ class Lib:
                "min_tension": np.zeros(n_runs, dtype=self.dtype), "t_settle": np.zeros(n_runs, dtype=self.dtype)}
         f = self.ffi.from_buffer
         rc = self.lib.usps_sim_batch(
-            arr, len(cfgs), f("usps_real[]", x0), n_runs, dt, n_steps, settle_tol, f("usps_real[]", out["x_final"]),
+            arr, len(cfgs), f("usps_real[]", x0), n_runs, _number("dt", dt), _count("n_steps", n_steps, 0),
+            _number("settle_tol", settle_tol), f("usps_real[]", out["x_final"]),
             f("int[]", out["status"]), f("int[]", out["stop_step"]), f("usps_real[]", out["max_swing"]),
             f("usps_real[]", out["min_tension"]), f("usps_real[]", out["t_settle"]))
         if rc != 0:
@@ -208,10 +265,43 @@ class Lib:
         return out
 
 
+# statuses the simulator returns before integrating anything: errors of the call, not outcomes of a run
+_CALL_ERRORS = {spec.STATUS_CODE[n] for n in ("USPS_E_NULL", "USPS_E_PARAM", "USPS_E_GAIN", "USPS_E_CONFIG")}
+
+
+def _require(value, cls, name):
+    if not isinstance(value, cls):
+        raise UspsError(name, f"must be a {cls.__name__}, got {type(value).__name__}")
+
+
+def _array(name, value, shape, dtype):
+    """value as a C-contiguous array of dtype with exactly this shape (None: any), or UspsError."""
+    try:
+        a = np.ascontiguousarray(np.asarray(value, dtype=dtype))
+    except (TypeError, ValueError, OverflowError):
+        raise UspsError(name, "must be an array of numbers") from None
+    if shape is not None and a.shape != shape:
+        raise UspsError(name, f"must have shape {shape}, got {a.shape}")
+    return a
+
+
+def _number(name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise UspsError(name, f"must be a number, got {type(value).__name__}")
+    return float(value)
+
+
+def _count(name, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not minimum <= value < 2**31:
+        raise UspsError(name, f"must be a whole number in [{minimum}, 2^31)")
+    return int(value)
+
+
 _LIBS = {}
 
 
-def lib(precision="double"):
+def lib(precision: str = "double") -> Lib:
+    """The shared Lib of one precision ("double" or "single")."""
     if precision not in _LIBS:
         _LIBS[precision] = Lib(precision)
     return _LIBS[precision]

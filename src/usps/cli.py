@@ -130,16 +130,16 @@ def cmd_scenarios(a):
 
 
 def parser():
-    from usps import layout
+    from usps import spec
 
     ap = argparse.ArgumentParser(prog="usps", description="UAV slung-payload simulation through the generated C.")
     sub = ap.add_subparsers(dest="command", required=True)
 
     s = sub.add_parser("simulate", help="one closed-loop run to CSV (or .npz)")
     s.add_argument("--scenario", required=True, help="built-in name or a TOML file")
-    s.add_argument("--controller", help=f"payload: {', '.join(layout.PAYLOAD_CONTROLLERS)}; "
-                                        f"UAV: {', '.join(layout.UAV_CONTROLLERS)}")
-    s.add_argument("--saturation", choices=layout.SATURATIONS)
+    s.add_argument("--controller", help=f"payload: {', '.join(spec.PAYLOAD_CONTROLLERS)}; "
+                                        f"UAV: {', '.join(spec.UAV_CONTROLLERS)}")
+    s.add_argument("--saturation", choices=spec.SATURATIONS)
     s.add_argument("--duration", type=float)
     s.add_argument("--dt", type=float)
     s.add_argument("--sample-dt", type=float, default=0.01, help="output sample period (s)")

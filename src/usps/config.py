@@ -4,10 +4,12 @@ Every rule here is the rule the generated C enforces with a status code; the
 Python side checks first so that a mistake is reported by field name.
 """
 
+from __future__ import annotations
+
 import math
 from dataclasses import dataclass, field, fields, replace
 
-from usps import layout
+from usps import spec
 
 
 class UspsError(ValueError):
@@ -45,15 +47,19 @@ def _triple(name, value, check):
     return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
 
 
+_P = spec.PAPER_PARAMS
+_K = spec.PAPER_GAINS
+
+
 @dataclass(frozen=True)
 class Params:
-    """p = (m_q, m_p, l, g) and J = diag(Jxx, Jyy, Jzz), SI units (paper Section V defaults)."""
+    """p = (m_q, m_p, l, g) and J = diag(Jxx, Jyy, Jzz), SI units (defaults: paper Section V, ``spec.PAPER_PARAMS``)."""
 
-    m_q: float = 1.121
-    m_p: float = 0.2
-    l: float = 1.0
-    g: float = 9.81
-    J: tuple = (0.01, 0.0082, 0.0148)
+    m_q: float = _P["m_q"]
+    m_p: float = _P["m_p"]
+    l: float = _P["l"]
+    g: float = _P["g"]
+    J: tuple = _P["J"]
 
     def __post_init__(self):
         object.__setattr__(self, "m_q", _positive("m_q", self.m_q))
@@ -66,24 +72,14 @@ class Params:
         J = _triple("J", self.J, _positive)
         object.__setattr__(self, "J", J)
 
-    def require_payload(self):
+    def require_payload(self) -> None:
         if not self.m_p > 0:
             raise UspsError("m_p", "must be > 0 for a slung-payload controller")
 
     @property
-    def vector(self):
-        return [getattr(self, n) for n in layout.PARAMS]
-
-
-CONTROLLER_EQUATIONS = {**{("payload", k): v for k, v in layout.PAYLOAD_CONTROLLERS.items()},
-                        **{("uav", k): v for k, v in layout.UAV_CONTROLLERS.items()}}
-
-# gains the paper does not print, chosen so that each nested controller linearises to its PD sibling
-# near the target: (21) ~ (20), (30) ~ (28); every one is overridable
-DEFAULT_GAINS = {
-    18: {}, 19: {}, 20: {}, 21: {"kc2": 1.0, "kc3": 4.0},
-    28: {}, 29: {}, 30: {"kc2": 1.0, "kc3": 2.0}, 31: {},
-}
+    def vector(self) -> list:
+        """p in the order of ``spec.PARAMS``, as the generated C takes it."""
+        return [getattr(self, n) for n in spec.PARAMS]
 
 
 @dataclass(frozen=True)
@@ -96,23 +92,23 @@ class Gains:
     """
 
     equation: int = 18
-    saturation: str = "tanh"
-    kc1: tuple = (2.0, 2.0, 2.0)
-    kc2: tuple = (4.0, 4.0, 4.0)
-    kc3: tuple = (4.0, 4.0, 4.0)
-    ki: tuple = (0.2, 0.2, 0.2)
-    ktau1: tuple = (2.0, 2.0, 2.0)
-    ktau2: tuple = (4.0, 4.0, 4.0)
-    alpha: float = 0.8
-    sat_level: float = 1.0
+    saturation: str = spec.SATURATIONS[0]
+    kc1: tuple = _K["kc1"]
+    kc2: tuple = _K["kc2"]
+    kc3: tuple = _K["kc3"]
+    ki: tuple = _K["ki"]
+    ktau1: tuple = _K["ktau1"]
+    ktau2: tuple = _K["ktau2"]
+    alpha: float = _K["alpha"]
+    sat_level: float = _K["sat_level"]
 
     def __post_init__(self):
-        if self.equation not in CONTROLLER_EQUATIONS.values():
+        if self.equation not in spec.BY_EQUATION:
             raise UspsError("controller", f"must be one of the paper's equations "
-                                          f"{sorted(CONTROLLER_EQUATIONS.values())}, got {self.equation!r}")
-        if self.saturation not in layout.SATURATIONS:
-            raise UspsError("saturation", f"must be one of {', '.join(layout.SATURATIONS)}")
-        for name in layout.GAIN_VECTORS:
+                                          f"{sorted(spec.BY_EQUATION)}, got {self.equation!r}")
+        if self.saturation not in spec.SATURATIONS:
+            raise UspsError("saturation", f"must be one of {', '.join(spec.SATURATIONS)}")
+        for name in spec.GAIN_VECTORS:
             object.__setattr__(self, name, _triple(name, getattr(self, name), _positive))
         alpha = _finite("alpha", self.alpha)
         if not 0 < alpha <= 1:
@@ -121,20 +117,20 @@ class Gains:
         object.__setattr__(self, "sat_level", _positive("sat_level", self.sat_level))
 
     @classmethod
-    def for_controller(cls, family, name, **overrides):
-        try:
-            equation = CONTROLLER_EQUATIONS[(family, name)]
-        except KeyError:
-            names = [k for f, k in CONTROLLER_EQUATIONS if f == family]
+    def for_controller(cls, family: str, name: str, **overrides) -> "Gains":
+        """The gains of a controller by scenario family and name, defaults from the spec, then overrides."""
+        names = spec.controllers_of(family)
+        if name not in names:
             raise UspsError("controller", f"must be one of {', '.join(names)} for a {family} scenario, "
-                                          f"got {name!r}") from None
-        return cls(equation=equation, **{**DEFAULT_GAINS[equation], **overrides})
+                                          f"got {name!r}")
+        equation = names[name]
+        return cls(equation=equation, **{**spec.controller(equation).default_gains(), **overrides})
 
     @property
-    def has_payload(self):
-        return self.equation in layout.PAYLOAD_CONTROLLERS.values()
+    def has_payload(self) -> bool:
+        return spec.controller(self.equation).has_payload
 
-    def replace(self, **kw):
+    def replace(self, **kw) -> "Gains":
         return replace(self, **kw)
 
 
@@ -182,9 +178,10 @@ class SimConfig:
         object.__setattr__(self, "torque_max", _triple("torque_max", self.torque_max, _limit))
 
     @property
-    def state_names(self):
-        plant = layout.PAYLOAD_STATE if self.gains.has_payload else layout.UAV_STATE
-        return plant + ("chibar_x", "chibar_y", "chibar_z")
+    def state_names(self) -> tuple:
+        """The simulator's state: the plant's (``spec.PAYLOAD_STATE`` or ``spec.UAV_STATE``), then χ̄."""
+        plant = spec.PAYLOAD_STATE if self.gains.has_payload else spec.UAV_STATE
+        return plant + spec.CHIBAR
 
 
 # initial-state names besides the state's own: rate aliases, and Euler-angle rates (converted to ω = W Θ̇)
@@ -224,9 +221,9 @@ def check_state(names, x):
     for name in ("g1", "g2"):
         if name in names and not abs(x[names.index(name)]) < math.pi / 2:
             raise UspsError(name, "outside (-pi/2, pi/2) (Assumption 1)")
-        if name in names and not abs(x[names.index(name)]) < layout.SWING_LIMIT:
-            raise UspsError(name, f"beyond the swing guard |{name}| < {layout.SWING_LIMIT}")
+        if name in names and not abs(x[names.index(name)]) < spec.SWING_LIMIT:
+            raise UspsError(name, f"beyond the swing guard |{name}| < {spec.SWING_LIMIT}")
     theta = x[names.index("theta")]
-    if not abs(theta) < layout.PITCH_LIMIT:
-        raise UspsError("theta", f"at or beyond the pitch singularity guard |theta| < {layout.PITCH_LIMIT} "
+    if not abs(theta) < spec.PITCH_LIMIT:
+        raise UspsError("theta", f"at or beyond the pitch singularity guard |theta| < {spec.PITCH_LIMIT} "
                                  f"(Pi singular at +-pi/2)")

@@ -41,9 +41,11 @@ KERNEL = re.compile(r"^usps_ctrl_(payload|uav)_\d+(_tanh|_algebraic)?$")
 
 CONTROL_ONLY = r"""
 #include "usps_controller.h"
+#include "usps_paper_config.h"
 volatile usps_real sink;
 int main(void) {
-  usps_params p = {USPS_R(1.121), USPS_R(0.2), USPS_R(1.0), USPS_R(9.81), {USPS_R(0.01), USPS_R(0.0082), USPS_R(0.0148)}};
+  usps_params p = {USPS_PAPER_M_Q, USPS_PAPER_M_P, USPS_PAPER_L, USPS_PAPER_G,
+                   {USPS_PAPER_J0, USPS_PAPER_J1, USPS_PAPER_J2}};
   usps_gains k;
   usps_reference r;
   usps_control out;

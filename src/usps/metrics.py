@@ -2,6 +2,8 @@
 
 import numpy as np
 
+from usps import spec
+
 BAND = 0.02  # settling band: 2 % of each axis's initial error
 
 
@@ -46,7 +48,7 @@ def summary(res):
         "tau_rms_Nm": float(np.sqrt(np.mean(np.sum(res.log("tau") ** 2, axis=1)))),
     }
     if res.config.gains.has_payload:
-        g = res.x[:, 3:5]
+        g = res.x[:, spec.PAYLOAD["gamma"]]
         m["max_swing_deg"] = float(np.degrees(np.abs(g).max()))
         m["swing_rms_after_settling_deg"] = float(np.degrees(np.sqrt(np.mean(np.sum(g[after] ** 2, axis=1)))))
         m["final_swing_deg"] = float(np.degrees(np.abs(g[tail]).max()))

@@ -5,7 +5,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from usps import bindings, scenarios
+from usps import bindings, scenarios, spec
 from usps.config import UspsError
 
 
@@ -16,10 +16,11 @@ def initial_conditions(sc, cfg, n, seed=0, spread=0.5, gamma_max_deg=10.0):
     if not 0 <= gamma_max_deg < 85:
         raise UspsError("gamma_max", "must be in [0, 85) deg")
     rng = np.random.default_rng(seed)
+    blocks = spec.state_slices(cfg.gains.has_payload)
     x0 = np.tile(sc.initial_state(cfg), (n, 1))
-    x0[:, 0:3] += rng.uniform(-spread, spread, (n, 3))
+    x0[:, blocks["q"]] += rng.uniform(-spread, spread, (n, 3))
     if cfg.gains.has_payload:
-        x0[:, 3:5] = np.radians(rng.uniform(-gamma_max_deg, gamma_max_deg, (n, 2)))
+        x0[:, blocks["gamma"]] = np.radians(rng.uniform(-gamma_max_deg, gamma_max_deg, (n, 2)))
     return x0
 
 
@@ -51,12 +52,14 @@ def run(scenario, controller=None, n=1000, seed=0, spread=0.5, gamma_max_deg=10.
             if progress:
                 progress(done, n)
     out = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
-    qd_final = np.array(cfg.trajectory.center) + np.array(cfg.trajectory.velocity) * n_steps * dt
-    final_err = np.linalg.norm(out["x_final"][:, 0:3] - qd_final, axis=1)
+    # the reference at the end, by the generated evaluator the runs themselves used
+    qd_final = lib.reference_at(cfg.trajectory, n_steps * dt)[0][0]
+    blocks = spec.state_slices(cfg.gains.has_payload)
+    final_err = np.linalg.norm(out["x_final"][:, blocks["q"]] - qd_final, axis=1)
+    names = cfg.state_names
     table = {
-        "qx_0": x0[:, 0], "qy_0": x0[:, 1], "qz_0": x0[:, 2],
-        "g1_0": x0[:, 3] if cfg.gains.has_payload else np.zeros(n),
-        "g2_0": x0[:, 4] if cfg.gains.has_payload else np.zeros(n),
+        **{f"{name}_0": x0[:, names.index(name)] for name in spec.XI1[:3]},
+        **{f"{name}_0": x0[:, names.index(name)] if name in names else np.zeros(n) for name in spec.XI1[3:]},
         "status": out["status"], "stop_time": out["stop_step"] * dt, "final_error": final_err,
         "t_settle": out["t_settle"], "max_swing": out["max_swing"], "min_tension": out["min_tension"],
     }

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from usps import layout
+from usps import spec
 
 # --- second-order Taylor jets in time: x(t) = c0 + c1 t + c2 t² -------------------------------
 
@@ -337,22 +337,22 @@ class Commands:
 FEEDFORWARD = ("rate", "accel")
 
 
-def control(gains, P, J, x, chibar, qd, psi, d=(0.0, 0.0, 0.0), feedforward=FEEDFORWARD):
-    """The whole cascade step on the plant state x (16 with payload, 12 without).
+def control(params, gains, x, qd, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0), d=(0.0, 0.0, 0.0),
+            feedforward=FEEDFORWARD):
+    """The whole cascade step on the plant state x (16 with payload, 12 without); the argument order of
+    ``bindings.Lib.control``. qd: q_d and its 4 derivatives (5×3); psi: ψ_c, ψ̇_c, ψ̈_c.
 
     d: known disturbance acceleration on q̈; Θ_c is differentiated along the flow including it.
     feedforward: which command derivatives the attitude loop uses; dropping "rate" (Θ̇_c) or "accel"
     (Θ̈_c) is an ablation for studying the cascade, not a controller of the paper.
     """
-    K = gains
+    K, P, J = gains, params.vector, np.asarray(params.J, float)
     eq = K.equation
     sigma = saturation(K.saturation, K.sat_level)
-    payload = eq in layout.PAYLOAD_CONTROLLERS.values()
+    payload = gains.has_payload
+    blocks = spec.state_slices(payload)
     x = np.asarray(x, float)
-    if payload:
-        q, qdot, Theta, w = x[0:3], x[5:8], x[10:13], x[13:16]
-    else:
-        q, qdot, Theta, w = x[0:3], x[3:6], x[6:9], x[9:12]
+    q, qdot, Theta, w = (x[blocks[name]] for name in ("q", "v", "Theta", "omega"))
     Thetadot = euler_rates(Theta) @ w
 
     def force(qj, vj, cb, t_order):
@@ -378,7 +378,7 @@ def control(gains, P, J, x, chibar, qd, psi, d=(0.0, 0.0, 0.0), feedforward=FEED
     Fc0 = force(list(q), list(qdot), list(chibar), 0)
     F0, theta0 = attitude_command(Fc0, psi[0])
     if payload:
-        xi1, xi2 = list(x[0:5]), list(x[5:10])
+        xi1, xi2 = list(x[blocks["xi1"]]), list(x[blocks["xi2"]])
     else:
         xi1, xi2 = list(q), list(qdot)
     n = len(xi1)
@@ -422,22 +422,23 @@ def closed_loop(cfg, t, x, feedforward=FEEDFORWARD):
     P = cfg.params.vector
     J = np.asarray(cfg.params.J, float)
     payload = cfg.gains.has_payload
-    n_plant = layout.N_PAYLOAD_STATE if payload else layout.N_UAV_STATE
+    blocks = spec.state_slices(payload)
+    n_plant = spec.N_PAYLOAD_STATE if payload else spec.N_UAV_STATE
     qd, psi = reference_at(cfg.trajectory, t)
-    c = control(cfg.gains, P, J, x[:n_plant], x[n_plant:], qd, psi, cfg.disturbance, feedforward)
+    c = control(cfg.params, cfg.gains, x[:n_plant], qd, psi, x[n_plant:], cfg.disturbance, feedforward)
     F = min(c.F, cfg.thrust_max) if cfg.thrust_max > 0 else c.F
     tau = np.array([np.clip(c.tau[i], -m, m) if m > 0 else c.tau[i] for i, m in enumerate(cfg.torque_max)])
     d = np.asarray(cfg.disturbance, float)
+    Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
     if payload:
-        Theta, w = x[10:13], x[13:16]
         force = F * np.array(thrust_direction(Theta))
-        acc = np.array(accelerations(list(x[0:5]), list(x[5:10]), force, P))
+        acc = np.array(accelerations(list(x[blocks["xi1"]]), list(x[blocks["xi2"]]), force, P))
         acc[0:3] += d
-        xdot = np.concatenate([x[5:10], acc, euler_rates(Theta) @ w, rigid_body(w, tau, J), c.dchibar])
+        rates = x[blocks["xi2"]]
     else:
-        Theta, w = x[6:9], x[9:12]
         acc = F * np.array(thrust_direction(Theta)) / P[0] - np.array([0, 0, P[3]]) + d
-        xdot = np.concatenate([x[3:6], acc, euler_rates(Theta) @ w, rigid_body(w, tau, J), c.dchibar])
+        rates = x[blocks["v"]]
+    xdot = np.concatenate([rates, acc, euler_rates(Theta) @ w, rigid_body(w, tau, J), c.dchibar])
     return xdot, c, F, tau
 
 
@@ -467,8 +468,8 @@ def simulate(cfg, x0, dt, n_steps, every=1, feedforward=FEEDFORWARD):
             x = rk4_step(f, step * dt, x, dt)
         except (ValueError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError):
             break
-        if not np.all(np.isfinite(x)) or np.any(np.abs(x[swing]) >= layout.SWING_LIMIT) or \
-                abs(x[pitch]) >= layout.PITCH_LIMIT:
+        if not np.all(np.isfinite(x)) or np.any(np.abs(x[swing]) >= spec.SWING_LIMIT) or \
+                abs(x[pitch]) >= spec.PITCH_LIMIT:
             break
         if (step + 1) % every == 0:
             out.append(x.copy())

@@ -2,13 +2,13 @@
 
 import numpy as np
 
-from usps import metrics, plots, sim
+from usps import metrics, plots, sim, spec
 
 FIG2 = [("fig2a", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")] + \
        [("fig2b", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")]
 FIG3 = [(s, c) for s in ("fig3a", "fig3b") for c in ("pd", "pid", "sat-pd", "nested-sat")]
-EQ = {"pd": "(18)", "sat-pd": "(19)", "nested-sat": "(20)", "nested-sat2": "(21)"}
-EQ_UAV = {"pd": "(28)", "sat-pd": "(29)", "nested-sat": "(30)", "pid": "(31)"}
+EQ = {name: f"({eq})" for name, eq in spec.PAYLOAD_CONTROLLERS.items()}
+EQ_UAV = {name: f"({eq})" for name, eq in spec.UAV_CONTROLLERS.items()}
 
 
 def _fmt(v):
@@ -74,12 +74,15 @@ def write(out, progress=None):
               "![attitude, thrust](fig3b_pid_attitude_thrust.png)\n",
               _table([(f"{sc} {EQ_UAV[c]} {c}", m[(sc, c)]) for sc, c in FIG3], fig3_keys)]
     pd_d, pid_d = m[("fig3b", "pd")]["steady_error_m"], m[("fig3b", "pid")]["steady_error_m"]
+    cfg = runs[("fig3b", "pd")].config
+    # the static offset of (28) under a constant d on each axis: k_c1 e = m_q d, |e| = m_q |d| / k_c1
+    hand = cfg.params.m_q * np.linalg.norm(cfg.disturbance) / cfg.gains.kc1[0]
     pd_0 = m[("fig3a", "pd")]["steady_error_m"]
     lines += ["\nWhat the paper reports, and whether these runs agree:\n",
               f"- *without disturbance the UAV catches up the reference in a short time*: steady error (28) "
               f"{pd_0:.2e} m: {_verdict(pd_0 < 0.01)}.",
               f"- *with d, (28) keeps a small steady error*: {pd_d:.3f} m (hand estimate m_q d sqrt(3)/k_c1 = "
-              f"{1.121 * 0.1 * np.sqrt(3) / 2:.3f} m): {_verdict(pd_d > 0.02)}.",
+              f"{hand:.3f} m): {_verdict(pd_d > 0.02)}.",
               f"- *PID (31) removes it and tracks the reference perfectly*: {pid_d:.2e} m: "
               f"{_verdict(pid_d < 0.1 * pd_d)}.\n"]
     (out / "metrics.md").write_text("\n".join(lines))

@@ -1,5 +1,7 @@
 """Scenarios: the paper's cases as TOML files (src/usps/scenarios/*.toml), and user TOML files of the same form."""
 
+from __future__ import annotations
+
 import pathlib
 from dataclasses import dataclass, field
 
@@ -8,24 +10,30 @@ try:
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
-from usps import layout
+from usps import spec
 from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial_state
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
-FAMILIES = ("payload", "uav")
+FAMILIES = spec.FAMILIES
 _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "dt", "disturbance", "thrust_max",
              "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory"}
-PARAM_NAMES = ("m_q", "m_p", "l", "g", "Jxx", "Jyy", "Jzz")
-GAIN_NAMES = layout.GAIN_VECTORS + layout.GAIN_SCALARS
-TRAJECTORY_NAMES = ("center", "amplitude", "omega", "phase", "velocity", "psi0", "psi_rate")
+PARAM_NAMES = spec.PARAMS + spec.INERTIA
+GAIN_NAMES = spec.GAIN_VECTORS + spec.GAIN_SCALARS
+TRAJECTORY_NAMES = spec.TRAJECTORY_VECTORS + spec.TRAJECTORY_SCALARS
 
 
-def builtin_names():
+def builtin_names() -> list:
+    """The names of the built-in scenarios (src/usps/scenarios/*.toml)."""
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
 
 
 @dataclass(frozen=True)
 class Scenario:
+    """One scenario as read from TOML: the plant family, controller, timing, and tables of overrides.
+
+    ``config()`` turns it into a validated SimConfig, ``initial_state()`` into the simulator's x0.
+    """
+
     name: str
     family: str
     description: str = ""
@@ -42,11 +50,12 @@ class Scenario:
     torque_max: tuple = (0.0, 0.0, 0.0)
     stop_on_slack: bool = True
 
-    def config(self, controller=None, saturation=None, params=None, gains=None):
+    def config(self, controller: str | None = None, saturation: str | None = None, params: dict | None = None,
+               gains: dict | None = None) -> SimConfig:
         """The validated SimConfig, with overrides by name (params: PARAM_NAMES; gains: GAIN_NAMES)."""
         p = {**self.params, **(params or {})}
         J = list(p.pop("J", Params().J))
-        for i, name in enumerate(("Jxx", "Jyy", "Jzz")):
+        for i, name in enumerate(spec.INERTIA):
             if name in p:
                 J[i] = p.pop(name)
         for name in p:
@@ -65,7 +74,7 @@ class Scenario:
                          disturbance=self.disturbance, thrust_max=self.thrust_max, torque_max=self.torque_max,
                          stop_on_slack=self.stop_on_slack)
 
-    def initial_state(self, config, init=None):
+    def initial_state(self, config: SimConfig, init: dict | None = None):
         """Simulation state vector from the scenario's [initial] table and --init overrides (SI, radians)."""
         return initial_state(config, **{**self.initial, **(init or {})})
 
@@ -84,7 +93,8 @@ def _vector(where, v):
     return tuple(_number(f"{where}[{i}]", e) for i, e in enumerate(v))
 
 
-def from_dict(name, data):
+def from_dict(name: str, data: dict) -> Scenario:
+    """A Scenario from parsed TOML; every key and value is checked and a mistake names its key."""
     unknown = set(data) - _TOP_KEYS
     if unknown:
         raise UspsError(sorted(unknown)[0], f"is not a scenario key; known: {', '.join(sorted(_TOP_KEYS))}")
@@ -116,7 +126,7 @@ def from_dict(name, data):
     return Scenario(**kw)
 
 
-def load(name_or_path):
+def load(name_or_path) -> Scenario:
     """A built-in scenario by name, or a TOML file by path."""
     path = pathlib.Path(name_or_path)
     if path.suffix != ".toml" and (BUILTIN_DIR / f"{name_or_path}.toml").exists():

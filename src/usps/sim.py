@@ -1,21 +1,23 @@
 """`simulate()`: one closed-loop run through the generated C simulator, as a typed result."""
 
+from __future__ import annotations
+
 import csv
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from usps import bindings, layout, scenarios
+from usps import bindings, scenarios, spec
 from usps.config import SimConfig, UspsError, check_state, initial_state
 
 
-LOG_SLICES = layout.log_slices()
+LOG_SLICES = spec.log_slices()
 
 
 @dataclass
 class Result:
-    """Sampled run. x: state (n_samples × n_x, names in state_names); aux: the log (layout.LOG)."""
+    """Sampled run. x: state (n_samples × n_x, names in state_names); aux: the log (spec.LOG)."""
 
     t: np.ndarray
     x: np.ndarray
@@ -27,29 +29,32 @@ class Result:
     scenario: str = ""
 
     @property
-    def ok(self):
+    def ok(self) -> bool:
         return self.status == 0
 
     @property
-    def status_name(self):
-        return layout.STATUS[self.status][0]
+    def status_name(self) -> str:
+        return spec.STATUS[self.status][0]
 
     @property
-    def message(self):
-        return layout.STATUS[self.status][1]
+    def message(self) -> str:
+        return spec.STATUS[self.status][1]
 
-    def state(self, name):
+    def state(self, name: str) -> np.ndarray:
+        """One state's samples by name (``state_names``)."""
         try:
             return self.x[:, self.state_names.index(name)]
         except ValueError:
             raise UspsError(name, f"is not a state; known: {', '.join(self.state_names)}") from None
 
-    def log(self, name):
+    def log(self, name: str) -> np.ndarray:
+        """One logged quantity's samples by name (``spec.LOG``: Fc, F, theta_c, ..., tension, qd)."""
         return self.aux[:, LOG_SLICES[name]]
 
     @property
-    def position(self):
-        return self.x[:, 0:3]
+    def position(self) -> np.ndarray:
+        """q(t), n_samples × 3 (m)."""
+        return self.x[:, spec.state_slices(self.config.gains.has_payload)["q"]]
 
     @property
     def qd(self):
@@ -89,7 +94,7 @@ class Result:
 
     def to_npz(self, path):
         np.savez(path, t=self.t, x=self.x, aux=self.aux, state_names=np.array(self.state_names),
-                 log_names=np.array([n for n, _ in layout.LOG]), status=self.status, stop_time=self.stop_time)
+                 log_names=np.array([n for n, _ in spec.LOG]), status=self.status, stop_time=self.stop_time)
 
 
 def _positive_time(name, v):
@@ -102,8 +107,10 @@ def _positive_time(name, v):
     return v
 
 
-def simulate(scenario, controller=None, *, x0=None, saturation=None, duration=None, dt=None, sample_dt=0.01,
-             params=None, gains=None, init=None, precision="double"):
+def simulate(scenario, controller: str | None = None, *, x0=None, saturation: str | None = None,
+             duration: float | None = None, dt: float | None = None, sample_dt: float = 0.01,
+             params: dict | None = None, gains: dict | None = None, init: dict | None = None,
+             precision: str = "double") -> Result:
     """Run a closed loop through the generated C simulator.
 
     scenario: a built-in name, a TOML path or a Scenario (controller, saturation, params, gains and init

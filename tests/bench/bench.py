@@ -16,6 +16,8 @@ import time
 
 import numpy as np
 
+from usps.config import Params
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 OUT = ROOT / "out"
@@ -101,10 +103,10 @@ def c_fdyn(tmp):
         "usps_fdyn (single)": (["gcc", *CFLAGS, "-DIMPL_USPS", "-DUSPS_SINGLE_PRECISION", f"-I{GENERATED}", src,
                                 GENERATED / "usps_dynamics.c"], []),
         "SymForce C++ (closed form)": (["g++", "-O2", "-x", "c++", "-DIMPL_SYMFORCE", "-I/usr/include/eigen3",
-                                        f"-I{sf_dir}", "-include", "Eigen/Dense", "-include", "cstdlib", src], []),
-        "CasADi C, generic solve": (["gcc", *CFLAGS, "-DIMPL_CASADI", f"-I{cs_dir}", src,
+                                        f"-I{sf_dir}", f"-I{GENERATED}", "-include", "Eigen/Dense", "-include", "cstdlib", src], []),
+        "CasADi C, generic solve": (["gcc", *CFLAGS, "-DIMPL_CASADI", f"-I{cs_dir}", f"-I{GENERATED}", src,
                                      cs_dir / "casadi_solve_fdyn.c"], []),
-        "floor: sin+cos of the two swing angles": (["gcc", *CFLAGS, src], []),
+        "floor: sin+cos of the two swing angles": (["gcc", *CFLAGS, f"-I{GENERATED}", src], []),
     }
     results = {}
     for name, (cmd, _) in variants.items():
@@ -130,7 +132,7 @@ def python_call():
     L = bindings.lib()
     rng = np.random.default_rng(0)
     states = [np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 2), rng.uniform(-1, 1, 5), [0, 0, 13.0],
-                              [1.121, 0.2, 1.0, 9.81]]) for _ in range(256)]
+                              Params().vector]) for _ in range(256)]
     packed = L.packed("usps_fdyn")
     f_ca = dynamics.forward_dynamics()
     f_sp = sp.lambdify((model.xi1, model.xi2, model.F, model.PARAMS), model.accelerations())

@@ -1,0 +1,183 @@
+"""The paper's control equations, each written once, for both symbolic backends.
+
+Every function here takes a backend (``SYMPY`` or ``CASADI``) and reads like the equation it
+implements. With ``SYMPY`` the derivation and the paper check (``derive/check.py``) prove it; with
+``CASADI`` the controller kernels (``derive/controllers.py``) differentiate it and emit it as C. One
+formula, so the form that is proven is the form that reaches the C code.
+
+Vectors are 3×1 (SymPy Matrix or CasADi SX). The paper's diagonal gain matrices are 3-vectors:
+``b.mul(k, x)`` is diag(k) x. Saturations and sig^α are written per scalar and applied entrywise.
+"""
+
+from __future__ import annotations
+
+
+class _Sympy:
+    """SymPy: entrywise products and maps spelled out (Matrix * Matrix is a matrix product)."""
+
+    name = "sympy"
+
+    def __init__(self):
+        import sympy as sp
+
+        self.sp = sp
+        for fn in ("sin", "cos", "tanh", "sqrt", "asin", "atan", "sign"):
+            setattr(self, fn, getattr(sp, fn))
+        self.fabs = sp.Abs
+
+    def vec(self, *entries):
+        return self.sp.Matrix(entries)
+
+    def mul(self, a, b):
+        if isinstance(a, self.sp.MatrixBase) and isinstance(b, self.sp.MatrixBase):
+            return a.multiply_elementwise(b)
+        return a * b
+
+    def div(self, a, b):
+        if isinstance(a, self.sp.MatrixBase) and isinstance(b, self.sp.MatrixBase):
+            return self.sp.Matrix([x / y for x, y in zip(a, b)])
+        return a / b
+
+    def map(self, f, x):
+        return x.applyfunc(f) if isinstance(x, self.sp.MatrixBase) else f(x)
+
+    def cross(self, a, b):
+        return a.cross(b)
+
+    def norm(self, v):
+        return self.sp.sqrt(sum(e**2 for e in v))
+
+
+class _Casadi:
+    """CasADi SX: every operation is already entrywise on vectors."""
+
+    name = "casadi"
+
+    def __init__(self):
+        import casadi as ca
+
+        self.ca = ca
+        for fn in ("sin", "cos", "tanh", "sqrt", "asin", "atan", "sign", "fabs"):
+            setattr(self, fn, getattr(ca, fn))
+
+    def vec(self, *entries):
+        return self.ca.vertcat(*entries)
+
+    def mul(self, a, b):
+        return a * b
+
+    def div(self, a, b):
+        return a / b
+
+    def map(self, f, x):
+        return f(x)
+
+    def cross(self, a, b):
+        return self.ca.cross(a, b)
+
+    def norm(self, v):
+        return self.ca.norm_2(v)
+
+
+SYMPY = _Sympy()
+CASADI = _Casadi()
+
+
+# --- saturations (Section II-A): smooth, strictly increasing, C², bounded derivatives -------------
+
+def tanh_sat(b, s):
+    return b.tanh(s)
+
+
+def algebraic_sat(b, s):
+    """s / sqrt(1 + s²): C^∞, |σ| < 1, σ'(0) = 1 like tanh, slower tails."""
+    return s / b.sqrt(1 + s * s)
+
+
+SATURATION = {"tanh": tanh_sat, "algebraic": algebraic_sat}
+
+
+def saturation(b, kind, d0):
+    """σ scaled to the level d₀ = sat_level: d₀ σ(s/d₀), so |σ| ≤ d₀ and σ'(0) = 1."""
+    sigma = SATURATION[kind]
+    return lambda s: b.map(lambda u: d0 * sigma(b, u / d0), s)
+
+
+def sig(b, x, a):
+    """sig^a(x) = sign(x)|x|^a, entrywise (Section II-A)."""
+    return b.map(lambda u: b.sign(u) * b.fabs(u) ** a, x)
+
+
+# --- translational force controllers for the slung payload, (18)–(21) ------------------------
+
+def payload_force(b, equation, sigma, q_tilde, qdot, k, m_t, g):
+    """F_c of (18)–(21); k: {"kc1", "kc2", "kc3"} as 3-vectors."""
+    k1, k2, k3 = k["kc1"], k["kc2"], k["kc3"]
+    gravity = m_t * g * b.vec(0, 0, 1)
+    if equation == 18:  # (18) PD + gravity compensation
+        return b.mul(-k1, q_tilde) - b.mul(k2, qdot) + gravity
+    if equation == 19:  # (19) saturated PD
+        return b.mul(-k1, sigma(q_tilde)) - b.mul(k2, sigma(qdot)) + gravity
+    if equation == 20:  # (20) nested saturation
+        return b.mul(-k1, sigma(q_tilde + b.mul(k2, qdot))) + gravity
+    if equation == 21:  # (21) doubly nested saturation
+        return b.mul(-k1, sigma(b.mul(k2, q_tilde) + b.mul(k3, sigma(qdot)))) + gravity
+    raise ValueError(equation)
+
+
+# --- UAV tracking, (27)–(31) --------------------------------------------------------------------
+
+def uav_force(b, equation, sigma, chi1, chi2, chibar, k, m_q, g, ddqd):
+    """(27) F_c = μ(χ) + m_q g e_z + m_q q̈_d, χ = (q − q_d, q̇ − q̇_d)."""
+    k1, k2, k3 = k["kc1"], k["kc2"], k["kc3"]
+    if equation == 28:  # (28) μ = K χ with K = −[diag(k_c1) diag(k_c2)]
+        mu = b.mul(-k1, chi1) - b.mul(k2, chi2)
+    elif equation == 29:  # (29)
+        mu = b.mul(-k1, sigma(chi1)) - b.mul(k2, sigma(chi2))
+    elif equation == 30:  # (30)
+        mu = b.mul(-k1, sigma(b.mul(k2, chi1) + b.mul(k3, chi2)))
+    elif equation == 31:  # (31) PID: μ = K₁ χ̄ + K χ, χ̄̇ = χ₁, K₁ = −diag(k_i)
+        mu = b.mul(-k["ki"], chibar) - b.mul(k1, chi1) - b.mul(k2, chi2)
+    else:
+        raise ValueError(equation)
+    return mu + m_q * g * b.vec(0, 0, 1) + m_q * ddqd
+
+
+def integrator_rate(b, equation, chi1):
+    """(31) χ̄̇ = χ₁; the other controllers carry no integrator."""
+    return chi1 if equation == 31 else b.vec(0, 0, 0)
+
+
+# --- attitude extraction (5)–(7) --------------------------------------------------------------
+
+def attitude_command(b, Fc, psi_c):
+    """(6) F = ‖F_c‖, (7) φ_c = asin[(F_cx s_ψ − F_cy c_ψ)/F], θ_c = atan[(F_cx c_ψ + F_cy s_ψ)/F_cz]."""
+    F = b.norm(Fc)
+    phi_c = b.asin((Fc[0] * b.sin(psi_c) - Fc[1] * b.cos(psi_c)) / F)
+    theta_c = b.atan((Fc[0] * b.cos(psi_c) + Fc[1] * b.sin(psi_c)) / Fc[2])
+    return F, b.vec(phi_c, theta_c, psi_c)
+
+
+# --- attitude loop: (17) and the corrected (9) ------------------------------------------------
+
+def homogeneous_pd(b, e, edot, ktau1, ktau2, alpha):
+    """(17) τ̂ = −k_τ1 sig^α(e_Θ) − k_τ2 sig^{2α/(1+α)}(ė_Θ)."""
+    return b.mul(-ktau1, sig(b, e, alpha)) - b.mul(ktau2, sig(b, edot, 2 * alpha / (1 + alpha)))
+
+
+def input_transformation(b, W, Wdot, Thetadot, J, ddtheta_c, tau_hat):
+    """(9) as derived: τ = ω × Jω + J Ẇ Θ̇ + J W (Θ̈_c + τ̂), ω = W Θ̇, W = Π⁻¹; J = diag(J)."""
+    w = W @ Thetadot
+    return b.cross(w, b.mul(J, w)) + b.mul(J, Wdot @ Thetadot) + b.mul(J, W @ (ddtheta_c + tau_hat))
+
+
+# --- the payload-free UAV (23) and the rigid body ------------------------------------------------
+
+def uav_acceleration(b, thrust, m_q, g, d):
+    """(23) q̈ = F R e_z / m_q − g e_z, plus the disturbance acceleration d; thrust = F R e_z."""
+    return thrust / m_q - b.vec(0, 0, g) + d
+
+
+def body_acceleration(b, w, tau, J):
+    """Euler's equation J ω̇ + ω × Jω = τ solved for ω̇; J = diag(J)."""
+    return b.div(tau - b.cross(w, b.mul(J, w)), J)

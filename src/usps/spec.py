@@ -1,0 +1,201 @@
+"""The one declarative spec of usps: every fact that more than one place needs.
+
+State layouts, parameter order, the paper's values, default gains, the controller and saturation
+tables, status codes and guards. Plain data and small helpers, no imports beyond the standard
+library: the derivation (``derive/``), the templates (through ``derive/__main__.py``), the Python
+package, the C example configuration (generated ``usps_paper_config.h``), the report, the benchmarks
+and the tests all read it from here, the way PX4's EKF derivation declares its ``State`` once.
+
+Formulas do not live here: each equation is written once in ``derive/equations.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+# --- state layouts -------------------------------------------------------------------------
+
+# ξ₁: generalised coordinates of the translational subsystem (paper eq. 2)
+XI1 = ("qx", "qy", "qz", "g1", "g2")
+# ξ₂ = ξ̇₁
+XI2 = ("vqx", "vqy", "vqz", "dg1", "dg2")
+# Θ = (φ, θ, ψ), the attitude of R = R_z(ψ) R_y(θ) R_x(φ) (paper eq. 3, 5)
+THETA = ("phi", "theta", "psi")
+# ω: body angular velocity
+OMEGA = ("wx", "wy", "wz")
+
+# slung-payload plant state: 16 entries (ξ₁, ξ₂, Θ, ω)
+PAYLOAD_STATE = XI1 + XI2 + THETA + OMEGA
+# payload-free UAV plant state: 12 entries (q, q̇, Θ, ω)
+UAV_STATE = XI1[:3] + XI2[:3] + THETA + OMEGA
+
+N_XI = len(XI1)
+N_PAYLOAD_STATE = len(PAYLOAD_STATE)
+N_UAV_STATE = len(UAV_STATE)
+
+# controller integrator state χ̄ (PID (31)); kept by the caller / simulator after the plant state
+CHIBAR = ("chibar_x", "chibar_y", "chibar_z")
+N_CHIBAR = len(CHIBAR)
+
+
+def _slices(names, groups):
+    return {group: slice(names.index(first), names.index(last) + 1) for group, (first, last) in groups.items()}
+
+
+# named blocks of each plant state, so nobody writes x[10:13]
+PAYLOAD = _slices(PAYLOAD_STATE, {"q": ("qx", "qz"), "gamma": ("g1", "g2"), "xi1": ("qx", "g2"),
+                                  "v": ("vqx", "vqz"), "dgamma": ("dg1", "dg2"), "xi2": ("vqx", "dg2"),
+                                  "Theta": ("phi", "psi"), "omega": ("wx", "wz")})
+UAV = _slices(UAV_STATE, {"q": ("qx", "qz"), "v": ("vqx", "vqz"), "Theta": ("phi", "psi"), "omega": ("wx", "wz")})
+
+
+def state_slices(with_payload: bool) -> dict:
+    """The named blocks of the slung-payload (True) or UAV (False) plant state."""
+    return PAYLOAD if with_payload else UAV
+
+
+# --- parameters -----------------------------------------------------------------------------
+
+# p: the runtime parameter vector of the translational dynamics, in this order everywhere
+PARAMS = ("m_q", "m_p", "l", "g")
+# the UAV inertia, diagonal (paper Section V uses J = diag(Jxx, Jyy, Jzz))
+INERTIA = ("Jxx", "Jyy", "Jzz")
+
+# paper Section V: m_q = 1.121 kg, m_p = 0.2 kg, J = diag(0.01, 0.0082, 0.0148) kg m², l = 1 m
+PAPER_PARAMS = {"m_q": 1.121, "m_p": 0.2, "l": 1.0, "g": 9.81, "J": (0.01, 0.0082, 0.0148)}
+
+# --- gains ----------------------------------------------------------------------------------
+
+# g: the controller gain vector (diagonal gains per axis), as the generated kernels take it
+GAIN_VECTORS = ("kc1", "kc2", "kc3", "ki", "ktau1", "ktau2")  # each of 3 entries, x y z
+GAIN_SCALARS = ("alpha", "sat_level")
+N_GAINS = 3 * len(GAIN_VECTORS) + len(GAIN_SCALARS)
+
+# Section V-A: k_c1 = 2, k_c2 = 4 (Fig. 2, and K = -diag(2, 2, 2, 4, 4, 4) of (28)), K_1 = -0.2 I (31),
+# k_tau1 = 2, k_tau2 = 4, alpha = 0.8 (17). k_c3 and the saturation level d_0 are not printed.
+PAPER_GAINS = {"kc1": (2.0, 2.0, 2.0), "kc2": (4.0, 4.0, 4.0), "kc3": (4.0, 4.0, 4.0), "ki": (0.2, 0.2, 0.2),
+               "ktau1": (2.0, 2.0, 2.0), "ktau2": (4.0, 4.0, 4.0), "alpha": 0.8, "sat_level": 1.0}
+
+# --- the controllers ------------------------------------------------------------------------
+
+# smooth C² saturations with bounded derivatives; tanh is the default
+SATURATIONS = ("tanh", "algebraic")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """One of the paper's translational controllers, named by its equation number."""
+
+    equation: int
+    name: str  # CLI / scenario name
+    family: str  # "payload" (16-state plant) or "uav" (12-state plant)
+    enum: str  # C enumerator, USPS_CTRL_<enum>
+    title: str  # what the paper calls it
+    saturated: bool  # contains σ, so it exists once per saturation
+    # gains the paper does not print, chosen so that the nested controller linearises to its PD sibling
+    gains: tuple = ()
+
+    @property
+    def has_payload(self) -> bool:
+        return self.family == "payload"
+
+    @property
+    def saturations(self) -> tuple:
+        return SATURATIONS if self.saturated else SATURATIONS[:1]
+
+    @property
+    def label(self) -> str:
+        return f"({self.equation}) {self.title}"
+
+    def default_gains(self) -> dict:
+        return {**PAPER_GAINS, **dict(self.gains)}
+
+
+CONTROLLERS = (
+    Controller(18, "pd", "payload", "PD_18", "PD", False),
+    Controller(19, "sat-pd", "payload", "SAT_PD_19", "saturated PD", True),
+    Controller(20, "nested-sat", "payload", "NESTED_SAT_20", "nested saturation", True),
+    Controller(21, "nested-sat2", "payload", "NESTED_SAT2_21", "doubly nested saturation", True,
+               (("kc2", (1.0, 1.0, 1.0)), ("kc3", (4.0, 4.0, 4.0)))),
+    Controller(28, "pd", "uav", "UAV_PD_28", "PD", False),
+    Controller(29, "sat-pd", "uav", "UAV_SAT_PD_29", "saturated PD", True),
+    Controller(30, "nested-sat", "uav", "UAV_NESTED_SAT_30", "nested saturation", True,
+               (("kc2", (1.0, 1.0, 1.0)), ("kc3", (2.0, 2.0, 2.0)))),
+    Controller(31, "pid", "uav", "UAV_PID_31", "PID", False),
+)
+FAMILIES = ("payload", "uav")
+BY_EQUATION = {c.equation: c for c in CONTROLLERS}
+
+
+def controller(equation: int) -> Controller:
+    """The controller of a paper equation number."""
+    try:
+        return BY_EQUATION[equation]
+    except (KeyError, TypeError):
+        raise KeyError(f"no controller for equation {equation!r}; known: {sorted(BY_EQUATION)}") from None
+
+
+def controllers_of(family: str) -> dict:
+    """{name: equation} of one family, in the paper's order."""
+    return {c.name: c.equation for c in CONTROLLERS if c.family == family}
+
+
+PAYLOAD_CONTROLLERS = controllers_of("payload")
+UAV_CONTROLLERS = controllers_of("uav")
+
+
+def saturations_of(equation: int) -> tuple:
+    return controller(equation).saturations
+
+
+# --- the reference --------------------------------------------------------------------------
+
+# r: the reference at one instant: q_d and its derivatives up to 4th order (q_d ∈ C⁴), ψ_c and 2 derivatives
+REFERENCE = ("qd", "dqd", "ddqd", "d3qd", "d4qd")  # each of 3 entries
+REFERENCE_YAW = ("psi_c", "dpsi_c", "ddpsi_c")
+N_REFERENCE = 3 * len(REFERENCE) + len(REFERENCE_YAW)
+
+# the sinusoid family of references: q_d(t) = center + amplitude cos(omega t + phase) + velocity t per
+# axis, psi_c(t) = psi0 + psi_rate t
+TRAJECTORY_VECTORS = ("center", "amplitude", "omega", "phase", "velocity")
+TRAJECTORY_SCALARS = ("psi0", "psi_rate")
+# the paper's references: Fig. 2 set point, Fig. 3 helix (Section V-A), Fig. 4 experiment (Section V-B)
+FIG2_TARGET = (0.5, 1.0, 2.5)
+
+# --- the simulator's log ---------------------------------------------------------------------
+
+# what the simulator logs per sample besides the state
+LOG = (("Fc", 3), ("F", 1), ("theta_c", 3), ("dtheta_c", 3), ("ddtheta_c", 3), ("tau_hat", 3), ("tau", 3),
+       ("tension", 1), ("qd", 3))
+N_LOG = sum(n for _, n in LOG)
+
+
+def log_slices() -> dict:
+    """Where each logged quantity sits in one log row."""
+    out, offset = {}, 0
+    for name, n in LOG:
+        out[name] = slice(offset, offset + n)
+        offset += n
+    return out
+
+
+# --- status codes and guards -----------------------------------------------------------------
+
+# status codes of every C entry point: (name, meaning); the code is the position
+STATUS = (
+    ("USPS_OK", "ok"),
+    ("USPS_E_NULL", "a required pointer is NULL"),
+    ("USPS_E_NONFINITE", "NaN or Inf in an input, or produced by a step"),
+    ("USPS_E_PARAM", "physical parameter out of range (m_q, l, g, J > 0; m_p > 0 with a payload, >= 0 without)"),
+    ("USPS_E_GAIN", "gain out of range (gains > 0, alpha in (0, 1], sat_level > 0)"),
+    ("USPS_E_SWING", "swing angle outside the model's domain (|gamma| >= USPS_SWING_LIMIT, Assumption 1)"),
+    ("USPS_E_PITCH", "pitch at the Euler-angle singularity (|theta| >= USPS_PITCH_LIMIT, Pi singular)"),
+    ("USPS_E_THRUST_DIR", "commanded force with non-positive vertical component (F_cz <= 0)"),
+    ("USPS_E_SLACK", "tether tension <= 0: slack tether, the rigid-tether model no longer holds"),
+    ("USPS_E_CONFIG", "unknown controller or saturation, wrong plant, bad dt, step count or sizes"),
+)
+STATUS_CODE = {name: code for code, (name, _) in enumerate(STATUS)}
+
+# guards of the model's domain (rad): Assumption 1 and the Euler-angle singularity of Π
+SWING_LIMIT = 1.5
+PITCH_LIMIT = 1.5
