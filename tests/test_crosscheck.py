@@ -93,8 +93,11 @@ def test_controller_against_reference_at_random_states():
     assert max(worst.values()) <= 1e-12, worst
 
 
-TRAJECTORY_CASES = [(sc, c) for sc in ("fig2a", "fig2b") for c in spec.PAYLOAD_CONTROLLERS] + \
-                   [(sc, c) for sc in ("fig3a", "fig3b") for c in spec.UAV_CONTROLLERS]
+# one payload and one UAV case in the fast tier, the other 14 with the slow ones
+_FAST = {("fig2a", "pd"), ("fig3b", "pid")}
+TRAJECTORY_CASES = [pytest.param(sc, c, marks=() if (sc, c) in _FAST else pytest.mark.slow)
+                    for sc, fam in (("fig2a", "payload"), ("fig2b", "payload"), ("fig3a", "uav"), ("fig3b", "uav"))
+                    for c in spec.controllers_of(fam)]
 CROSS_DT = 0.01  # both sides integrate with the same fixed step; the reference is ~0.4 ms per evaluation
 
 
@@ -147,6 +150,7 @@ def test_packed_fast_path_equals_generic_call():
         assert np.array_equal(f(z), L.call("usps_fdyn", xi1, xi2, F, p))
 
 
+@pytest.mark.slow
 def test_command_feedforward_matters():
     """The exact Θ̇_c, Θ̈_c are load-bearing (reference ablation, Fig. 2(a) with (18), 30 s at dt = 10 ms):
     without Θ̈_c the response changes visibly, without Θ̇_c the position error grows without bound."""
