@@ -5,6 +5,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 import threading
 
 import mpmath
@@ -13,7 +14,7 @@ import pytest
 
 from usps import bindings, scenarios, sim, spec
 from usps.config import Gains, Params, SimConfig, Trajectory, UspsError
-from tests.cbuild import CSRC, GENERATED, STRICT
+from tests.cbuild import CSRC, GENERATED, ROOT, STRICT
 
 RUNTIME = sorted(GENERATED.glob("*.c"))
 FUZZ_SECONDS = int(os.environ.get("USPS_FUZZ_SECONDS", "30"))
@@ -50,7 +51,124 @@ API_CASES = {
     "disturbance Inf": (lambda: SimConfig(disturbance=(0, math.inf, 0)), "d[1] must be finite"),
     "negative thrust limit": (lambda: SimConfig(thrust_max=-1), "thrust_max must be >= 0"),
     "trajectory NaN": (lambda: Trajectory(omega=(math.nan, 0, 0)), "omega[0] must be finite"),
+    # types: each a raw TypeError/OverflowError/AttributeError or a silent misreading before
+    "J None": (lambda: Params(J=None), "J must be a number or 3 numbers"),
+    "m_q beyond a double": (lambda: Params(m_q=10**400), "m_q must be a number in the range of a double"),
+    "equation an array": (lambda: Gains(equation=np.array([1, 2, 3])), "controller must be one of"),
+    "equation a float": (lambda: Gains(equation=18.0), "controller must be one of"),
+    "gain a string": (lambda: Gains(kc1="123"), "kc1 must be a number or 3 numbers"),
+    "params a string": (lambda: SimConfig(params="x"), "params must be a Params"),
+    "stop_on_slack a string": (lambda: SimConfig(stop_on_slack="no"), "stop_on_slack must be a bool"),
+    "simulate None": (lambda: sim.simulate(None), "scenario must be a scenario name"),
+    "controller a list": (lambda: Gains.for_controller("payload", ["pd"]), "controller must be one of"),
+    # run length: refused before anything is allocated
+    "duration 1e308": (lambda: sim.simulate("fig2a", duration=1e308), "duration / dt = inf steps"),
+    "dt subnormal": (lambda: sim.simulate("fig2a", dt=5e-324), "duration / dt = inf steps"),
+    "sample_dt 1e308": (lambda: sim.simulate("fig2a", sample_dt=1e308), "sample_dt must not exceed the duration"),
+    "dt 1e-300": (lambda: sim.simulate("fig2a", duration=2, dt=1e-300), "duration / dt = 2e+300 steps"),
+    "14 GiB of samples": (lambda: sim.simulate("fig2a", duration=1e6), "duration with this sample_dt keeps"),
+    "dt beyond the duration": (lambda: sim.simulate("fig2a", duration=1, dt=100), "dt must not exceed the duration"),
 }
+
+# every binding entry point, each array too short, too long or of the wrong shape or kind
+_L = bindings.lib()
+_CFG = SimConfig()
+BINDING_CASES = {
+    "batch x0 wrong width": (lambda: _L.batch([_CFG], np.zeros((64, 3)), 0.005, 10), "x0 must have shape"),
+    "batch x0 empty": (lambda: _L.batch([_CFG], np.zeros(0), 0.005, 10), "x0 must have shape"),
+    "batch no configs": (lambda: _L.batch([], np.zeros((1, 19)), 0.005, 10), "cfgs must hold"),
+    "batch configs count": (lambda: _L.batch([_CFG] * 2, np.zeros((3, 19)), 0.005, 10), "cfgs must hold 1 or"),
+    "batch config type": (lambda: _L.batch(["x"], np.zeros((1, 19)), 0.005, 10), "cfgs[0] must be a SimConfig"),
+    "batch steps negative": (lambda: _L.batch([_CFG], np.zeros((1, 19)), 0.005, -1), "n_steps must be"),
+    "derivative x short": (lambda: _L.derivative(_CFG, 0.0, np.zeros(1) + 0.1), "x must have shape (19,)"),
+    "control x short": (lambda: _L.control(Params(), Gains(), np.r_[0, 0, 1.5], np.zeros((5, 3))),
+                        "x must have shape (16,)"),
+    "control reference rows": (lambda: _L.control(Params(), Gains(), np.zeros(16), np.zeros((2, 3))),
+                               "qd must have shape (5, 3)"),
+    "control reference columns": (lambda: _L.control(Params(), Gains(), np.zeros(16), np.zeros((5, 2))),
+                                  "qd must have shape (5, 3)"),
+    "control d short": (lambda: _L.control(Params(), Gains(), np.zeros(16), np.zeros((5, 3)), d=np.zeros(1)),
+                        "d must have shape (3,)"),
+    "control chibar short": (lambda: _L.control(Params(m_p=0), Gains(equation=31), np.zeros(12), np.zeros((5, 3)),
+                                                chibar=np.zeros(2)), "chibar must have shape (3,)"),
+    "control psi long": (lambda: _L.control(Params(), Gains(), np.zeros(16), np.zeros((5, 3)), psi=np.zeros(4)),
+                         "psi must have shape (3,)"),
+    "run x0 short": (lambda: _L.run(_CFG, np.zeros(3), 0.005, 10), "x0 must have shape (19,)"),
+    "run every zero": (lambda: _L.run(_CFG, np.zeros(19), 0.005, 10, every=0), "every must be"),
+    "call input short": (lambda: _L.call("usps_fdyn", np.zeros(2), np.zeros(5), np.zeros(3), np.zeros(4)),
+                         "usps_fdyn input 0 must have 5 entries, got 2"),
+    "call object array": (lambda: _L.call("usps_fdyn", np.array([None] * 5, dtype=object), np.zeros(5),
+                                          np.zeros(3), np.zeros(4)), "usps_fdyn input 0 must be an array of real"),
+    "call strings": (lambda: _L.call("usps_G", ["a"] * 5, np.zeros(4)), "usps_G input 0 must be an array of real"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BINDING_CASES))
+def test_bindings_check_every_array_before_the_c_call(case):
+    make, message = BINDING_CASES[case]
+    with pytest.raises(UspsError) as e:
+        make()
+    assert message in str(e.value)
+
+
+def test_bindings_accept_any_array_like():
+    x = [0.0] * 16
+    qd = [[0.0, 0.0, 0.0]] * 5
+    status, out = _L.control(Params(), Gains(), x, qd, psi=[0, 0, 0], d=(0, 0, 0))
+    assert status == 0 and out["F"][0] > 0
+    # a strided, non-contiguous, integer view is converted, not misread
+    wide = np.zeros((16, 2), dtype=np.int64)
+    assert _L.control(Params(), Gains(), wide[:, 0], np.zeros((5, 3)))[1]["F"][0] == out["F"][0]
+
+
+VALGRIND_SCRIPT = """
+import numpy as np
+from tests.test_robustness import BINDING_CASES
+from usps.config import UspsError
+refused = 0
+for make, _ in BINDING_CASES.values():
+    try:
+        make()
+    except UspsError:
+        refused += 1
+print("refused", refused, "of", len(BINDING_CASES))
+"""
+# the control: the same short buffer handed to the C directly, past the binding's checks
+VALGRIND_CONTROL = """
+import numpy as np
+from usps import bindings
+from usps.config import SimConfig
+L = bindings.lib()
+x, xdot, log = np.zeros(1) + 0.1, np.zeros(1), np.zeros(64)
+f = L.ffi.from_buffer
+L.lib.usps_sim_derivative(L.sim_config(SimConfig()), 0.0, f("usps_real[]", x), f("usps_real[]", xdot),
+                          f("usps_real[]", log))
+"""
+
+
+def _memcheck_errors_in_usps(script, tmp_path):
+    """Run a Python script under valgrind; the memcheck errors whose stack passes through usps code.
+
+    The dynamic loader's own reports (strncmp in ld.so) are not ours and are left out by that filter."""
+    log = tmp_path / "vg.log"
+    env = dict(os.environ, PYTHONMALLOC="malloc")
+    r = subprocess.run(["valgrind", "--leak-check=no", f"--log-file={log}", sys.executable, "-c", script],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    blocks = re.split(r"\n==\d+== \n", log.read_text())
+    return r, [b for b in blocks if re.search(r"== (Invalid|Conditional|Use of)", b) and
+               re.search(r"usps_|_cusps", b)]
+
+
+@pytest.mark.slow
+@pytest.mark.toolchain
+def test_binding_entry_points_with_wrong_lengths_under_valgrind(tmp_path):
+    assert shutil.which("valgrind"), "valgrind missing: `make test` installs it"
+    r, errors = _memcheck_errors_in_usps(VALGRIND_SCRIPT, tmp_path)
+    assert f"refused {len(BINDING_CASES)} of {len(BINDING_CASES)}" in r.stdout, r.stdout + r.stderr[-2000:]
+    assert errors == []
+    # and valgrind does see it when the same short buffer reaches the C unchecked
+    _, control = _memcheck_errors_in_usps(VALGRIND_CONTROL, tmp_path)
+    assert control and any("usps_sim_derivative" in b or "derivative" in b for b in control)
 
 
 @pytest.mark.parametrize("case", sorted(API_CASES))

@@ -7,7 +7,7 @@ The C calls release the GIL (cffi does so for every call), so batches can run on
 import numpy as np
 
 from usps import spec
-from usps.config import Gains, Params, SimConfig, Trajectory, UspsError
+from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, short
 
 
 def _module(precision):
@@ -274,12 +274,22 @@ def _require(value, cls, name):
         raise UspsError(name, f"must be a {cls.__name__}, got {type(value).__name__}")
 
 
+def as_array(name, value, dtype=np.float64):
+    """Any array-like of real numbers as a C-contiguous array of dtype, or UspsError naming the argument.
+
+    Object, string and boolean arrays are refused rather than converted (None would become NaN)."""
+    try:
+        a = np.asarray(value)
+        if a.dtype.kind not in "iuf":
+            raise TypeError
+        return np.ascontiguousarray(a, dtype=dtype)
+    except (TypeError, ValueError, OverflowError):
+        raise UspsError(name, f"must be an array of real numbers, got {short(value)}") from None
+
+
 def _array(name, value, shape, dtype):
     """value as a C-contiguous array of dtype with exactly this shape (None: any), or UspsError."""
-    try:
-        a = np.ascontiguousarray(np.asarray(value, dtype=dtype))
-    except (TypeError, ValueError, OverflowError):
-        raise UspsError(name, "must be an array of numbers") from None
+    a = as_array(name, value, dtype)
     if shape is not None and a.shape != shape:
         raise UspsError(name, f"must have shape {shape}, got {a.shape}")
     return a

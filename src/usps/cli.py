@@ -1,27 +1,53 @@
 """The `usps` command: simulate, report, animate, sweep, scenarios."""
 
 import argparse
+import contextlib
 import json
 import pathlib
 import sys
 
-from usps.config import UspsError
+from usps.config import UspsError, short
 
 EXIT_USAGE = 2   # bad input: one line naming the field and the rule
 EXIT_STOPPED = 3  # the run left the model's domain: samples so far written, the event reported
+EXIT_INTERRUPTED = 130  # Ctrl-C: what finished is kept (and marked partial), nothing half-written replaces a file
+
+RUN_FORMATS = (".csv", ".npz")
+
+
+def _run_output(path):
+    """The output path of a run, its format chosen by extension, refused before any work."""
+    out = pathlib.Path(path)
+    if out.suffix not in RUN_FORMATS:
+        raise UspsError("--out", f"must end in {' or '.join(RUN_FORMATS)} (the format), got {short(out.name)}")
+    return out
+
+
+@contextlib.contextmanager
+def _locked(folder):
+    """Hold an exclusive lock on an output folder: a second writer is refused instead of interleaving."""
+    import fcntl
+
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".usps.lock", "w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            raise UspsError("--out", f"{short(str(folder))} is being written by another usps process") from None
+        yield
 
 
 def _pairs(items, what):
     out = {}
     for item in items or []:
         if "=" not in item:
-            raise UspsError(what, f"expects NAME=VALUE, got {item!r}")
+            raise UspsError(what, f"expects NAME=VALUE, got {short(item)}")
         k, v = item.split("=", 1)
         values = v.split(",")
         try:
             nums = [float(x) for x in values]
         except ValueError:
-            raise UspsError(k, f"must be a number (or x,y,z), got {v!r}") from None
+            raise UspsError(k, f"must be a number (or x,y,z), got {short(v)}") from None
         out[k.strip()] = nums[0] if len(nums) == 1 else tuple(nums)
     return out
 
@@ -54,10 +80,10 @@ def progress_bar(label):
 def cmd_simulate(a):
     from usps import sim
 
+    out = _run_output(a.out)
     params, gains = _split_params(_pairs(a.param, "--param"))
     res = sim.simulate(a.scenario, a.controller, saturation=a.saturation, duration=a.duration, dt=a.dt,
                        sample_dt=a.sample_dt, params=params, gains=gains, init=_pairs(a.init, "--init"))
-    out = pathlib.Path(a.out)
     if out.suffix == ".npz":
         res.to_npz(out)
     else:
@@ -81,6 +107,8 @@ def cmd_report(a):
 def cmd_animate(a):
     from usps import plots, sim
 
+    if pathlib.Path(a.out).suffix != ".gif":
+        raise UspsError("--out", f"must end in .gif (the only encoder usps ships), got {short(pathlib.Path(a.out).name)}")
     res = sim.simulate(a.scenario, a.controller, duration=a.duration, sample_dt=0.05)
     plots.animate(res, a.out, fps=20)
     print(f"animation written to {a.out}", file=sys.stderr)
@@ -92,25 +120,36 @@ def cmd_sweep(a):
 
     import numpy as np
 
-    from usps import montecarlo, plots
+    from usps import files, montecarlo, plots
 
     params, gains = _split_params(_pairs(a.param, "--param"))
-    table = montecarlo.run(a.scenario, a.controller, n=a.n, seed=a.seed, spread=a.spread, gamma_max_deg=a.gamma_max,
-                           duration=a.duration, dt=a.dt, threads=a.threads, progress=progress_bar("sweep"),
-                           params=params, gains=gains)
     out = pathlib.Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "sweep.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(table)
-        for row in zip(*table.values()):
-            w.writerow([int(v) if isinstance(v, (bool, np.bool_, np.integer)) else repr(float(v)) for v in row])
-    plots.sweep(table, out / "sweep.png")
-    conv = table["converged"]
-    summary = {"runs": int(len(conv)), "converged": int(conv.sum()),
-               "median_settling_s": float(np.median(table["t_settle"][conv])) if conv.any() else None,
-               "max_swing_deg": float(np.degrees(table["max_swing"].max()))}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    with _locked(out):
+        try:
+            table = montecarlo.run(a.scenario, a.controller, n=a.n, seed=a.seed, spread=a.spread,
+                                   gamma_max_deg=a.gamma_max, duration=a.duration, dt=a.dt, threads=a.threads,
+                                   progress=progress_bar("sweep"), params=params, gains=gains)
+            partial = False
+        except montecarlo.Interrupted as e:
+            if not e.done:
+                raise KeyboardInterrupt from None
+            table, partial = e.table, True
+        name = "sweep.partial" if partial else "sweep"
+        with files.atomic_open(out / f"{name}.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(table)
+            for row in zip(*table.values()):
+                w.writerow([int(v) if isinstance(v, (bool, np.bool_, np.integer)) else repr(float(v)) for v in row])
+        conv = table["converged"]
+        summary = {"runs": int(len(conv)), "requested": a.n, "partial": partial, "converged": int(conv.sum()),
+                   "median_settling_s": float(np.median(table["t_settle"][conv])) if conv.any() else None,
+                   "max_swing_deg": float(np.degrees(table["max_swing"].max()))}
+        files.write_text(out / f"{name}.json" if partial else out / "summary.json", json.dumps(summary, indent=1) + "\n")
+        if partial:
+            print(f"usps: interrupted: {summary['runs']} of {a.n} runs kept in {out / (name + '.csv')}",
+                  file=sys.stderr)
+            return EXIT_INTERRUPTED
+        plots.sweep(table, out / "sweep.png")
     print(json.dumps(summary), file=sys.stderr)
     return 0
 
@@ -120,7 +159,7 @@ def cmd_scenarios(a):
 
     if a.name:
         if a.name not in scenarios.builtin_names():
-            raise UspsError("scenario", f"{a.name!r} is not built in ({', '.join(scenarios.builtin_names())})")
+            raise UspsError("scenario", f"{short(a.name)} is not built in ({', '.join(scenarios.builtin_names())})")
         print((scenarios.BUILTIN_DIR / f"{a.name}.toml").read_text(), end="")
         return 0
     for name in scenarios.builtin_names():
@@ -184,11 +223,15 @@ def main(argv=None):
     try:
         return args.func(args)
     except UspsError as e:
-        print(f"usps: {e}", file=sys.stderr)
+        msg = str(e)
+        print(f"usps: {msg if len(msg) <= 300 else msg[:297] + '...'}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as e:
-        print(f"usps: {e.filename or ''}: {e.strerror}", file=sys.stderr)
+        print(f"usps: {e.filename or 'output'}: {e.strerror or e}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("usps: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

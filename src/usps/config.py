@@ -7,6 +7,7 @@ Python side checks first so that a mistake is reported by field name.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, fields, replace
 
 from usps import spec
@@ -21,11 +22,20 @@ class UspsError(ValueError):
         super().__init__(f"{field_name} {rule}")
 
 
+def short(value, limit=40):
+    """repr(value), cut to a length an error line can hold."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _finite(name, value):
+    # numbers only: a string such as "123" is not silently read as a number
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise UspsError(name, f"must be a number, got {short(value)}")
     try:
         value = float(value)
-    except (TypeError, ValueError):
-        raise UspsError(name, f"must be a number, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):
+        raise UspsError(name, f"must be a number in the range of a double, got {short(value)}") from None
     if not math.isfinite(value):
         raise UspsError(name, "must be finite")
     return value
@@ -39,12 +49,20 @@ def _positive(name, value):
 
 
 def _triple(name, value, check):
-    if isinstance(value, (int, float)):
+    """A number (the same on each axis) or 3 numbers (x, y, z)."""
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
         value = (value, value, value)
-    value = tuple(value)
+    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__") or not hasattr(value, "__iter__"):
+        raise UspsError(name, f"must be a number or 3 numbers (x, y, z), got {short(value)}")
     if len(value) != 3:
-        raise UspsError(name, "must have 3 entries (x, y, z)")
+        raise UspsError(name, f"must have 3 entries (x, y, z), got {len(value)}")
     return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
+
+
+def _require(name, value, cls):
+    if not isinstance(value, cls):
+        raise UspsError(name, f"must be a {cls.__name__}, got {short(value)}")
+    return value
 
 
 _P = spec.PAPER_PARAMS
@@ -103,10 +121,12 @@ class Gains:
     sat_level: float = _K["sat_level"]
 
     def __post_init__(self):
-        if self.equation not in spec.BY_EQUATION:
+        if isinstance(self.equation, bool) or not isinstance(self.equation, numbers.Integral) or \
+                int(self.equation) not in spec.BY_EQUATION:
             raise UspsError("controller", f"must be one of the paper's equations "
-                                          f"{sorted(spec.BY_EQUATION)}, got {self.equation!r}")
-        if self.saturation not in spec.SATURATIONS:
+                                          f"{sorted(spec.BY_EQUATION)}, got {short(self.equation)}")
+        object.__setattr__(self, "equation", int(self.equation))
+        if not isinstance(self.saturation, str) or self.saturation not in spec.SATURATIONS:
             raise UspsError("saturation", f"must be one of {', '.join(spec.SATURATIONS)}")
         for name in spec.GAIN_VECTORS:
             object.__setattr__(self, name, _triple(name, getattr(self, name), _positive))
@@ -120,9 +140,9 @@ class Gains:
     def for_controller(cls, family: str, name: str, **overrides) -> "Gains":
         """The gains of a controller by scenario family and name, defaults from the spec, then overrides."""
         names = spec.controllers_of(family)
-        if name not in names:
+        if not isinstance(name, str) or name not in names:
             raise UspsError("controller", f"must be one of {', '.join(names)} for a {family} scenario, "
-                                          f"got {name!r}")
+                                          f"got {short(name)}")
         equation = names[name]
         return cls(equation=equation, **{**spec.controller(equation).default_gains(), **overrides})
 
@@ -171,6 +191,10 @@ class SimConfig:
     stop_on_slack: bool = True
 
     def __post_init__(self):
+        _require("params", self.params, Params)
+        _require("gains", self.gains, Gains)
+        _require("trajectory", self.trajectory, Trajectory)
+        _require("stop_on_slack", self.stop_on_slack, bool)
         if self.gains.has_payload:
             self.params.require_payload()
         object.__setattr__(self, "disturbance", _triple("d", self.disturbance, _finite))

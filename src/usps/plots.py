@@ -2,6 +2,14 @@
 
 import numpy as np
 
+from usps import files, spec
+
+
+def _save(fig, path):
+    """savefig to a temporary name, then rename: an interrupted report leaves no truncated PNG."""
+    with files.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+
 
 def _plt():
     import matplotlib
@@ -36,7 +44,7 @@ def fig2(runs, path):
             ax.legend(fontsize=7, ncol=2)
             ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -57,7 +65,7 @@ def fig3(runs, path):
         ax.set(title=case, xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -81,7 +89,7 @@ def attitude_thrust_tension(res, path, title):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -98,7 +106,7 @@ def sweep(table, path):
         ax.grid(alpha=0.3)
     axes[0].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -116,7 +124,7 @@ def animate(res, path, fps=20, seconds=None):
     has_payload = res.config.gains.has_payload
     if has_payload:
         l = res.config.params.l
-        g1, g2 = res.x[:, 3], res.x[:, 4]
+        g1, g2 = res.x[:, spec.PAYLOAD["gamma"]].T
         p = q + l * np.stack([np.sin(g1) * np.cos(g2), np.sin(g2), -np.cos(g1) * np.cos(g2)], axis=1)
         pts = np.vstack([q, p, res.qd])
     else:
@@ -143,5 +151,6 @@ def animate(res, path, fps=20, seconds=None):
         return trail, uav, tether, payload, label
 
     anim = FuncAnimation(fig, frame, frames=len(idx), blit=False)
-    anim.save(path, writer=PillowWriter(fps=fps))
+    with files.atomic_path(path) as tmp:
+        anim.save(tmp, writer=PillowWriter(fps=fps))
     plt.close(fig)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from usps import metrics, plots, sim, spec
+from usps import files, metrics, plots, scenarios, sim, spec
 
 FIG2 = [("fig2a", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")] + \
        [("fig2b", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")]
@@ -48,9 +48,11 @@ def write(out, progress=None):
     fig2_keys = ["status", "settling_time_s", "overshoot_pct", "max_swing_deg", "swing_rms_after_settling_deg", "final_swing_deg",
                  "mae_after_settling_m", "steady_error_m", "F_rms_dev_N", "tau_rms_Nm", "min_tension_N"]
     fig3_keys = ["status", "steady_error_m", "mae_after_settling_m", "F_rms_dev_N", "tau_rms_Nm"]
+    k0 = runs[FIG2[0]].config.gains
     lines = ["# usps report: the paper's simulations reproduced\n",
-             "Every run is the generated C simulator (RK4, dt = 5 ms) with the attitude loop (17) closed "
-             "(k_tau1 = 2, k_tau2 = 4, alpha = 0.8). Settling: last time an axis error left the 2 % band of its "
+             f"Every run is the generated C simulator (RK4, dt = {scenarios.load(FIG2[0][0]).dt * 1e3:g} ms) "
+             f"with the attitude loop (17) closed (k_tau1 = {k0.ktau1[0]:g}, k_tau2 = {k0.ktau2[0]:g}, "
+             f"alpha = {k0.alpha:g}). Settling: last time an axis error left the 2 % band of its "
              "initial error. MAE, swing RMS: after the slowest axis settled. Steady error: mean |q - q_d| over "
              "the last 10 % of the run. Effort: RMS of F about its final value, RMS of |tau|.\n",
              "## Fig. 2: slung payload to a set point\n", "![Fig. 2](fig2.png)\n",
@@ -85,5 +87,5 @@ def write(out, progress=None):
               f"{hand:.3f} m): {_verdict(pd_d > 0.02)}.",
               f"- *PID (31) removes it and tracks the reference perfectly*: {pid_d:.2e} m: "
               f"{_verdict(pid_d < 0.1 * pd_d)}.\n"]
-    (out / "metrics.md").write_text("\n".join(lines))
+    files.write_text(out / "metrics.md", "\n".join(lines))
     return m

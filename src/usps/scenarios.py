@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import pathlib
 from dataclasses import dataclass, field
 
@@ -11,7 +12,7 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 from usps import spec
-from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial_state
+from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial_state, short
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = spec.FAMILIES
@@ -54,7 +55,8 @@ class Scenario:
                gains: dict | None = None) -> SimConfig:
         """The validated SimConfig, with overrides by name (params: PARAM_NAMES; gains: GAIN_NAMES)."""
         p = {**self.params, **(params or {})}
-        J = list(p.pop("J", Params().J))
+        J = p.pop("J", Params().J)
+        J = [J] * 3 if isinstance(J, float) else list(J)  # a scalar J means the same on each axis
         for i, name in enumerate(spec.INERTIA):
             if name in p:
                 J[i] = p.pop(name)
@@ -81,8 +83,11 @@ class Scenario:
 
 def _number(where, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise UspsError(where, f"must be a number, got {v!r}")
-    return float(v)
+        raise UspsError(where, f"must be a number, got {short(v)}")
+    try:
+        return float(v)
+    except OverflowError:
+        raise UspsError(where, "must be a number in the range of a double") from None
 
 
 def _vector(where, v):
@@ -100,7 +105,7 @@ def from_dict(name: str, data: dict) -> Scenario:
         raise UspsError(sorted(unknown)[0], f"is not a scenario key; known: {', '.join(sorted(_TOP_KEYS))}")
     family = data.get("family")
     if family not in FAMILIES:
-        raise UspsError("family", f"must be one of {', '.join(FAMILIES)}, got {family!r}")
+        raise UspsError("family", f"must be one of {', '.join(FAMILIES)}, got {short(family)}")
     kw = {"name": name, "family": family}
     for key in ("description", "controller", "saturation"):
         if key in data:
@@ -126,16 +131,34 @@ def from_dict(name: str, data: dict) -> Scenario:
     return Scenario(**kw)
 
 
+# a scenario is a few hundred bytes: anything far larger (or not a regular file, e.g. /dev/zero) is refused
+MAX_SCENARIO_BYTES = 1 << 20
+
+
 def load(name_or_path) -> Scenario:
-    """A built-in scenario by name, or a TOML file by path."""
+    """A built-in scenario by name, or a TOML file by path (UTF-8, a BOM allowed)."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise UspsError("scenario", f"must be a scenario name or a TOML path, got {short(name_or_path)}")
     path = pathlib.Path(name_or_path)
     if path.suffix != ".toml" and (BUILTIN_DIR / f"{name_or_path}.toml").exists():
         path = BUILTIN_DIR / f"{name_or_path}.toml"
     elif not path.exists():
-        raise UspsError("scenario", f"{name_or_path!r} is neither a built-in scenario "
+        raise UspsError("scenario", f"{short(name_or_path)} is neither a built-in scenario "
                                     f"({', '.join(builtin_names())}) nor a TOML file")
+    if not path.is_file():
+        raise UspsError("scenario", f"{short(str(path))} is not a regular file")
+    if path.stat().st_size > MAX_SCENARIO_BYTES:
+        raise UspsError("scenario", f"{path.name} is larger than {MAX_SCENARIO_BYTES} bytes: not a scenario")
     try:
-        data = tomllib.loads(path.read_text())
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise UspsError("scenario", f"{path.name} is not UTF-8 text (byte {e.start})") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise UspsError("scenario", f"{path.name} is not valid TOML: {e}") from None
+        raise UspsError("scenario", f"{path.name} is not valid TOML: {short(str(e), 120)}") from None
+    except RecursionError:
+        raise UspsError("scenario", f"{path.name} nests arrays or tables too deeply") from None
+    except ValueError as e:  # e.g. an integer beyond Python's digit limit
+        raise UspsError("scenario", f"{path.name} holds a value TOML cannot read: {short(str(e), 80)}") from None
     return from_dict(path.stem, data)

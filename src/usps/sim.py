@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import csv
 import math
+import numbers
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from usps import bindings, scenarios, spec
-from usps.config import SimConfig, UspsError, check_state, initial_state
+from usps import bindings, files, scenarios, spec
+from usps.config import SimConfig, UspsError, check_state, initial_state, short
 
 
 LOG_SLICES = spec.log_slices()
@@ -85,26 +87,63 @@ class Result:
         return cols
 
     def to_csv(self, path):
+        """Write the columns as CSV; the file appears only when complete."""
         cols = self.columns()
-        with open(path, "w", newline="") as f:
+        with files.atomic_open(path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(cols)
             for row in zip(*cols.values()):
                 w.writerow([int(v) if isinstance(v, (np.integer, int)) else repr(float(v)) for v in row])
 
     def to_npz(self, path):
-        np.savez(path, t=self.t, x=self.x, aux=self.aux, state_names=np.array(self.state_names),
-                 log_names=np.array([n for n, _ in spec.LOG]), status=self.status, stop_time=self.stop_time)
+        """Write the arrays as .npz; the file appears only when complete."""
+        with files.atomic_open(path, "wb") as f:
+            np.savez(f, t=self.t, x=self.x, aux=self.aux, state_names=np.array(self.state_names),
+                     log_names=np.array([n for n, _ in spec.LOG]), status=self.status, stop_time=self.stop_time)
 
 
 def _positive_time(name, v):
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        raise UspsError(name, f"must be a number, got {short(v)}")
     try:
         v = float(v)
-    except (TypeError, ValueError):
-        raise UspsError(name, f"must be a number, got {v!r}") from None
+    except OverflowError:
+        raise UspsError(name, "must be finite and > 0") from None
     if not math.isfinite(v) or not v > 0:
         raise UspsError(name, "must be finite and > 0")
     return v
+
+
+# bounds checked before anything is allocated: the C takes the step count as an int, and a sampled run
+# keeps every sample in memory
+MAX_STEPS = 2**31 - 1
+MAX_SAMPLE_BYTES = 2 << 30
+
+
+def steps(duration, dt) -> int:
+    """The fixed-step count of a run, refused (naming dt) when it is zero or beyond what the C can count."""
+    duration, dt = _positive_time("duration", duration), _positive_time("dt", dt)
+    ratio = duration / dt
+    if not ratio < MAX_STEPS:
+        raise UspsError("duration / dt", f"= {ratio:.3g} steps: at most {MAX_STEPS}")
+    n_steps = int(round(ratio))
+    if n_steps < 1:
+        raise UspsError("dt", f"must not exceed the duration ({duration:g} s)")
+    return n_steps
+
+
+def plan(duration, dt, sample_dt, n_x) -> tuple:
+    """(n_steps, every) of a sampled run, with the memory of its samples bounded before allocation."""
+    n_steps = steps(duration, dt)
+    sample_dt = _positive_time("sample_dt", sample_dt)
+    if sample_dt > float(duration):
+        raise UspsError("sample_dt", f"must not exceed the duration ({float(duration):g} s)")
+    every = max(1, int(round(sample_dt / float(dt))))
+    n_bytes = (n_steps // every + 1) * (n_x + spec.N_LOG) * 8
+    if n_bytes > MAX_SAMPLE_BYTES:
+        raise UspsError("duration", f"with this sample_dt keeps {n_bytes / 2**30:.1f} GiB of samples "
+                                    f"(at most {MAX_SAMPLE_BYTES / 2**30:.0f} GiB): shorten it or raise sample_dt")
+    return n_steps, every
 
 
 def simulate(scenario, controller: str | None = None, *, x0=None, saturation: str | None = None,
@@ -117,13 +156,16 @@ def simulate(scenario, controller: str | None = None, *, x0=None, saturation: st
     override its fields); or a SimConfig, with x0 (a state vector or a dict of initial-state names), duration
     and dt given here.
     """
+    if not isinstance(scenario, (SimConfig, scenarios.Scenario, str, os.PathLike)):
+        raise UspsError("scenario", f"must be a scenario name, a TOML path, a Scenario or a SimConfig, "
+                                    f"got {short(scenario)}")
     if isinstance(scenario, SimConfig):
         cfg, name = scenario, "custom"
         if duration is None or dt is None:
             raise UspsError("duration", "and dt are required with a SimConfig")
         if x0 is None:
             raise UspsError("x0", "is required with a SimConfig")
-        x0 = initial_state(cfg, **x0) if isinstance(x0, dict) else np.asarray(x0, dtype=float)
+        x0 = initial_state(cfg, **x0) if isinstance(x0, dict) else bindings.as_array("x0", x0)
         if x0.shape != (len(cfg.state_names),) or not np.all(np.isfinite(x0)):
             raise UspsError("x0", f"must be {len(cfg.state_names)} finite numbers ({', '.join(cfg.state_names)})")
         check_state(cfg.state_names, x0)
@@ -132,14 +174,11 @@ def simulate(scenario, controller: str | None = None, *, x0=None, saturation: st
         cfg, name = sc.config(controller, saturation, params, gains), sc.name
         x0 = sc.initial_state(cfg, init)
         duration, dt = (sc.duration if duration is None else duration), (sc.dt if dt is None else dt)
-    duration = _positive_time("duration", duration)
-    dt = _positive_time("dt", dt)
-    n_steps = int(round(duration / dt))
-    if n_steps < 1:
-        raise UspsError("dt", "must not exceed the duration")
-    every = max(1, int(round(_positive_time("sample_dt", sample_dt) / dt)))
+    n_steps, every = plan(duration, dt, sample_dt, len(cfg.state_names))
+    dt = float(dt)
     status, stop, X, A = bindings.lib(precision).run(cfg, x0, dt, n_steps, every)
     t = np.arange(len(X)) * every * dt
-    stop_time = (stop + 1) * dt if status else n_steps * dt
+    # a run refused at its initial state (no sample at all) stopped at t = 0, not after one step
+    stop_time = n_steps * dt if status == 0 else (0.0 if len(X) == 0 else (stop + 1) * dt)
     return Result(t=t, x=X, aux=A, state_names=cfg.state_names, config=cfg, status=status, stop_time=stop_time,
                   scenario=name)

@@ -1,0 +1,45 @@
+"""Output files that are either complete or absent: write to a temporary name beside the target, then rename.
+
+An interrupted or failed write (Ctrl-C, a full disk) never replaces a good file with a truncated one, and
+the error names the file it was writing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pathlib
+
+from usps.config import UspsError
+
+
+class OutputError(UspsError):
+    """An output file could not be written (the message names it)."""
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yields a temporary path beside ``path``; on success it is renamed onto ``path``, otherwise removed."""
+    path = pathlib.Path(path)
+    # the suffix is kept: writers that pick the format by extension (Pillow, matplotlib) still see it
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except OSError as e:
+        raise OutputError(str(path), f"could not be written: {e.strerror or e}") from None
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+@contextlib.contextmanager
+def atomic_open(path, mode="w", **kw):
+    """open() of a temporary file that becomes ``path`` only when the block completes."""
+    with atomic_path(path) as tmp, open(tmp, mode, **kw) as f:
+        yield f
+
+
+def write_text(path, text):
+    with atomic_open(path, "w") as f:
+        f.write(text)
