@@ -149,3 +149,151 @@ def test_report_reproduces_the_figures_with_verdicts(tmp_path, capsys):
         line = next(l for l in md.splitlines() if claim in l)
         assert "**agrees**" in line or "**does not agree**" in line
     assert md.count("| fig2a (18) pd |") == 1 and md.count("| fig3b (31) pid |") == 1
+
+
+# --- issue: inputs that crashed or misled, interruptions, concurrent writers, full disks ----------------
+
+BAD_RUNS = {
+    "duration / dt = inf steps": ["simulate", "--duration", "1e308"],
+    "duration / dt = inf steps ": ["simulate", "--dt", "5e-324"],
+    "sample_dt must not exceed": ["simulate", "--sample-dt", "1e308"],
+    "duration / dt = 2e+300 steps": ["simulate", "--duration", "2", "--dt", "1e-300"],
+    "GiB of samples": ["simulate", "--duration", "1e6"],
+    "--out must end in .csv or .npz": ["simulate", "--out-name", "x.json"],
+    "threads must be a whole number in [1,": ["sweep", "--threads", "0"],
+    "seed must be a whole number in [0,": ["sweep", "--seed", "-1"],
+    "spread must be a number in [0, 1000]": ["sweep", "--spread", "1e308"],
+    "n must be a whole number in [1, 10000000]": ["sweep", "--n", "99999999999"],
+    "dt must be finite and > 0": ["sweep", "--dt", "inf"],
+    "dt must not exceed the duration (1 s)": ["sweep", "--dt", "100", "--duration", "1"],
+    "dt must not exceed the duration (1e-09 s)": ["sweep", "--duration", "1e-9"],
+    "--out must end in .gif": ["animate", "--out-name", "a.mp4"],
+    "is not a regular file": ["simulate", "--scenario", "/dev/zero"],
+}
+
+
+@pytest.mark.parametrize("message", sorted(BAD_RUNS))
+def test_inputs_that_used_to_crash_exit_2_with_one_line(message, tmp_path, capsys):
+    args = list(BAD_RUNS[message])
+    name = "out.csv" if args[0] == "simulate" else "a.gif"
+    if "--out-name" in args:
+        name = args.pop(args.index("--out-name") + 1)
+        args.remove("--out-name")
+    out = tmp_path / (name if args[0] != "sweep" else "sweep")
+    if "--scenario" not in args and args[0] != "sweep":
+        args += ["--scenario", "fig2a"]
+    code, err = run(args + ["--out", str(out)], capsys)
+    assert code == 2 and err.count("\n") == 1 and message.strip() in err and "Traceback" not in err, err
+    assert not out.exists() or args[0] == "sweep" and not (out / "sweep.csv").exists()
+
+
+def scenario_file(tmp_path, data):
+    path = tmp_path / "s.toml"
+    path.write_bytes(data)
+    return str(path)
+
+
+FIG2A = (scenarios.BUILTIN_DIR / "fig2a.toml").read_bytes()
+BAD_FILES = {
+    "not UTF-8 text": b"family = 'payload'\ndescription = '\xff\xfe'\n",
+    "nests arrays or tables too deeply": b"family = 'payload'\nx = " + b"[" * 5000 + b"]" * 5000 + b"\n",
+    "holds a value TOML cannot read": b"family = 'payload'\n[params]\nm_q = " + b"9" * 5000 + b"\n",
+    "params.m_q must be a number in the range of a double": b"family = 'payload'\n[params]\nm_q = " + b"9" * 400
+                                                            + b"\n",
+    "family must be one of payload, uav, got [0, 0, 0,": b"family = [" + b"0, " * 100000 + b"0]\n",
+    "is larger than": b"# " + b"x" * (2 << 20) + b"\nfamily = 'payload'\n",
+}
+
+
+@pytest.mark.parametrize("message", sorted(BAD_FILES))
+def test_bad_scenario_files_exit_2_with_a_short_line(message, tmp_path, capsys):
+    code, err = run(["simulate", "--scenario", scenario_file(tmp_path, BAD_FILES[message]), "--out",
+                     str(tmp_path / "x.csv")], capsys)
+    assert code == 2 and err.count("\n") == 1 and message in err and len(err) < 400, err
+
+
+def test_bom_prefixed_scenario_and_scalar_inertia_are_read(tmp_path, capsys):
+    text = b"\xef\xbb\xbf" + FIG2A.replace(b"J = [0.01, 0.0082, 0.0148]", b"J = 0.01")
+    code, err = run(["simulate", "--scenario", scenario_file(tmp_path, text), "--duration", "0.1", "--out",
+                     str(tmp_path / "x.csv")], capsys)
+    assert code == 0, err
+    assert scenarios.load(tmp_path / "s.toml").config().params.J == (0.01, 0.01, 0.01)
+
+
+def test_run_refused_at_its_initial_state_stops_at_t_0(tmp_path, capsys):
+    # upside down (phi = 3 rad): the tether is slack from the start, so not even the first sample is valid
+    code, err = run(["simulate", "--scenario", "fig2a", "--init", "phi=3", "--out", str(tmp_path / "x.csv")], capsys)
+    assert code == 3 and "stopped at t = 0.0000 s: USPS_E_SLACK" in err and "0 valid samples" in err
+
+
+def test_a_failed_write_keeps_the_previous_file_and_names_the_path(tmp_path, capsys, monkeypatch):
+    from usps import sim
+
+    out = tmp_path / "good.csv"
+    code, _ = run(["simulate", "--scenario", "fig2a", "--duration", "0.5", "--out", str(out)], capsys)
+    good = out.read_bytes()
+
+    def disk_full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(sim.csv, "writer", lambda f: type("W", (), {"writerow": disk_full})())
+    code, err = run(["simulate", "--scenario", "fig2a", "--duration", "1", "--out", str(out)], capsys)
+    assert code == 2 and str(out) in err and "No space left on device" in err and err.count("\n") == 1
+    assert out.read_bytes() == good and [p.name for p in tmp_path.iterdir()] == ["good.csv"]
+
+
+def test_interrupted_simulate_keeps_the_previous_file(tmp_path, capsys, monkeypatch):
+    from usps import sim
+
+    out = tmp_path / "good.csv"
+    run(["simulate", "--scenario", "fig2a", "--duration", "0.5", "--out", str(out)], capsys)
+    good = out.read_bytes()
+    rows = []
+
+    def interrupt_after_some_rows(f):
+        def writerow(row):
+            rows.append(row)
+            if len(rows) > 10:
+                raise KeyboardInterrupt
+            f.write(",".join(map(str, row)) + "\n")
+        return type("W", (), {"writerow": staticmethod(writerow)})()
+
+    monkeypatch.setattr(sim.csv, "writer", interrupt_after_some_rows)
+    code, err = run(["simulate", "--scenario", "fig2a", "--duration", "1", "--out", str(out)], capsys)
+    assert code == 130 and err == "usps: interrupted\n"
+    assert out.read_bytes() == good and [p.name for p in tmp_path.iterdir()] == ["good.csv"]
+
+
+def test_interrupted_sweep_keeps_the_finished_runs_marked_partial(tmp_path, capsys, monkeypatch):
+    from usps import bindings
+
+    real_batch, calls = bindings.Lib.batch, []
+
+    def batch_then_interrupt(self, *a, **k):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real_batch(self, *a, **k)
+
+    monkeypatch.setattr(bindings.Lib, "batch", batch_then_interrupt)
+    code, err = run(["sweep", "--n", "200", "--duration", "2", "--threads", "1", "--out", str(tmp_path)], capsys)
+    assert code == 130 and "interrupted: 128 of 200 runs kept" in err
+    header, data = read_csv(tmp_path / "sweep.partial.csv")
+    assert len(data) == 128 and not (tmp_path / "sweep.csv").exists()
+    import json
+
+    summary = json.loads((tmp_path / "sweep.partial.json").read_text())
+    assert summary["partial"] is True and summary["runs"] == 128 and summary["requested"] == 200
+
+
+def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
+    import fcntl
+
+    tmp_path.mkdir(exist_ok=True)
+    with open(tmp_path / ".usps.lock", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another sweep holds the folder
+        code, err = run(["sweep", "--n", "4", "--duration", "1", "--out", str(tmp_path)], capsys)
+    assert code == 2 and "is being written by another usps process" in err
+    assert not (tmp_path / "sweep.csv").exists()
+    code, err = run(["sweep", "--n", "4", "--duration", "1", "--out", str(tmp_path)], capsys)
+    assert code == 0, err
