@@ -75,15 +75,17 @@ def c_api_context():
         by_equation.setdefault(equation, []).append((saturation, f.name()))
     table = [{"enum": "USPS_CTRL_" + c.enum, "equation": c.equation, "payload": c.has_payload,
               "doc": f"({c.equation}) {c.name}", "kernels": by_equation[c.equation]} for c in spec.CONTROLLERS]
-    k0 = next(iter(by_key.values()))
-    control_out = [(k0.name_out(i), k0.size1_out(i)) for i in range(k0.n_out())]
+    k0, inner = next(iter(by_key.values())), controllers.attitude_kernel()
+    command_out = [(k0.name_out(i), k0.size1_out(i)) for i in range(k0.n_out())]
+    torque_out = [(inner.name_out(i), inner.size1_out(i)) for i in range(inner.n_out())]
     log_fields = [(name, s.start, s.stop - s.start) for name, s in spec.log_slices().items()]
-    return by_key, dict(
+    return by_key, inner, dict(
         payload_state=spec.PAYLOAD_STATE, uav_state=spec.UAV_STATE, n_payload=spec.N_PAYLOAD_STATE,
         n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_log=spec.N_LOG, n_reference=spec.N_REFERENCE,
         n_gains=spec.N_GAINS, statuses=spec.STATUS, controllers=table, saturations=spec.SATURATIONS,
         gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, reference=spec.REFERENCE,
-        reference_yaw=spec.REFERENCE_YAW, control_out=control_out, log_fields=log_fields,
+        reference_yaw=spec.REFERENCE_YAW, command_out=command_out, torque_out=torque_out,
+        control_out=command_out + torque_out, attitude_kernel=inner.name(), log_fields=log_fields,
         swing_limit=spec.SWING_LIMIT, pitch_limit=spec.PITCH_LIMIT, params=spec.PARAMS,
         paper_params=spec.PAPER_PARAMS, paper_gains=spec.PAPER_GAINS, fig2_target=spec.FIG2_TARGET,
         trajectory_vectors=spec.TRAJECTORY_VECTORS, trajectory_scalars=spec.TRAJECTORY_SCALARS,
@@ -93,11 +95,12 @@ def c_api_context():
 def controller_outputs():
     from derive import codegen, controllers
 
-    by_key, ctx = c_api_context()
-    kernels = list(by_key.values())
-    files = {}
+    by_key, inner, ctx = c_api_context()
+    kernels = list(by_key.values()) + [inner]
+    source = "derive/controllers.py, derive/equations.py"
+    files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner))
     for (equation, saturation), f in by_key.items():
-        files.update(codegen.generate([f], f.name(), f.name(), "derive/controllers.py, derive/equations.py",
+        files.update(codegen.generate([f], f.name(), f.name(), source,
                                       doc=controllers.kernel_doc(f, equation, saturation)))
     # CasADi reports VM work sizes (sz_w), but its SX C code keeps every temporary in locals: size the
     # caller's work arrays by what the emitted code actually indexes, so firmware stacks stay small

@@ -48,10 +48,12 @@ def gain_table():
     return {name: gain(name) for name in spec.GAIN_VECTORS + spec.GAIN_SCALARS}
 
 
-# --- the whole step -----------------------------------------------------------------
+# --- the two loops of the cascade ----------------------------------------------------------
+# The position loop (outer: F_c, F, Θ_c, Θ̇_c, Θ̈_c) and the attitude loop (inner: τ̂, τ) are separate
+# kernels, so firmware can run them at different rates; one control step is their composition.
 
-def control_kernel(family, equation, saturation):
-    """One kernel: family 'payload' (16-state plant) or 'uav' (12-state plant)."""
+def command_kernel(family, equation, saturation):
+    """The outer loop of one controller: family 'payload' (16-state plant) or 'uav' (12-state plant)."""
     k = gain_table()
     sigma = eq.saturation(b, saturation, k["sat_level"])
     blocks = spec.state_slices(family == "payload")
@@ -85,27 +87,57 @@ def control_kernel(family, equation, saturation):
     assert not ca.depends_on(dtheta_c, ca.vertcat(reference("d4qd"), reference("ddpsi_c"))), "Θ̇_c: order"
     ddtheta_c = ca.jtimes(dtheta_c, z, zdot)
 
-    tau_hat = eq.homogeneous_pd(b, Theta - theta_c, Thetadot - dtheta_c, k["ktau1"], k["ktau2"], k["alpha"])
+    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar)])
+    return ca.Function(kernel_name(family, equation, saturation), [x, chibar, ref, d_known, p, gains], outs,
+                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT)
+
+
+def attitude_kernel():
+    """The inner loop, the same for every controller: (10) e_Θ, (17) τ̂ and the corrected (9) τ."""
+    k = gain_table()
+    Theta, w = ca.SX.sym("Theta", 3), ca.SX.sym("omega", 3)
+    theta_c, dtheta_c, ddtheta_c = (ca.SX.sym(name, 3) for name in ("theta_c", "dtheta_c", "ddtheta_c"))
+    Thetadot = dynamics.attitude_sx(Theta)["Pi"] @ w
+    e_theta = eq.attitude_error(b, Theta, theta_c)
+    tau_hat = eq.homogeneous_pd(b, e_theta, Thetadot - dtheta_c, k["ktau1"], k["ktau2"], k["alpha"])
     att = dynamics.attitude_sx(Theta, Thetadot)
     tau = eq.input_transformation(b, att["W"], att["Wdot"], Thetadot, Jd, ddtheta_c, tau_hat)
-
-    name = kernel_name(family, equation, saturation)
-    outs = [Fc, F, theta_c, dtheta_c, ddtheta_c, tau_hat, tau, dchibar]
-    outs = ca.cse([ca.densify(o) for o in outs])
-    return ca.Function(name, [x, chibar, ref, d_known, p, Jd, gains], outs, ["x", "chibar", "r", "d", "p", "J", "k"],
-                       CONTROL_OUT)
+    outs = ca.cse([ca.densify(o) for o in (tau_hat, tau)])
+    return ca.Function(ATTITUDE_KERNEL, [Theta, w, theta_c, dtheta_c, ddtheta_c, Jd, gains], outs,
+                       ["Theta", "omega", "theta_c", "dtheta_c", "ddtheta_c", "J", "k"], TORQUE_OUT)
 
 
-# what one control step returns, in the order of usps_control's fields
-CONTROL_OUT = ["Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar"]
+# what each loop returns: the fields of usps_command and usps_torque (usps_control holds both)
+COMMAND_OUT = ["Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "dchibar"]
+TORQUE_OUT = ["tau_hat", "tau"]
+ATTITUDE_KERNEL = "usps_attitude_step"
+
+
+def kernel_name(family, equation, saturation):
+    return f"usps_ctrl_{family}_{equation}" + (f"_{saturation}" if spec.controller(equation).saturated else "")
+
+
+def kernels():
+    """{(equation, saturation): outer-loop kernel} for every controller × saturation (the unsaturated ones once)."""
+    return {(c.equation, s): command_kernel(c.family, c.equation, s) for c in spec.CONTROLLERS for s in c.saturations}
 
 
 def _entries(names, width=3):
     return ", ".join(f"{n}[{width}]" if width > 1 else n for n in names)
 
 
+def _doc(lines, f, inputs, outputs_of):
+    io = ["", "Inputs:", *(f"  {name:<12} {what}" for name, what in inputs), f"Outputs ({outputs_of}, in order):",
+          "  " + ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}]" if f.size1_out(i) > 1 else f.name_out(i)
+                           for i in range(f.n_out()))]
+    return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines + io) + " */\n"
+
+
+GAINS_DOC = (f"k[{spec.N_GAINS}]", f"gains: {_entries(spec.GAIN_VECTORS)}, {_entries(spec.GAIN_SCALARS, 1)}")
+
+
 def kernel_doc(f, equation, saturation):
-    """The docstring of one kernel's header: its equations, inputs and outputs with their layout."""
+    """The docstring of one outer-loop kernel's header: its equations, inputs and outputs with their layout."""
     c = spec.controller(equation)
     plant = spec.PAYLOAD_STATE if c.has_payload else spec.UAV_STATE
     force = "(18)-(21) family" if c.has_payload else "(27) with mu of (28)-(31)"
@@ -116,27 +148,21 @@ def kernel_doc(f, equation, saturation):
         (f"r[{spec.N_REFERENCE}]", f"reference: {_entries(spec.REFERENCE)}, {_entries(spec.REFERENCE_YAW, 1)}"),
         ("d[3]", "known disturbance acceleration on q''"),
         (f"p[{len(spec.PARAMS)}]", ", ".join(spec.PARAMS)),
-        ("J[3]", "diag(J)"),
-        (f"k[{spec.N_GAINS}]", f"gains: {_entries(spec.GAIN_VECTORS)}, {_entries(spec.GAIN_SCALARS, 1)}"),
+        GAINS_DOC,
     ]
-    lines = [
-        f"{f.name()}: one step of the cascade with {c.label}{sat} ({force}),",
-        "attitude extraction (5)-(7), Theta_c' and Theta_c'' by forward-mode AD along the closed-loop flow,",
-        "homogeneous attitude PD (17) and the corrected input transformation (9) (derive/equations.py).",
-        "",
-        "Inputs:",
-        *(f"  {name:<10} {what}" for name, what in inputs),
-        "Outputs (usps_control's fields, in order):",
-        "  " + ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}]" if f.size1_out(i) > 1 else f.name_out(i)
-                         for i in range(f.n_out())),
-    ]
-    return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines) + " */\n"
+    lines = [f"{f.name()}: the position loop of {c.label}{sat} ({force}):",
+             "attitude extraction (5)-(7) and Theta_c', Theta_c'' by forward-mode AD along the closed-loop flow",
+             f"(derive/equations.py). The attitude loop that follows is {ATTITUDE_KERNEL}."]
+    return _doc(lines, f, inputs, "usps_command's fields")
 
 
-def kernel_name(family, equation, saturation):
-    return f"usps_ctrl_{family}_{equation}" + (f"_{saturation}" if spec.controller(equation).saturated else "")
-
-
-def kernels():
-    """{(equation, saturation): kernel} for every controller × saturation (the unsaturated ones once)."""
-    return {(c.equation, s): control_kernel(c.family, c.equation, s) for c in spec.CONTROLLERS for s in c.saturations}
+def attitude_doc(f):
+    """The docstring of the inner-loop kernel's header."""
+    inputs = [("Theta[3]", "attitude phi, theta, psi (R = Rz(psi) Ry(theta) Rx(phi))"),
+              ("omega[3]", "body angular velocity"),
+              ("theta_c[3]", "attitude command and its two time derivatives, from the position loop"),
+              ("dtheta_c[3]", ""), ("ddtheta_c[3]", ""), ("J[3]", "diag(J)"), GAINS_DOC]
+    lines = [f"{f.name()}: the attitude loop, the same for every controller: the attitude error (10) with the",
+             "heading wrapped to (-pi, pi], the homogeneous PD (17) and the corrected input transformation (9)",
+             "(derive/equations.py)."]
+    return _doc(lines, f, inputs, "usps_torque's fields")

@@ -24,6 +24,8 @@ class _Sympy:
         for fn in ("sin", "cos", "tanh", "sqrt", "asin", "atan", "sign"):
             setattr(self, fn, getattr(sp, fn))
         self.fabs = sp.Abs
+        self.ceil = sp.ceiling
+        self.pi = sp.pi
 
     def vec(self, *entries):
         return self.sp.Matrix(entries)
@@ -57,8 +59,9 @@ class _Casadi:
         import casadi as ca
 
         self.ca = ca
-        for fn in ("sin", "cos", "tanh", "sqrt", "asin", "atan", "sign", "fabs"):
+        for fn in ("sin", "cos", "tanh", "sqrt", "asin", "atan", "sign", "fabs", "ceil"):
             setattr(self, fn, getattr(ca, fn))
+        self.pi = 3.141592653589793
 
     def vec(self, *entries):
         return self.ca.vertcat(*entries)
@@ -159,6 +162,17 @@ def attitude_command(b, Fc, psi_c):
 
 
 # --- attitude loop: (17) and the corrected (9) ------------------------------------------------
+
+def wrap_angle(b, a):
+    """a mapped to (−π, π]: the same angle, the short way round. Exact (a − 0) inside (−π, π]."""
+    return a - 2 * b.pi * b.ceil((a - b.pi) * (0.5 / b.pi))
+
+
+def attitude_error(b, Theta, theta_c):
+    """e_Θ = Θ − Θ_c of (10), with the heading error wrapped: ψ and ψ_c are headings modulo 2π, and
+    without the wrap a command across ±π would turn the UAV the long way (φ, θ stay inside (−π/2, π/2))."""
+    e = Theta - theta_c
+    return b.vec(e[0], e[1], wrap_angle(b, e[2]))
 
 def homogeneous_pd(b, e, edot, ktau1, ktau2, alpha):
     """(17) τ̂ = −k_τ1 sig^α(e_Θ) − k_τ2 sig^{2α/(1+α)}(ė_Θ)."""

@@ -150,14 +150,14 @@ def raw_params(**kw):
     return p
 
 
-def control_with(p=None, k=None, x=None, r=None, kind="payload"):
+def control_with(p=None, k=None, x=None, r=None, kind="payload", out=None):
     ffi = L.ffi
     gains = Gains.for_controller("payload", "pd") if kind == "payload" else Gains.for_controller("uav", "pd")
     p = p if p is not None else L.params(P if kind == "payload" else Params(m_p=0))
     k = k if k is not None else L.gains(gains)
     r = r if r is not None else L.reference(np.zeros((5, 3)))
     x = np.zeros(16 if kind == "payload" else 12) if x is None else np.asarray(x, float)
-    out = ffi.new("usps_control*")
+    out = ffi.new("usps_control*") if out is None else out
     xb = ffi.from_buffer("usps_real[]", x)
     if kind == "payload":
         return L.lib.usps_control_payload(p, k, r, xb, ffi.NULL, out)
