@@ -52,9 +52,10 @@ def paper_outputs():
 
 
 def dynamics_outputs():
-    from derive import codegen, dynamics
+    from derive import actuators, codegen, dynamics
 
-    return codegen.generate(dynamics.functions(), "usps_dynamics", "usps_dyn_", "derive/dynamics.py, derive/model.py")
+    return codegen.generate(dynamics.functions() + actuators.functions(), "usps_dynamics", "usps_dyn",
+                            "derive/dynamics.py, derive/actuators.py, derive/model.py")
 
 
 def precision_header():
@@ -89,6 +90,7 @@ def c_api_context():
         swing_limit=spec.SWING_LIMIT, pitch_limit=spec.PITCH_LIMIT, params=spec.PARAMS,
         paper_params=spec.PAPER_PARAMS, paper_gains=spec.PAPER_GAINS, fig2_target=spec.FIG2_TARGET,
         trajectory_vectors=spec.TRAJECTORY_VECTORS, trajectory_scalars=spec.TRAJECTORY_SCALARS,
+        rotors=spec.ROTORS, n_rotors=spec.N_ROTORS, quad=spec.QUAD,
     )
 
 
@@ -109,7 +111,7 @@ def controller_outputs():
     ctx["sz_iw"] = max(int(f.sz_iw()) for f in kernels) if uses_work else 0
     ctx["kernel_headers"] = [f.name() + ".h" for f in kernels]
     for name in ("usps_types.h", "usps_controller.h", "usps_controller.c", "usps_sim.h", "usps_sim.c",
-                 "usps_paper_config.h"):
+                 "usps_paper_config.h", "usps_actuators.h", "usps_actuators.c"):
         files[name] = render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), **ctx)
     return files
 

@@ -141,8 +141,11 @@ def portable_c(code):
     * floating literals become USPS_R(x), which appends the f suffix in single precision;
     * libm calls become usps_sin, usps_sqrt, …, which map to sinf, sqrtf, … there;
     * unused CasADi calling-convention arguments are cast to void (-Wextra clean);
-    * CasADi's small helpers become static (no extra global symbols).
+    * CasADi's small helpers become static (no extra global symbols);
+    * CasADi's one reserved macro name (_CASADI_...) is renamed.
     """
+    # identifiers with a leading underscore and a capital are reserved in C and C++
+    code = code.replace("_CASADI_NAMESPACE_CONCAT", "USPS_CASADI_NAMESPACE_CONCAT")
     out = []
     for line in code.splitlines():
         stripped = line.lstrip()

@@ -8,4 +8,5 @@ import pathlib
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 GENERATED = ROOT / "generated"
 CSRC = ROOT / "csrc"
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Werror"]
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Wshadow", "-Wfloat-equal", "-Wundef",
+          "-Wmissing-prototypes", "-Wcast-qual", "-Werror"]

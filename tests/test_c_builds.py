@@ -42,3 +42,39 @@ def test_no_double_in_single_precision_objects(tmp_path):
         text = asm.read_text()
         for bad in ("cvtss2sd", "cvtsd2ss", "mulsd", "addsd", "divsd", "call\tsin\n", "call\tcos\n", "call\tsqrt\n"):
             assert bad not in text, f"{src}: {bad.strip()} in single precision"
+
+
+def readme_tick_example():
+    text = (GENERATED.parent / "README.md").read_text()
+    start = text.index("```c", text.index("Per control tick")) + len("```c")
+    return text[start:text.index("```", start)]
+
+
+@pytest.mark.parametrize("lang", ["c99", "c++17"])
+def test_readme_per_tick_example_compiles(tmp_path, lang):
+    cpp = lang.startswith("c++")
+    src = tmp_path / ("tick.cpp" if cpp else "tick.c")
+    src.write_text(readme_tick_example())
+    # the project's strict flags, but for -Wmissing-prototypes: the example is the caller's code, whose
+    # header would declare control_tick
+    cmd = (["g++", f"-std={lang}", "-Wall", "-Wextra", "-Wpedantic", "-Werror"] if cpp else
+           ["gcc", *[f for f in STRICT if f not in ("-std=c99", "-Wmissing-prototypes")], f"-std={lang}"])
+    r = subprocess.run([*cmd, f"-I{GENERATED}", "-c", str(src), "-o", str(tmp_path / "tick.o")], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
+
+
+# what the compiler and the platform define; everything else with a reserved spelling would be ours
+PLATFORM = {"__cplusplus", "__FAST_MATH__", "__FINITE_MATH_ONLY__", "__GNUC__", "__STDC_VERSION__", "__WIN32__",
+            "__CYGWIN__", "_WIN32", "__attribute__", "__declspec"}
+
+
+def test_generated_code_uses_no_reserved_identifiers():
+    """C and C++ reserve names with a double underscore, or an underscore and a capital."""
+    import re
+
+    found = set()
+    for path in GENERATED.iterdir():
+        if path.suffix in (".c", ".h"):
+            found |= set(re.findall(r"\b(\w*__\w*|_[A-Z]\w*)\b", path.read_text()))
+    assert found <= PLATFORM, sorted(found - PLATFORM)

@@ -59,6 +59,8 @@ static int finite_all(const usps_real* v, int n) {
 #define USPS_LIST_ITEM(c) c,
 static const int controllers[] = {USPS_FOR_EACH_CONTROLLER(USPS_LIST_ITEM)};
 
+int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size); /* libFuzzer's entry point */
+
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   reader r = {data, size, 0};
   usps_sim_config cfg;

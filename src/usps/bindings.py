@@ -264,6 +264,33 @@ class Lib:
             raise CError(rc, "usps_sim_batch")
         return out
 
+    # --- actuator layer ---------------------------------------------------------------
+
+    def quad(self, arm_length: float, yaw_coefficient: float, rotor_thrust_max: float):
+        """A usps_quad struct (m, m, N); the C checks it (usps_quad_check)."""
+        s = self.ffi.new("usps_quad*")
+        for name, v in zip(spec.QUAD, (arm_length, yaw_coefficient, rotor_thrust_max)):
+            setattr(s, name, _number(name, v))
+        return s
+
+    def allocate(self, quad, F: float, tau):
+        """usps_allocate: (status, {"thrust", "normalized", "F", "tau", "saturated"})."""
+        out = self.ffi.new("usps_rotors*")
+        tau = _array("tau", tau, (3,), self.dtype)
+        status = self.lib.usps_allocate(quad, _number("F", F), self.ffi.from_buffer("usps_real[]", tau), out)
+        n = spec.N_ROTORS
+        return status, {"thrust": np.array(self.ffi.unpack(out.thrust, n), float),
+                        "normalized": np.array(self.ffi.unpack(out.normalized, n), float), "F": float(out.F),
+                        "tau": np.array(self.ffi.unpack(out.tau, 3), float), "saturated": int(out.saturated)}
+
+    def wrench_of(self, quad, thrust):
+        """usps_wrench_of: (status, F, tau[3]) of rotor thrusts."""
+        thrust = _array("thrust", thrust, (spec.N_ROTORS,), self.dtype)
+        F, tau = self.ffi.new("usps_real*"), np.zeros(3, dtype=self.dtype)
+        status = self.lib.usps_wrench_of(quad, self.ffi.from_buffer("usps_real[]", thrust), F,
+                                         self.ffi.from_buffer("usps_real[]", tau))
+        return status, float(F[0]), tau.astype(float)
+
 
 # statuses the simulator returns before integrating anything: errors of the call, not outcomes of a run
 _CALL_ERRORS = {spec.STATUS_CODE[n] for n in ("USPS_E_NULL", "USPS_E_PARAM", "USPS_E_GAIN", "USPS_E_CONFIG")}

@@ -27,7 +27,8 @@ GENERATED = ROOT / "generated"
 FIRMWARE = ROOT / "csrc" / "firmware"
 CC = "arm-none-eabi-gcc"
 MCU = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard"]
-STRICT = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Werror"]
+STRICT = ["-O2", "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Wshadow", "-Wfloat-equal",
+          "-Wundef", "-Wmissing-prototypes", "-Wcast-qual", "-Werror"]
 SECTIONS = ["-ffunction-sections", "-fdata-sections"]
 LINK = ["--specs=rdimon.specs", f"-T{FIRMWARE / 'link.ld'}", "-Wl,--gc-sections"]
 LIBS = ["-lm", "-lc", "-lrdimon"]

@@ -179,6 +179,27 @@ def log_slices() -> dict:
     return out
 
 
+# --- the actuator layer: quad-X ------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Rotor:
+    """One rotor of the quad-X, in the body frame of R (x forward, y left, z up: thrust along +z)."""
+
+    name: str
+    x: int  # sign of its x position (the arm is at 45°: position = arm_length / sqrt(2) * (x, y))
+    y: int
+    spin: int  # +1 counter-clockwise seen from above (its reaction torque is -k T about z), -1 clockwise
+
+
+# PX4's quad-X numbering and spin directions (1 front-right CCW, 2 rear-left CCW, 3 front-left CW,
+# 4 rear-right CW), written in this body frame
+ROTORS = (Rotor("front_right", 1, -1, 1), Rotor("rear_left", -1, 1, 1), Rotor("front_left", 1, 1, -1),
+          Rotor("rear_right", -1, -1, -1))
+N_ROTORS = len(ROTORS)
+# geometry and limits of the actuator layer, in this order in usps_quad
+QUAD = ("arm_length", "yaw_coefficient", "rotor_thrust_max")
+
+
 # --- status codes and guards -----------------------------------------------------------------
 
 # status codes of every C entry point: (name, meaning); the code is the position
