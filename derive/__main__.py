@@ -61,8 +61,8 @@ def dynamics_outputs():
 def precision_header():
     from derive import codegen
 
-    return {"usps_real.h": render("usps_real.h.j2", banner=provenance.c_banner("derive/templates/usps_real.h.j2"),
-                                  math=codegen._MATH)}
+    return {name: render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), math=codegen._MATH)
+            for name in ("usps_real.h", "usps_math.c")}
 
 
 def c_api_context():
@@ -101,6 +101,8 @@ def controller_outputs():
     kernels = list(by_key.values()) + [inner]
     source = "derive/controllers.py, derive/equations.py"
     files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner))
+    # the kernel's only powers are those of sig^a (17), on |x|: the cheap non-negative power serves them
+    files[inner.name() + ".c"] = codegen.nonneg_pow(files[inner.name() + ".c"])
     for (equation, saturation), f in by_key.items():
         files.update(codegen.generate([f], f.name(), f.name(), source,
                                       doc=controllers.kernel_doc(f, equation, saturation)))

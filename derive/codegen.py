@@ -162,6 +162,25 @@ def portable_c(code):
     return "\n".join(out) + "\n"
 
 
+def nonneg_pow(code):
+    """usps_pow(b, a) → usps_pow_nonneg(b, a) where b was just assigned fabs(...), as sig^a(x) = sign(x)|x|^a is.
+
+    Refuses (AssertionError) a power whose base is not such an absolute value: the cheap power is only
+    defined for b >= 0."""
+    last = {}
+    out = []
+    for line in code.splitlines():
+        m = re.match(r"\s*(\w+)=(.*);$", line)
+        call = re.match(r"\s*\w+=usps_pow\((\w+),", line)
+        if call:
+            assert last.get(call.group(1), "").startswith("casadi_fabs("), f"pow of a signed base: {line}"
+            line = line.replace("usps_pow(", "usps_pow_nonneg(")
+        if m:
+            last[m.group(1)] = m.group(2)
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
 def generate(functions, basename, prefix, source, doc=""):
     """Emit ``basename``.c/.h for CasADi functions; returns {filename: text}.
 

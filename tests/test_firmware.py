@@ -60,3 +60,21 @@ def test_fig2a_on_qemu_matches_the_host_double_run(report, precision):
     diff = np.abs(np.array(ex["x"][0:3]) - host.position[-1]).max()
     print(f"{precision} on QEMU vs host double, final position difference after 30 s: {diff * 1e3:.4f} mm")
     assert diff < 1e-3
+
+
+def test_instruction_counts_are_calibrated_and_within_their_ceilings(report):
+    costs = report["instructions"]
+    for target in costs.values():
+        # 100 000 nops and their loop of 100 iterations: the 40-instructions-per-tick factor holds
+        assert 100_000 <= target["calibration"] <= 101_000, target["calibration"]
+    single = {(c["what"], c["equation"], c["saturation"]): c["instructions"] for c in costs["Cortex-M4F, single"]}
+    for equation, ceiling in firmware.COST_CEILING.items():
+        assert single[("step", equation, "tanh")] <= ceiling, (equation, single[("step", equation, "tanh")])
+    for c in spec_controllers():
+        assert single[("step", c, "tanh")] > 0 and single[("position_loop", c, "tanh")] > 0
+
+
+def spec_controllers():
+    from usps import spec
+
+    return [c.equation for c in spec.CONTROLLERS]

@@ -2,7 +2,8 @@
 
 `python -m usps.firmware --out out/firmware` builds everything with arm-none-eabi-gcc, checks the
 objects (no heap, no I/O, no mutable static state), measures flash and stack of one controller step and
-one simulator step, runs the Fig. 2(a) example under qemu-system-arm and writes report.md/report.json.
+one simulator step, runs the Fig. 2(a) example under qemu-system-arm, counts the instructions of every
+controller's step on a Cortex-M4F (single) and a Cortex-M7 (double) and writes report.md/report.json.
 """
 
 import argparse
@@ -33,6 +34,16 @@ SECTIONS = ["-ffunction-sections", "-fdata-sections"]
 LINK = ["--specs=rdimon.specs", f"-T{FIRMWARE / 'link.ld'}", "-Wl,--gc-sections"]
 LIBS = ["-lm", "-lc", "-lrdimon"]
 QEMU = ["qemu-system-arm", "-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic", "-semihosting", "-kernel"]
+# instruction counts: under -icount shift=0 one instruction is 1 ns of virtual time and SysTick (25 MHz)
+# ticks every 40 of them (csrc/firmware/cycles.c calibrates this with 100 000 nops)
+COST_TARGETS = {
+    "Cortex-M4F, single": (MCU, ["-DUSPS_SINGLE_PRECISION"], ["-M", "mps2-an386", "-cpu", "cortex-m4"]),
+    "Cortex-M7, double": (["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"], [],
+                          ["-M", "mps2-an500", "-cpu", "cortex-m7"]),
+}
+# regression ceilings on the single-precision step (instructions), a little above what is measured now;
+# the goal is 2000 for (18) and 2300 for (20)
+COST_CEILING = {18: 3200, 20: 3650}
 # budgets stated in the README (single precision, USPS_ONLY_CONTROLLER=18)
 BUDGET = {"control_flash": 8 * 1024, "control_stack": 1024}
 FORBIDDEN = re.compile(r"^(malloc|calloc|realloc|free|_malloc_r|_free_r|printf|puts|putchar|fopen|fwrite|fprintf|"
@@ -201,8 +212,25 @@ def run_example(elf, timeout=300):
             "stack_control": int(stack.group(1)), "stack_sim": int(stack.group(2))}
 
 
+def instruction_costs(out):
+    """{target: {"calibration": n, "costs": [{what, equation, saturation, instructions}]}} from cycles.c."""
+    result = {}
+    for name, (mcu, defines, machine) in COST_TARGETS.items():
+        elf = out / f"cycles_{len(result)}.elf"
+        run([CC, *mcu, *STRICT, *SECTIONS, *defines, f"-I{GENERATED}", FIRMWARE / "startup.S", FIRMWARE / "cycles.c",
+             *sorted(GENERATED.glob("*.c")), *LINK, *LIBS, "-o", elf])
+        text = run(["qemu-system-arm", *machine, "-icount", "shift=0", "-nographic", "-semihosting", "-kernel", elf],
+                   timeout=300)
+        costs = [{"what": m.group(1), "equation": int(m.group(2)),
+                  "saturation": ("tanh", "algebraic")[int(m.group(3))], "instructions": int(m.group(4))}
+                 for m in re.finditer(r"^cost (\w+) (\d+) (\d+) (\d+)$", text, re.M)]
+        calibration = int(re.search(r"^calibration (\d+)", text, re.M).group(1))
+        result[name] = {"calibration": calibration, "costs": costs}
+    return result
+
+
 def build_all(out):
-    report = {}
+    report = {"instructions": instruction_costs(out)}
     for precision, single in (("double", False), ("single", True)):
         d = out / precision
         objs = compile_objects(d / "obj", single)
@@ -246,6 +274,15 @@ def write_report(report, out):
     lines.append("\nObject checks (no heap, no I/O, no mutable static state): " +
                  ("clean" if not (s["object_problems"] or report["double"]["object_problems"]) else
                   "; ".join(s["object_problems"] + report["double"]["object_problems"])))
+    lines += ["", "## Instructions per call (QEMU -icount shift=0, SysTick-timed, calibration "
+              + ", ".join(f"{v['calibration']} for 100000 nops" for v in report["instructions"].values()) + ")", "",
+              "| entry point | controller | " + " | ".join(report["instructions"]) + " |",
+              "|---|---|" + "---|" * len(report["instructions"])]
+    targets = list(report["instructions"].values())
+    for row, cost in enumerate(targets[0]["costs"]):
+        label = f"({cost['equation']}) {cost['saturation']}" if cost["equation"] else "quad-X"
+        lines.append(f"| {cost['what']} | {label} | " + " | ".join(str(t["costs"][row]["instructions"]) for t in targets)
+                     + " |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     (out / "report.json").write_text(json.dumps(report, indent=1) + "\n")
 

@@ -1,0 +1,125 @@
+/*
+ * Cost of one controller step on Cortex-M4F, for `make firmware` (QEMU mps2-an386, -icount shift=0).
+ *
+ * Under -icount shift=0 QEMU runs one instruction per ns of virtual time and the SysTick counter (25 MHz)
+ * ticks every 40 instructions, so instructions = 40 x ticks: deterministic, and independent of the host.
+ * Each entry point is called REPS times on the Fig. 2(a) / Fig. 3 initial states; one line per measure:
+ *   cost <what> <equation> <saturation> <instructions per call>
+ * and a calibration line: 100 000 nops (plus their loop) should read about 100 000.
+ */
+#include <stdint.h>
+#include <stdio.h>
+
+#include "usps_actuators.h"
+#include "usps_paper_config.h"
+#include "usps_sim.h"
+
+#define SYST_CSR (*(volatile uint32_t*)0xE000E010u)
+#define SYST_RVR (*(volatile uint32_t*)0xE000E014u)
+#define SYST_CVR (*(volatile uint32_t*)0xE000E018u)
+#define REPS 64
+#define INSTRUCTIONS_PER_TICK 40u
+
+static void systick_start(void) {
+  SYST_RVR = 0x00FFFFFFu;
+  SYST_CVR = 0u;
+  SYST_CSR = 0x5u; /* enable, processor clock, no interrupt */
+}
+
+/* the counter counts down from 2^24 - 1 and wraps */
+static uint32_t elapsed(uint32_t from, uint32_t to) { return (from - to) & 0x00FFFFFFu; }
+
+volatile usps_real sink;
+
+static void report(const char* what, int equation, int saturation, uint32_t ticks) {
+  printf("cost %s %d %d %lu\n", what, equation, saturation,
+         (unsigned long)((ticks * INSTRUCTIONS_PER_TICK + REPS / 2) / REPS));
+}
+
+static void state_of(int controller, usps_real* x) {
+  int i;
+  for (i = 0; i < USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR; ++i) x[i] = USPS_R(0.0);
+  if (usps_controller_has_payload(controller)) {
+    x[USPS_P_QX] = USPS_R(-0.5);
+    x[USPS_P_QZ] = USPS_R(1.5);
+    x[USPS_P_G1] = USPS_R(0.0872664626);
+    x[USPS_P_G2] = USPS_R(-0.0872664626);
+  } else {
+    x[USPS_U_QZ] = USPS_R(1.0);
+    x[USPS_U_THETA] = USPS_R(0.174532925);
+  }
+}
+
+static void measure(int controller, int saturation) {
+  usps_sim_config c;
+  usps_reference r;
+  usps_control out;
+  usps_command cmd;
+  usps_torque tq;
+  usps_real x[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR], chibar[USPS_N_CHIBAR] = {USPS_R(0.0)};
+  int payload = usps_controller_has_payload(controller), k, s = 0;
+  uint32_t t0;
+  usps_paper_config(&c, controller);
+  c.gains.saturation = saturation;
+  if (!payload) {
+    c.traj.amplitude[0] = c.traj.amplitude[1] = USPS_R(0.5);
+    c.traj.omega[0] = c.traj.omega[1] = c.traj.omega[2] = USPS_R(0.157079633);
+  }
+  state_of(controller, x);
+  usps_trajectory_eval(&c.traj, USPS_R(0.0), &r);
+  t0 = SYST_CVR;
+  for (k = 0; k < REPS; ++k) {
+    s |= payload ? usps_control_payload(&c.params, &c.gains, &r, x, c.d, &out)
+                 : usps_control_uav(&c.params, &c.gains, &r, x, chibar, c.d, &out);
+  }
+  report("step", controller, saturation, elapsed(t0, SYST_CVR));
+  t0 = SYST_CVR;
+  for (k = 0; k < REPS; ++k) {
+    s |= payload ? usps_command_payload(&c.params, &c.gains, &r, x, c.d, &cmd)
+                 : usps_command_uav(&c.params, &c.gains, &r, x, chibar, c.d, &cmd);
+  }
+  report("position_loop", controller, saturation, elapsed(t0, SYST_CVR));
+  t0 = SYST_CVR;
+  for (k = 0; k < REPS; ++k) {
+    s |= usps_attitude(&c.params, &c.gains, x + (payload ? USPS_P_PHI : USPS_U_PHI),
+                       x + (payload ? USPS_P_WX : USPS_U_WX), &cmd, &tq);
+  }
+  report("attitude_loop", controller, saturation, elapsed(t0, SYST_CVR));
+  if (s != USPS_OK) printf("status %d for controller %d\n", s, controller);
+  sink = out.tau[0] + tq.tau[0];
+}
+
+/* 100 x 1000 nops: checks that one SysTick is 40 instructions on this machine (cost calibration ...) */
+static void calibrate(void) {
+  uint32_t t0 = SYST_CVR;
+  int k;
+  for (k = 0; k < 100; ++k) {
+#define NOP10 __asm__ volatile("nop\n nop\n nop\n nop\n nop\n nop\n nop\n nop\n nop\n nop")
+#define NOP100 NOP10; NOP10; NOP10; NOP10; NOP10; NOP10; NOP10; NOP10; NOP10; NOP10
+    NOP100; NOP100; NOP100; NOP100; NOP100; NOP100; NOP100; NOP100; NOP100; NOP100;
+  }
+  printf("calibration %lu instructions for 100000 nops\n",
+         (unsigned long)(elapsed(t0, SYST_CVR) * INSTRUCTIONS_PER_TICK));
+}
+
+int main(void) {
+  static const int controllers[] = {
+#define USPS_LIST_ITEM(c) c,
+      USPS_FOR_EACH_CONTROLLER(USPS_LIST_ITEM)};
+  usps_quad q = {USPS_R(0.2), USPS_R(0.016), USPS_R(4.0)};
+  usps_rotors rot;
+  usps_real tau[3] = {USPS_R(0.01), USPS_R(-0.02), USPS_R(0.003)};
+  uint32_t t0;
+  int i, k;
+  systick_start();
+  calibrate();
+  for (i = 0; i < USPS_N_CONTROLLERS; ++i) {
+    measure(controllers[i], USPS_SAT_TANH);
+    if (controllers[i] == USPS_CTRL_NESTED_SAT_20) measure(controllers[i], USPS_SAT_ALGEBRAIC);
+  }
+  t0 = SYST_CVR;
+  for (k = 0; k < REPS; ++k) usps_allocate(&q, USPS_R(12.96), tau, &rot);
+  report("allocation", 0, 0, elapsed(t0, SYST_CVR));
+  sink = rot.thrust[0];
+  return 0;
+}
