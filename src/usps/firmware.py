@@ -215,6 +215,7 @@ def run_example(elf, timeout=300):
 def instruction_costs(out):
     """{target: {"calibration": n, "costs": [{what, equation, saturation, instructions}]}} from cycles.c."""
     result = {}
+    out.mkdir(parents=True, exist_ok=True)
     for name, (mcu, defines, machine) in COST_TARGETS.items():
         elf = out / f"cycles_{len(result)}.elf"
         run([CC, *mcu, *STRICT, *SECTIONS, *defines, f"-I{GENERATED}", FIRMWARE / "startup.S", FIRMWARE / "cycles.c",

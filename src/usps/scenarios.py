@@ -92,7 +92,7 @@ def _number(where, v):
 
 def _vector(where, v):
     if isinstance(v, (int, float)) and not isinstance(v, bool):
-        return (float(v),) * 3
+        return (_number(where, v),) * 3
     if not isinstance(v, list) or len(v) != 3:
         raise UspsError(where, "must be a number or a list of 3 numbers")
     return tuple(_number(f"{where}[{i}]", e) for i, e in enumerate(v))
