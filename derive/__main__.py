@@ -72,11 +72,11 @@ def c_api_context():
 
     by_key = controllers.kernels()
     by_equation = {}
-    for (equation, saturation), f in by_key.items():
-        by_equation.setdefault(equation, []).append((saturation, f.name()))
+    for (equation, saturation), (step, command) in by_key.items():
+        by_equation.setdefault(equation, []).append((saturation, step.name(), command.name()))
     table = [{"enum": "USPS_CTRL_" + c.enum, "equation": c.equation, "payload": c.has_payload,
               "doc": f"({c.equation}) {c.name}", "kernels": by_equation[c.equation]} for c in spec.CONTROLLERS]
-    k0, inner = next(iter(by_key.values())), controllers.attitude_kernel()
+    k0, inner = next(iter(by_key.values()))[1], controllers.attitude_kernel()
     command_out = [(k0.name_out(i), k0.size1_out(i)) for i in range(k0.n_out())]
     torque_out = [(inner.name_out(i), inner.size1_out(i)) for i in range(inner.n_out())]
     log_fields = [(name, s.start, s.stop - s.start) for name, s in spec.log_slices().items()]
@@ -98,14 +98,18 @@ def controller_outputs():
     from derive import codegen, controllers
 
     by_key, inner, ctx = c_api_context()
-    kernels = list(by_key.values()) + [inner]
+    kernels = [f for pair in by_key.values() for f in pair] + [inner]
     source = "derive/controllers.py, derive/equations.py"
     files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner))
-    # the kernel's only powers are those of sig^a (17), on |x|: the cheap non-negative power serves them
-    files[inner.name() + ".c"] = codegen.nonneg_pow(files[inner.name() + ".c"])
-    for (equation, saturation), f in by_key.items():
-        files.update(codegen.generate([f], f.name(), f.name(), source,
-                                      doc=controllers.kernel_doc(f, equation, saturation)))
+    for (equation, saturation), (step, command) in by_key.items():
+        files.update(codegen.generate([step], step.name(), step.name(), source,
+                                      doc=controllers.kernel_doc(step, equation, saturation, True)))
+        files.update(codegen.generate([command], command.name(), command.name(), source,
+                                      doc=controllers.kernel_doc(command, equation, saturation, False)))
+    for f in kernels:
+        # only usps_controller.c calls the kernels, always with every pointer valid; their only powers are
+        # those of sig^a (17), on |x|, which the cheap non-negative power serves
+        files[f.name() + ".c"] = codegen.nonneg_pow(codegen.unguarded(files[f.name() + ".c"]))
     # CasADi reports VM work sizes (sz_w), but its SX C code keeps every temporary in locals: size the
     # caller's work arrays by what the emitted code actually indexes, so firmware stacks stay small
     uses_work = any(re.search(r"\bw\[|\biw\[", files[f.name() + ".c"]) for f in kernels)

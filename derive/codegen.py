@@ -162,6 +162,13 @@ def portable_c(code):
     return "\n".join(out) + "\n"
 
 
+def unguarded(code):
+    """Drop CasADi's NULL tests of each argument and result pointer (arg[i]? arg[i][k] : 0, if (res[i]!=0)):
+    for the kernels, which only usps_controller.c calls, always with every pointer valid."""
+    code = re.sub(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0", r"arg[\1][\2]", code)
+    return re.sub(r"if \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)", r"\2", code)
+
+
 def nonneg_pow(code):
     """usps_pow(b, a) → usps_pow_nonneg(b, a) where b was just assigned fabs(...), as sig^a(x) = sign(x)|x|^a is.
 

@@ -88,8 +88,20 @@ def command_kernel(family, equation, saturation):
     ddtheta_c = ca.jtimes(dtheta_c, z, zdot)
 
     outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar)])
-    return ca.Function(kernel_name(family, equation, saturation), [x, chibar, ref, d_known, p, gains], outs,
+    return ca.Function(command_name(family, equation, saturation), [x, chibar, ref, d_known, p, gains], outs,
                        ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT)
+
+
+def step_kernel(command, attitude, family, equation, saturation):
+    """One whole step: the two loops above composed symbolically, so their shared terms (the trigonometry of
+    Θ, Θ̇ = Π ω) are computed once. Each output is the same expression as in the loops, so the same bits."""
+    blocks = spec.state_slices(family == "payload")
+    x = dynamics.x_payload if family == "payload" else dynamics.x_uav
+    cmd = command(x, chibar, ref, d_known, p, gains)
+    torque = attitude(x[blocks["Theta"]], x[blocks["omega"]], cmd[2], cmd[3], cmd[4], Jd, gains)
+    outs = ca.cse([ca.densify(o) for o in (*cmd, *torque)])
+    return ca.Function(kernel_name(family, equation, saturation), [x, chibar, ref, d_known, p, Jd, gains], outs,
+                       ["x", "chibar", "r", "d", "p", "J", "k"], COMMAND_OUT + TORQUE_OUT)
 
 
 def attitude_kernel():
@@ -113,13 +125,28 @@ TORQUE_OUT = ["tau_hat", "tau"]
 ATTITUDE_KERNEL = "usps_attitude_step"
 
 
+def _suffix(equation, saturation):
+    return f"{equation}" + (f"_{saturation}" if spec.controller(equation).saturated else "")
+
+
 def kernel_name(family, equation, saturation):
-    return f"usps_ctrl_{family}_{equation}" + (f"_{saturation}" if spec.controller(equation).saturated else "")
+    return f"usps_ctrl_{family}_{_suffix(equation, saturation)}"
+
+
+def command_name(family, equation, saturation):
+    return f"usps_cmd_{family}_{_suffix(equation, saturation)}"
 
 
 def kernels():
-    """{(equation, saturation): outer-loop kernel} for every controller × saturation (the unsaturated ones once)."""
-    return {(c.equation, s): command_kernel(c.family, c.equation, s) for c in spec.CONTROLLERS for s in c.saturations}
+    """{(equation, saturation): (whole-step kernel, position-loop kernel)} for every controller × saturation
+    (the unsaturated ones once); the attitude loop is attitude_kernel(), the same for all."""
+    attitude = attitude_kernel()
+    out = {}
+    for c in spec.CONTROLLERS:
+        for s in c.saturations:
+            command = command_kernel(c.family, c.equation, s)
+            out[(c.equation, s)] = (step_kernel(command, attitude, c.family, c.equation, s), command)
+    return out
 
 
 def _entries(names, width=3):
@@ -136,8 +163,8 @@ def _doc(lines, f, inputs, outputs_of):
 GAINS_DOC = (f"k[{spec.N_GAINS}]", f"gains: {_entries(spec.GAIN_VECTORS)}, {_entries(spec.GAIN_SCALARS, 1)}")
 
 
-def kernel_doc(f, equation, saturation):
-    """The docstring of one outer-loop kernel's header: its equations, inputs and outputs with their layout."""
+def kernel_doc(f, equation, saturation, whole_step):
+    """The docstring of one kernel's header (whole step, or position loop): equations, inputs, outputs, layout."""
     c = spec.controller(equation)
     plant = spec.PAYLOAD_STATE if c.has_payload else spec.UAV_STATE
     force = "(18)-(21) family" if c.has_payload else "(27) with mu of (28)-(31)"
@@ -148,8 +175,16 @@ def kernel_doc(f, equation, saturation):
         (f"r[{spec.N_REFERENCE}]", f"reference: {_entries(spec.REFERENCE)}, {_entries(spec.REFERENCE_YAW, 1)}"),
         ("d[3]", "known disturbance acceleration on q''"),
         (f"p[{len(spec.PARAMS)}]", ", ".join(spec.PARAMS)),
+        *([("J[3]", "diag(J)")] if whole_step else []),
         GAINS_DOC,
     ]
+    if whole_step:
+        lines = [f"{f.name()}: one whole step of the cascade with {c.label}{sat} ({force}): attitude extraction",
+                 "(5)-(7), Theta_c' and Theta_c'' by forward-mode AD along the closed-loop flow, the attitude error",
+                 "(10) with the heading wrapped, (17) and the corrected (9) (derive/equations.py). It is the",
+                 f"composition of {command_name(c.family, equation, saturation)} and {ATTITUDE_KERNEL}, with their "
+                 "shared terms once."]
+        return _doc(lines, f, inputs, "usps_command's fields, then usps_torque's")
     lines = [f"{f.name()}: the position loop of {c.label}{sat} ({force}):",
              "attitude extraction (5)-(7) and Theta_c', Theta_c'' by forward-mode AD along the closed-loop flow",
              f"(derive/equations.py). The attitude loop that follows is {ATTITUDE_KERNEL}."]

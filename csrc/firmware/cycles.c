@@ -3,7 +3,7 @@
  *
  * Under -icount shift=0 QEMU runs one instruction per ns of virtual time and the SysTick counter (25 MHz)
  * ticks every 40 instructions, so instructions = 40 x ticks: deterministic, and independent of the host.
- * Each entry point is called REPS times on the Fig. 2(a) / Fig. 3 initial states; one line per measure:
+ * Each entry point is called REPS times at a mid-flight state; one line per measure:
  *   cost <what> <equation> <saturation> <instructions per call>
  * and a calibration line: 100 000 nops (plus their loop) should read about 100 000.
  */
@@ -36,17 +36,22 @@ static void report(const char* what, int equation, int saturation, uint32_t tick
          (unsigned long)((ticks * INSTRUCTIONS_PER_TICK + REPS / 2) / REPS));
 }
 
+/* A mid-flight state: every angle and rate non-zero, so that libm's trigonometry does its full work
+ * (at Theta = 0 sinf and cosf return at once and a count would flatter the step). */
 static void state_of(int controller, usps_real* x) {
+  static const usps_real payload[USPS_N_PAYLOAD_STATE] = {
+      USPS_R(-0.3), USPS_R(0.2), USPS_R(1.7), USPS_R(0.05), USPS_R(-0.04), USPS_R(0.3), USPS_R(0.2), USPS_R(0.2),
+      USPS_R(0.1), USPS_R(-0.1), USPS_R(0.05), USPS_R(-0.08), USPS_R(0.02), USPS_R(0.1), USPS_R(-0.05),
+      USPS_R(0.02)};
+  static const usps_real uav[USPS_N_UAV_STATE] = {
+      USPS_R(0.1), USPS_R(0.1), USPS_R(1.1), USPS_R(0.2), USPS_R(0.1), USPS_R(0.1), USPS_R(0.04), USPS_R(0.15),
+      USPS_R(0.02), USPS_R(0.1), USPS_R(-0.05), USPS_R(0.02)};
   int i;
   for (i = 0; i < USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR; ++i) x[i] = USPS_R(0.0);
   if (usps_controller_has_payload(controller)) {
-    x[USPS_P_QX] = USPS_R(-0.5);
-    x[USPS_P_QZ] = USPS_R(1.5);
-    x[USPS_P_G1] = USPS_R(0.0872664626);
-    x[USPS_P_G2] = USPS_R(-0.0872664626);
+    for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) x[i] = payload[i];
   } else {
-    x[USPS_U_QZ] = USPS_R(1.0);
-    x[USPS_U_THETA] = USPS_R(0.174532925);
+    for (i = 0; i < USPS_N_UAV_STATE; ++i) x[i] = uav[i];
   }
 }
 

@@ -34,15 +34,14 @@ static unsigned stack_used(void (*f)(void* ctx), void* ctx) {
 typedef struct {
   const usps_sim_config* cfg;
   const usps_real* x;
+  usps_reference r; /* the caller's: evaluated before the measured step */
   usps_control out;
   int status;
 } step_ctx;
 
 static void control_once(void* p) {
   step_ctx* c = (step_ctx*)p;
-  usps_reference r;
-  usps_trajectory_eval(&c->cfg->traj, USPS_R(0.0), &r);
-  c->status = usps_control_payload(&c->cfg->params, &c->cfg->gains, &r, c->x, c->cfg->d, &c->out);
+  c->status = usps_control_payload(&c->cfg->params, &c->cfg->gains, &c->r, c->x, c->cfg->d, &c->out);
 }
 
 static void sim_step_once(void* p) {
@@ -70,6 +69,7 @@ int main(void) {
 
   ctx.cfg = &cfg;
   ctx.x = x0;
+  usps_trajectory_eval(&cfg.traj, USPS_R(0.0), &ctx.r);
   ctrl_stack = stack_used(control_once, &ctx);
   printf("first tick: status %d F_uN %ld tau_unm %ld %ld %ld\n", ctx.status, micro(ctx.out.F), micro(ctx.out.tau[0]),
          micro(ctx.out.tau[1]), micro(ctx.out.tau[2]));

@@ -175,19 +175,23 @@ def closed_loop():
     n_ref = 50
     ref = timed(lambda: reference.simulate(cfg, x0, dt, n_ref), repeats=3)
 
-    # the same closed loop in CasADi's VM: kernel (20) + plant, one RK4 step, mapaccum over N steps
-    kernel = controllers.control_kernel("payload", 20, "tanh")
+    # the same closed loop in CasADi's VM: the two loops of (20) + plant, one RK4 step, mapaccum over N steps
+    from usps import spec
+
+    outer, inner = controllers.command_kernel("payload", 20, "tanh"), controllers.attitude_kernel()
     plant = dynamics.payload_plant()
     P = ca.DM(cfg.params.vector)
     J = ca.DM(list(cfg.params.J))
     gains = cfg.gains
-    k = ca.DM([*gains.kc1, *gains.kc2, *gains.kc3, *gains.ki, *gains.ktau1, *gains.ktau2, gains.alpha,
-               gains.sat_level])
-    r = ca.DM([*cfg.trajectory.center] + [0.0] * 15)
-    x = ca.SX.sym("x", 19)
-    out = kernel(x[0:16], x[16:19], r, ca.DM.zeros(3), P, J, k)
-    F, tau, dchibar = out[1], out[6], out[7]
-    f = ca.Function("f", [x], [ca.vertcat(plant(x[0:16], F, tau, ca.DM.zeros(3), P, J), dchibar)])
+    k = ca.DM([v for name in spec.GAIN_VECTORS for v in getattr(gains, name)] +
+              [getattr(gains, name) for name in spec.GAIN_SCALARS])
+    r = ca.DM([*cfg.trajectory.center] + [0.0] * (spec.N_REFERENCE - 3))
+    x = ca.SX.sym("x", len(cfg.state_names))
+    blocks = spec.PAYLOAD
+    plant_x, chibar = x[0:spec.N_PAYLOAD_STATE], x[spec.N_PAYLOAD_STATE:]
+    _, F, theta_c, dtheta_c, ddtheta_c, dchibar = outer(plant_x, chibar, r, ca.DM.zeros(3), P, k)
+    _, tau = inner(plant_x[blocks["Theta"]], plant_x[blocks["omega"]], theta_c, dtheta_c, ddtheta_c, J, k)
+    f = ca.Function("f", [x], [ca.vertcat(plant(plant_x, F, tau, ca.DM.zeros(3), P, J), dchibar)])
     X = ca.SX.sym("X", 19)
     k1 = f(X)
     k2 = f(X + dt / 2 * k1)
