@@ -78,6 +78,13 @@ static void measure(int controller, int saturation) {
                  : usps_control_uav(&c.params, &c.gains, &r, x, chibar, c.d, &out);
   }
   report("step", controller, saturation, elapsed(t0, SYST_CVR));
+  /* the same step for parameters and gains checked once, at configuration time */
+  t0 = SYST_CVR;
+  for (k = 0; k < REPS; ++k) {
+    s |= payload ? usps_control_payload_prechecked(&c.params, &c.gains, &r, x, c.d, &out)
+                 : usps_control_uav_prechecked(&c.params, &c.gains, &r, x, chibar, c.d, &out);
+  }
+  report("step_prechecked", controller, saturation, elapsed(t0, SYST_CVR));
   t0 = SYST_CVR;
   for (k = 0; k < REPS; ++k) {
     s |= payload ? usps_command_payload(&c.params, &c.gains, &r, x, c.d, &cmd)
