@@ -61,8 +61,10 @@ def dynamics_outputs():
 def precision_header():
     from derive import codegen
 
-    return {name: render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), math=codegen._MATH)
-            for name in ("usps_real.h", "usps_math.c")}
+    from derive import fastmath
+
+    return {name: render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), math=codegen._MATH,
+                         **fastmath.context()) for name in ("usps_real.h", "usps_math.c")}
 
 
 def c_api_context():
