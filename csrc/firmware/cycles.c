@@ -72,36 +72,28 @@ static void measure(int controller, int saturation) {
   }
   state_of(controller, x);
   usps_trajectory_eval(&c.traj, USPS_R(0.0), &r);
-  t0 = SYST_CVR;
-  for (k = 0; k < REPS; ++k) {
-    s |= payload ? usps_control_payload(&c.params, &c.gains, &r, x, c.d, &out)
-                 : usps_control_uav(&c.params, &c.gains, &r, x, chibar, c.d, &out);
-  }
-  report("step", controller, saturation, elapsed(t0, SYST_CVR));
+/* REPS calls of one statement, reported as instructions per call */
+#define MEASURE(what, call)                                         \
+  do {                                                              \
+    t0 = SYST_CVR;                                                  \
+    for (k = 0; k < REPS; ++k) s |= (call);                         \
+    report(what, controller, saturation, elapsed(t0, SYST_CVR));    \
+  } while (0)
+  MEASURE("step", payload ? usps_control_payload(&c.params, &c.gains, &r, x, c.d, &out)
+                          : usps_control_uav(&c.params, &c.gains, &r, x, chibar, c.d, &out));
   /* the same step for parameters and gains checked once, at configuration time */
-  t0 = SYST_CVR;
-  for (k = 0; k < REPS; ++k) {
-    s |= payload ? usps_control_payload_prechecked(&c.params, &c.gains, &r, x, c.d, &out)
-                 : usps_control_uav_prechecked(&c.params, &c.gains, &r, x, chibar, c.d, &out);
-  }
-  report("step_prechecked", controller, saturation, elapsed(t0, SYST_CVR));
-  t0 = SYST_CVR;
-  for (k = 0; k < REPS; ++k) {
-    s |= payload ? usps_command_payload(&c.params, &c.gains, &r, x, c.d, &cmd)
-                 : usps_command_uav(&c.params, &c.gains, &r, x, chibar, c.d, &cmd);
-  }
-  report("position_loop", controller, saturation, elapsed(t0, SYST_CVR));
-  t0 = SYST_CVR;
-  for (k = 0; k < REPS; ++k) {
-    s |= usps_attitude(&c.params, &c.gains, x + (payload ? USPS_P_PHI : USPS_U_PHI),
-                       x + (payload ? USPS_P_WX : USPS_U_WX), &cmd, &tq);
-  }
-  report("attitude_loop", controller, saturation, elapsed(t0, SYST_CVR));
+  MEASURE("step_prechecked", payload ? usps_control_payload_prechecked(&c.params, &c.gains, &r, x, c.d, &out)
+                                     : usps_control_uav_prechecked(&c.params, &c.gains, &r, x, chibar, c.d, &out));
+  MEASURE("position_loop", payload ? usps_command_payload(&c.params, &c.gains, &r, x, c.d, &cmd)
+                                   : usps_command_uav(&c.params, &c.gains, &r, x, chibar, c.d, &cmd));
+  MEASURE("attitude_loop", usps_attitude(&c.params, &c.gains, x + (payload ? USPS_P_PHI : USPS_U_PHI),
+                                         x + (payload ? USPS_P_WX : USPS_U_WX), &cmd, &tq));
+#undef MEASURE
   if (s != USPS_OK) printf("status %d for controller %d\n", s, controller);
   sink = out.tau[0] + tq.tau[0];
 }
 
-/* 100 x 1000 nops: checks that one SysTick is 40 instructions on this machine (cost calibration ...) */
+/* 100 x 1000 nops: checks that one SysTick is 40 instructions on this machine */
 static void calibrate(void) {
   uint32_t t0 = SYST_CVR;
   int k;
