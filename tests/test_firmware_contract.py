@@ -136,6 +136,25 @@ def test_one_call_step_is_the_composition_of_the_two_loops_bit_for_bit(c, s):
             assert np.array_equal(ffi.unpack(getattr(tq, name), 3), whole[name]), name
 
 
+def test_split_loops_through_the_bindings_equal_the_one_call_step():
+    c, s = VARIANTS[3]
+    P, K = setup(c, s)
+    x = np.random.default_rng(1).uniform(-0.5, 0.5, spec.N_PAYLOAD_STATE)
+    qd = np.zeros((5, 3))
+    status, whole = L.control(P, K, x, qd)
+    st1, cmd = L.command(P, K, x, qd)
+    blocks = spec.PAYLOAD
+    st2, tq = L.attitude(P, K, x[blocks["Theta"]], x[blocks["omega"]], cmd)
+    assert status == st1 == st2 == 0
+    for name, value in {**cmd, **tq}.items():
+        assert np.array_equal(value, whole[name]), name
+
+
+def test_integrator_step_through_the_bindings():
+    status, chibar = L.integrator_step([0, 0, 0], [1.0, -50.0, 2.0], 0.1, limit=[1, 1, 1])
+    assert status == 0 and chibar.tolist() == pytest.approx([0.1, -1.0, 0.2])
+
+
 def test_attitude_loop_alone_checks_its_inputs():
     ffi, lib = L.ffi, L.lib
     p, k = L.params(Params()), L.gains(Gains())

@@ -188,12 +188,64 @@ class Lib:
         else:
             status = self.lib.usps_control_uav(p, k, r, buf("usps_real[]", x), buf("usps_real[]", chibar),
                                                buf("usps_real[]", d), out)
-        values = {name: np.array(ffi.unpack(getattr(out, name), n) if n > 1 else [getattr(out, name)], float)
-                  for name, n in self._control_fields()}
-        return status, values
+        return status, self._unpack(out, "usps_control")
 
-    def _control_fields(self):
-        return [(f[0], f[1].type.length if f[1].type.kind == "array" else 1) for f in self.ffi.typeof("usps_control").fields]
+    def _control_fields(self, struct="usps_control"):
+        return [(f[0], f[1].type.length if f[1].type.kind == "array" else 1) for f in self.ffi.typeof(struct).fields]
+
+    def _unpack(self, obj, struct):
+        return {name: np.array(self.ffi.unpack(getattr(obj, name), n) if n > 1 else [getattr(obj, name)], float)
+                for name, n in self._control_fields(struct)}
+
+    def command(self, params: Params, gains: Gains, x, qd_derivs, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0),
+                d=(0.0, 0.0, 0.0)):
+        """The position loop alone (usps_command_*): (status, {Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar})."""
+        ffi, buf = self.ffi, self.ffi.from_buffer
+        _require(params, Params, "params")
+        _require(gains, Gains, "gains")
+        x = _array("x", x, (self._state_size(gains),), self.dtype)
+        chibar = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype)
+        d = _array("d", d, (3,), self.dtype)
+        out = ffi.new("usps_command*")
+        p, k, r = self.params(params), self.gains(gains), self.reference(qd_derivs, psi)
+        if gains.has_payload:
+            status = self.lib.usps_command_payload(p, k, r, buf("usps_real[]", x), buf("usps_real[]", d), out)
+        else:
+            status = self.lib.usps_command_uav(p, k, r, buf("usps_real[]", x), buf("usps_real[]", chibar),
+                                               buf("usps_real[]", d), out)
+        return status, self._unpack(out, "usps_command")
+
+    def attitude(self, params: Params, gains: Gains, Theta, omega, command: dict):
+        """The attitude loop alone (usps_attitude) on the latest position-loop command (a dict as command()
+        returns): (status, {tau_hat, tau})."""
+        _require(params, Params, "params")
+        _require(gains, Gains, "gains")
+        Theta = _array("Theta", Theta, (3,), self.dtype)
+        omega = _array("omega", omega, (3,), self.dtype)
+        cmd = self.ffi.new("usps_command*")
+        for name, n in self._control_fields("usps_command"):
+            if not isinstance(command, dict) or name not in command:
+                raise UspsError("command", f"must be a dict with {name} (as command() returns)")
+            value = _array(f"command[{name!r}]", np.atleast_1d(command[name]), (n,), np.float64)
+            if n > 1:
+                getattr(cmd, name)[0:n] = list(value)
+            else:
+                setattr(cmd, name, float(value[0]))
+        out = self.ffi.new("usps_torque*")
+        f = self.ffi.from_buffer
+        status = self.lib.usps_attitude(self.params(params), self.gains(gains), f("usps_real[]", Theta),
+                                        f("usps_real[]", omega), cmd, out)
+        return status, self._unpack(out, "usps_torque")
+
+    def integrator_step(self, chibar, dchibar, dt: float, limit=None):
+        """usps_integrator_step: (status, chibar after one step of dt, clamped to ±limit per axis)."""
+        chibar = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype).copy()
+        dchibar = _array("dchibar", dchibar, (spec.N_CHIBAR,), self.dtype)
+        f = self.ffi.from_buffer
+        lim = self.ffi.NULL if limit is None else f("usps_real[]", _array("limit", limit, (spec.N_CHIBAR,), self.dtype))
+        status = self.lib.usps_integrator_step(f("usps_real[]", chibar), f("usps_real[]", dchibar), _number("dt", dt),
+                                               lim)
+        return status, chibar.astype(float)
 
     def derivative(self, cfg: SimConfig, t: float, x):
         """usps_sim_derivative: (status, x', log row) at the simulator state x (plant, then χ̄)."""
