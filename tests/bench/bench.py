@@ -209,6 +209,39 @@ def closed_loop():
     return {name: {"s_per_step": v, "sim_s_per_wall_s": dt / v} for name, v in per_step.items()}, agree
 
 
+# --- 3b. the controller driven from an external loop ---------------------------------------------------
+
+def controller_step():
+    """usps.Controller.step against the raw prechecked C call through cffi with prebuilt structs (its floor),
+    and the generic Lib.control that rebuilds every struct per call."""
+    import usps
+    from usps import bindings, sim
+
+    ctrl = usps.Controller("fig2a", "pd")
+    L = bindings.lib()
+    x = np.array(sim.simulate("fig2a", "pd", duration=0.1).x[0, :16])
+    n = 20000
+
+    def steps():
+        for k in range(n):
+            ctrl.step(0.001 * k, x)
+
+    p, k, r, out = L.params(ctrl.config.params), L.gains(ctrl.config.gains), L.reference(np.zeros((5, 3))), \
+        L.ffi.new("usps_control*")
+    xb, raw = L.ffi.from_buffer("usps_real[]", x), L.lib.usps_control_payload_prechecked
+
+    def raw_calls():
+        for _ in range(n):
+            raw(p, k, r, xb, L.ffi.NULL, out)
+
+    def generic():
+        for _ in range(n // 10):
+            L.control(ctrl.config.params, ctrl.config.gains, x, np.zeros((5, 3)))
+
+    return {"Controller.step": timed(steps)["median"] / n, "raw C call (cffi, prebuilt structs)":
+            timed(raw_calls)["median"] / n, "Lib.control (structs rebuilt per call)": timed(generic)["median"] / (n // 10)}
+
+
 # --- 4. Monte Carlo ------------------------------------------------------------------------------
 
 def monte_carlo():
@@ -258,6 +291,8 @@ def main():
     result["python_call_ns"] = python_call()
     print("3. closed-loop RK4 step ...", file=sys.stderr)
     result["closed_loop"], result["closed_loop_vm_vs_c_max_diff"] = closed_loop()
+    print("3b. controller object ...", file=sys.stderr)
+    result["controller_step_s"] = controller_step()
     print("4. Monte Carlo, 10 000 runs ...", file=sys.stderr)
     result["monte_carlo"] = monte_carlo()
     print("5. make derive ...", file=sys.stderr)
@@ -292,6 +327,9 @@ def report(r):
     for name, s in c.items():
         lines.append(f"| {name} | {s['s_per_step'] * 1e6:.2f} | {s['sim_s_per_wall_s']:.1f} | {s['s_per_step'] / cs:.0f}× |")
     lines.append(f"\nCasADi VM and C simulator agree to {r['closed_loop_vm_vs_c_max_diff']:.1e} after 2 s.")
+    cs = r["controller_step_s"]
+    lines += ["\n## 3b. One controller step from an external loop ((18), payload)\n", "| call | µs/call |", "|---|---|"]
+    lines += [f"| {name} | {v * 1e6:.2f} |" for name, v in cs.items()]
     m = r["monte_carlo"]
     d = r["derive_s"]
     lines += [f"\n## 4. Monte Carlo\n\n{m['runs']} Fig. 2(a)-style runs (random initial positions ± 0.5 m, swing ± 10°), "

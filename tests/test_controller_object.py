@@ -1,0 +1,58 @@
+"""usps.Controller: built once, stepped from an external loop; the same commands as the simulator."""
+
+import numpy as np
+import pytest
+
+import usps
+from usps import sim, spec
+from usps.config import UspsError
+
+CASES = [(sc, c) for sc, fam in (("fig2a", "payload"), ("fig3b", "uav")) for c in spec.controllers_of(fam)]
+
+
+@pytest.mark.parametrize("scenario,controller", CASES)
+def test_first_step_equals_the_simulators_first_command(scenario, controller):
+    ctrl = usps.Controller(scenario, controller)
+    res = sim.simulate(scenario, controller, duration=0.1)
+    F, tau = ctrl.step(0.0, res.x[0, :len(ctrl.state_names)])
+    assert F == res.log("F")[0, 0] and np.array_equal(tau, res.log("tau")[0])
+    assert isinstance(F, float) and tau.shape == (3,)
+
+
+def test_reference_is_the_simulators_and_has_four_derivatives():
+    ctrl = usps.Controller("fig3a", "pd")
+    res = sim.simulate("fig3a", "pd", duration=2.0)
+    for i in (0, 50, 150):
+        r = ctrl.reference(res.t[i])
+        assert r.shape == (5, 3) and np.array_equal(r[0], res.qd[i])
+    w = 0.05 * np.pi  # fig3a: q_d,x = 0.5 cos(w t), so its 4th derivative is 0.5 w^4 cos(w t)
+    assert ctrl.reference(3.0)[4, 0] == pytest.approx(0.5 * w**4 * np.cos(w * 3.0), rel=1e-12)
+
+
+def test_pid_integrator_advances_between_steps_and_resets():
+    ctrl = usps.Controller("fig3b", "pid")
+    x = np.zeros(spec.N_UAV_STATE)
+    x[spec.UAV_STATE.index("qz")] = 1.0
+    ctrl.step(0.0, x)
+    q_err = x[0:3] - ctrl.reference(0.0)[0]
+    ctrl.step(0.01, x)
+    assert np.allclose(ctrl.integrator, 0.01 * q_err, atol=1e-15)  # χ̄̇ = χ₁ over the 10 ms between steps
+    ctrl.reset()
+    assert np.all(ctrl.integrator == 0)
+
+
+def test_bad_input_is_refused_by_name():
+    with pytest.raises(UspsError, match="kp is not a parameter or gain"):
+        usps.Controller("fig2a", kp=1.0)
+    with pytest.raises(UspsError, match="kc1\\[0\\] must be > 0"):
+        usps.Controller("fig2a", kc1=-1.0)
+    ctrl = usps.Controller("fig2a", "pd", m_p=0.3)
+    assert ctrl.config.params.m_p == 0.3
+    with pytest.raises(UspsError, match="x must be 16 numbers"):
+        ctrl.step(0.0, np.zeros(12))
+    with pytest.raises(UspsError, match="d must be 3 numbers"):
+        ctrl.step(0.0, np.zeros(16), d=[0.0])
+    x = np.zeros(16)
+    x[spec.PAYLOAD_STATE.index("g1")] = 1.55
+    with pytest.raises(usps.bindings.CError, match="USPS_E_SWING"):
+        ctrl.step(0.0, x)
