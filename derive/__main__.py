@@ -92,7 +92,8 @@ def c_api_context():
         swing_limit=spec.SWING_LIMIT, pitch_limit=spec.PITCH_LIMIT, params=spec.PARAMS,
         paper_params=spec.PAPER_PARAMS, paper_gains=spec.PAPER_GAINS, fig2_target=spec.FIG2_TARGET,
         trajectory_vectors=spec.TRAJECTORY_VECTORS, trajectory_scalars=spec.TRAJECTORY_SCALARS,
-        rotors=spec.ROTORS, n_rotors=spec.N_ROTORS, quad=spec.QUAD,
+        rotors=spec.ROTORS, n_rotors=spec.N_ROTORS, quad=spec.QUAD, max_segments=spec.MAX_SEGMENTS,
+        waypoint_degree=spec.WAYPOINT_DEGREE, yaw_degree=spec.YAW_DEGREE,
     )
 
 

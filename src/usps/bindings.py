@@ -40,6 +40,7 @@ class Lib:
         self.dtype = np.float64 if precision == "double" else np.float32
         self.precision = precision
         self._casadi = {}
+        self._tables = {}
 
     # --- CasADi-convention functions (dynamics) ---------------------------------------
 
@@ -131,16 +132,39 @@ class Lib:
             setattr(s, name, float(v))
         return s
 
-    def trajectory(self, t: Trajectory):
-        """A usps_trajectory struct of a validated Trajectory."""
+    def trajectory(self, t):
+        """A usps_trajectory struct of a validated Trajectory (sinusoid family) or Waypoints."""
+        from usps.trajectory import Waypoints
+
         s = self.ffi.new("usps_trajectory*")
+        if isinstance(t, Waypoints):
+            s.waypoints = self._waypoints(t)
+            return s
         for name in spec.TRAJECTORY_VECTORS:
             setattr(s, name, list(getattr(t, name)))
         for name in spec.TRAJECTORY_SCALARS:
             setattr(s, name, getattr(t, name))
         return s
 
-    def reference_at(self, traj: Trajectory, t: float):
+    def _waypoints(self, w):
+        """The usps_waypoints table of a Waypoints, kept alive here while the struct that points to it is used
+        (the last _KEEP distinct references)."""
+        table = self._tables.get(w)
+        if table is None:
+            table = self.ffi.new("usps_waypoints*")
+            n = len(w.knots) - 1
+            table.n_segments = n
+            table.knots[0:n + 1] = list(w.knots)
+            for i in range(n):
+                for axis in range(3):
+                    table.coef[i][axis][0:spec.WAYPOINT_DEGREE + 1] = [float(c) for c in w.coefficients[i, axis]]
+                table.yaw[i][0:spec.YAW_DEGREE + 1] = [float(c) for c in w.yaw_coefficients[i]]
+            if len(self._tables) >= _KEEP:
+                self._tables.pop(next(iter(self._tables)))
+            self._tables[w] = table
+        return table
+
+    def reference_at(self, traj, t: float):
         """q_d and its 4 derivatives (5×3) and (ψ_c, ψ̇_c, ψ̈_c) at time t, by the generated evaluator."""
         r = self.ffi.new("usps_reference*")
         status = self.lib.usps_trajectory_eval(self.trajectory(traj), float(t), r)
@@ -346,6 +370,9 @@ class Lib:
 
 # statuses the simulator returns before integrating anything: errors of the call, not outcomes of a run
 _CALL_ERRORS = {spec.STATUS_CODE[n] for n in ("USPS_E_NULL", "USPS_E_PARAM", "USPS_E_GAIN", "USPS_E_CONFIG")}
+
+
+_KEEP = 256  # waypoint tables kept alive per Lib
 
 
 def _require(value, cls, name):

@@ -61,7 +61,8 @@ def _triple(name, value, check):
 
 def _require(name, value, cls):
     if not isinstance(value, cls):
-        raise UspsError(name, f"must be a {cls.__name__}, got {short(value)}")
+        names = " or ".join(c.__name__ for c in (cls if isinstance(cls, tuple) else (cls,)))
+        raise UspsError(name, f"must be a {names}, got {short(value)}")
     return value
 
 
@@ -172,6 +173,12 @@ class Trajectory:
             checked = _triple(f.name, v, _finite) if isinstance(f.default, tuple) else _finite(f.name, v)
             object.__setattr__(self, f.name, checked)
 
+    def eval(self, t: float):
+        """q_d and its 1st…4th derivatives at t, shape (5, 3), by the generated evaluator."""
+        from usps import bindings
+
+        return bindings.lib().reference_at(self, t)[0]
+
 
 def _limit(name, v):
     v = _finite(name, v)
@@ -193,7 +200,9 @@ class SimConfig:
     def __post_init__(self):
         _require("params", self.params, Params)
         _require("gains", self.gains, Gains)
-        _require("trajectory", self.trajectory, Trajectory)
+        from usps.trajectory import Waypoints
+
+        _require("trajectory", self.trajectory, (Trajectory, Waypoints))
         _require("stop_on_slack", self.stop_on_slack, bool)
         if self.gains.has_payload:
             self.params.require_payload()

@@ -322,7 +322,10 @@ def input_transformation(Theta, Thetadot, ddtheta_c, tau_hat, J):
 
 
 def reference_at(traj, t):
-    """q_d and 4 derivatives (5×3), ψ_c, ψ̇_c, ψ̈_c of q_d = c + a cos(ω t + φ) + v t, ψ_c = ψ₀ + ψ̇ t."""
+    """q_d and 4 derivatives (5×3), ψ_c, ψ̇_c, ψ̈_c of q_d = c + a cos(ω t + φ) + v t, ψ_c = ψ₀ + ψ̇ t, or of
+    a waypoint reference (its coefficient table, evaluated here in NumPy)."""
+    if hasattr(traj, "knots"):
+        return traj.eval(t), tuple(traj.yaw_at(t))
     c, a, w, ph, v = (np.asarray(getattr(traj, n), float) for n in ("center", "amplitude", "omega", "phase", "velocity"))
     arg = w * t + ph
     qd = np.array([c + a * np.cos(arg) + v * t, -a * w * np.sin(arg) + v, -a * w**2 * np.cos(arg),

@@ -21,6 +21,7 @@ _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "d
 PARAM_NAMES = spec.PARAMS + spec.INERTIA
 GAIN_NAMES = spec.GAIN_VECTORS + spec.GAIN_SCALARS
 TRAJECTORY_NAMES = spec.TRAJECTORY_VECTORS + spec.TRAJECTORY_SCALARS
+WAYPOINT_NAMES = ("waypoints", "times", "speed", "yaw")
 
 
 def builtin_names() -> list:
@@ -69,12 +70,28 @@ class Scenario:
                 raise UspsError(name, f"is not a gain; known: {', '.join(GAIN_NAMES)}")
         kind = self.saturation if saturation is None else saturation
         gains_obj = Gains.for_controller(self.family, controller or self.controller, saturation=kind, **g)
-        for name in self.trajectory:
-            if name not in TRAJECTORY_NAMES:
-                raise UspsError(f"trajectory.{name}", f"is not a trajectory field; known: {', '.join(TRAJECTORY_NAMES)}")
-        return SimConfig(params=Params(J=tuple(J), **p), gains=gains_obj, trajectory=Trajectory(**self.trajectory),
+        return SimConfig(params=Params(J=tuple(J), **p), gains=gains_obj, trajectory=self.reference(),
                          disturbance=self.disturbance, thrust_max=self.thrust_max, torque_max=self.torque_max,
                          stop_on_slack=self.stop_on_slack)
+
+    def reference(self):
+        """The scenario's reference: Waypoints when [trajectory] has waypoints, else the sinusoid family."""
+        tr = self.trajectory
+        if "waypoints" in tr:
+            from usps.trajectory import Waypoints
+
+            for name in tr:
+                if name not in WAYPOINT_NAMES:
+                    raise UspsError(f"trajectory.{name}", f"does not go with waypoints; known: {', '.join(WAYPOINT_NAMES)}")
+            try:
+                return Waypoints(tr["waypoints"], times=tr.get("times"), speed=tr.get("speed"), yaw=tr.get("yaw"))
+            except UspsError as e:
+                raise UspsError(f"trajectory.{e.field}", e.rule) from None
+        for name in tr:
+            if name not in TRAJECTORY_NAMES:
+                raise UspsError(f"trajectory.{name}", f"is not a trajectory field; known: "
+                                                      f"{', '.join(TRAJECTORY_NAMES + WAYPOINT_NAMES)}")
+        return Trajectory(**tr)
 
     def initial_state(self, config: SimConfig, init: dict | None = None):
         """Simulation state vector from the scenario's [initial] table and --init overrides (SI, radians)."""
@@ -96,6 +113,22 @@ def _vector(where, v):
     if not isinstance(v, list) or len(v) != 3:
         raise UspsError(where, "must be a number or a list of 3 numbers")
     return tuple(_number(f"{where}[{i}]", e) for i, e in enumerate(v))
+
+
+def _waypoint_field(where, key, v):
+    """waypoints: a list of [x, y, z]; times, yaw: lists of numbers; speed: a number (checked by Waypoints)."""
+    if key == "speed":
+        return _number(where, v)
+    if not isinstance(v, list):
+        raise UspsError(where, "must be a list")
+    if key == "waypoints":
+        return tuple(_vector(f"{where}[{i}]", p) if isinstance(p, list) else _not_a_point(f"{where}[{i}]", p)
+                     for i, p in enumerate(v))
+    return tuple(_number(f"{where}[{i}]", e) for i, e in enumerate(v))
+
+
+def _not_a_point(where, v):
+    raise UspsError(where, f"must be a list of 3 numbers [x, y, z], got {short(v)}")
 
 
 def from_dict(name: str, data: dict) -> Scenario:
@@ -126,6 +159,9 @@ def from_dict(name: str, data: dict) -> Scenario:
         value = data.get(table, {})
         if not isinstance(value, dict):
             raise UspsError(table, "must be a table")
+        if table == "trajectory" and "waypoints" in value:
+            kw[table] = {k: _waypoint_field(f"trajectory.{k}", k, v) for k, v in value.items()}
+            continue
         kw[table] = {k: (_vector(f"{table}.{k}", v) if isinstance(v, list) else _number(f"{table}.{k}", v))
                      for k, v in value.items()}
     return Scenario(**kw)

@@ -159,6 +159,11 @@ N_REFERENCE = 3 * len(REFERENCE) + len(REFERENCE_YAW)
 # axis, psi_c(t) = psi0 + psi_rate t
 TRAJECTORY_VECTORS = ("center", "amplitude", "omega", "phase", "velocity")
 TRAJECTORY_SCALARS = ("psi0", "psi_rate")
+# waypoint references: at most this many segments (the C coefficient table is fixed-size, no heap),
+# degree-9 polynomials per axis (C⁴ rest-to-rest minimum crackle) and degree 5 for ψ_c (C²)
+MAX_SEGMENTS = 16
+WAYPOINT_DEGREE = 9
+YAW_DEGREE = 5
 # the paper's references: Fig. 2 set point, Fig. 3 helix (Section V-A), Fig. 4 experiment (Section V-B)
 FIG2_TARGET = (0.5, 1.0, 2.5)
 

@@ -1,0 +1,189 @@
+"""References: waypoints as smooth piecewise polynomials, and the sinusoid family, with q_d and 4 derivatives.
+
+The controller differentiates F_c twice along the flow, so it needs q_d up to its 4th derivative: a waypoint
+reference must be C⁴. ``Waypoints`` solves, per axis, the minimum-crackle problem
+
+    minimise Σ_i ∫ (q⁽⁵⁾)² dt   over degree-9 polynomials on each segment,
+    subject to q(t_i) = p_i, q⁽ᵏ⁾ continuous at the interior knots (k = 1…4), q⁽ᵏ⁾ = 0 (k = 1…4) at both ends,
+
+an equality-constrained QP solved in closed form (its KKT system, SciPy's symmetric solver); the optimum is
+then C⁸ inside. ψ_c, when yaw waypoints are given, is the minimum-jerk C² spline of degree 5 the same way.
+Each segment is written in its normalised time τ = (t − t_i)/T_i ∈ [0, 1], which keeps the system well
+conditioned for any segment length. Before the first and after the last waypoint the reference rests there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from usps import spec
+from usps.config import UspsError, short
+
+DEGREE = spec.WAYPOINT_DEGREE  # position: minimum crackle, C⁴ continuity imposed (C⁸ at the optimum)
+YAW_DEGREE = spec.YAW_DEGREE  # ψ_c: minimum jerk, C² imposed
+
+
+def _derivative_row(degree, order, tau):
+    """d^order/dτ^order of (1, τ, …, τ^degree) at τ."""
+    row = np.zeros(degree + 1)
+    for k in range(order, degree + 1):
+        row[k] = math.perm(k, order) * tau ** (k - order)
+    return row
+
+
+def _cost(degree, order):
+    """∫₀¹ (d^order q/dτ^order)² dτ as a quadratic form in the coefficients."""
+    H = np.zeros((degree + 1, degree + 1))
+    for k in range(order, degree + 1):
+        for m in range(order, degree + 1):
+            H[k, m] = math.perm(k, order) * math.perm(m, order) / (k + m - 2 * order + 1)
+    return H
+
+
+def quadratic_program(values, durations, degree, continuity):
+    """The QP of min_derivative_spline as (H, A, b): minimise cᵀ H c subject to A c = b, c the coefficients
+    of every segment in normalised time. H and the rows of A are scaled to unit size (the minimiser is the
+    same), which keeps the KKT system well conditioned for segments of very different lengths."""
+    n, size = len(durations), degree + 1
+    order = (degree + 1) // 2
+    H = np.zeros((n * size, n * size))
+    rows, rhs = [], []
+
+    def constraint(entries, value):
+        row = np.zeros(n * size)
+        for seg, vec in entries:
+            row[seg * size:(seg + 1) * size] += vec
+        scale = np.abs(row).max()
+        rows.append(row / scale)
+        rhs.append(value / scale)
+
+    for i, T in enumerate(durations):
+        # ∫ (d^order q/dt^order)² dt = T^(1 - 2 order) ∫ (d^order q/dτ^order)² dτ
+        H[i * size:(i + 1) * size, i * size:(i + 1) * size] = _cost(degree, order) / T ** (2 * order - 1)
+        constraint([(i, _derivative_row(degree, 0, 0.0))], values[i])
+        constraint([(i, _derivative_row(degree, 0, 1.0))], values[i + 1])
+    for k in range(1, continuity + 1):
+        constraint([(0, _derivative_row(degree, k, 0.0))], 0.0)  # at rest at the start ...
+        constraint([(n - 1, _derivative_row(degree, k, 1.0))], 0.0)  # ... and at the end
+        for i in range(n - 1):  # d^k/dt^k equal across the knot: in normalised time, scaled by T^-k
+            constraint([(i, _derivative_row(degree, k, 1.0) / durations[i] ** k),
+                        (i + 1, -_derivative_row(degree, k, 0.0) / durations[i + 1] ** k)], 0.0)
+    return H / np.abs(H).max(), np.array(rows), np.array(rhs)
+
+
+def min_derivative_spline(values, durations, degree, continuity):
+    """Coefficients (n_segments × (degree + 1)) in normalised time of the spline through ``values`` that
+    minimises ∫ (q^((degree+1)/2))² dt with derivatives 1…continuity continuous inside and zero at both ends:
+    the KKT system of the equality-constrained QP, solved by SciPy's symmetric (LDLᵀ) solver."""
+    from scipy.linalg import solve
+
+    H, A, b = quadratic_program(values, durations, degree, continuity)
+    m = len(A)
+    kkt = np.block([[H, A.T], [A, np.zeros((m, m))]])
+    sol = solve(kkt, np.concatenate([np.zeros(len(H)), b]), assume_a="sym")
+    return sol[:len(H)].reshape(len(durations), degree + 1)
+
+
+def _points(points):
+    try:
+        p = np.array(points, dtype=float)
+    except (TypeError, ValueError):
+        raise UspsError("waypoints", f"must be a list of [x, y, z] points, got {short(points)}") from None
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise UspsError("waypoints", f"must be a list of [x, y, z] points, got shape {p.shape}")
+    if len(p) < 2:
+        raise UspsError("waypoints", "needs at least two points")
+    if len(p) - 1 > spec.MAX_SEGMENTS:
+        raise UspsError("waypoints", f"at most {spec.MAX_SEGMENTS + 1} points (the C table's size)")
+    if not np.all(np.isfinite(p)):
+        raise UspsError("waypoints", "must be finite")
+    return p
+
+
+@dataclass(frozen=True)
+class Waypoints:
+    """A rest-to-rest C⁴ reference through ``points`` (m), reached at ``times`` (s, increasing), or with
+    segment times allocated from a cruise ``speed`` (m/s: each segment takes its length / speed, at least
+    0.5 s); optional ``yaw`` (rad) per waypoint for ψ_c."""
+
+    points: tuple
+    times: tuple = None
+    speed: float = None
+    yaw: tuple = None
+    knots: tuple = field(init=False)
+    coefficients: np.ndarray = field(init=False, repr=False, compare=False)  # (segments, 3 axes, DEGREE + 1)
+    yaw_coefficients: np.ndarray = field(init=False, repr=False, compare=False)  # (segments, YAW_DEGREE + 1)
+
+    def __post_init__(self):
+        p = _points(self.points)
+        if (self.times is None) == (self.speed is None):
+            raise UspsError("times", "or speed: give exactly one of them")
+        if self.times is not None:
+            try:
+                t = np.array(self.times, dtype=float)
+            except (TypeError, ValueError):
+                raise UspsError("times", f"must be numbers, got {short(self.times)}") from None
+            if t.shape != (len(p),):
+                raise UspsError("times", f"must have one entry per waypoint ({len(p)}), got {t.size}")
+            if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
+                raise UspsError("times", "must be finite and strictly increasing")
+        else:
+            speed = self.speed
+            if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not math.isfinite(speed) or speed <= 0:
+                raise UspsError("speed", f"must be a number > 0 (m/s), got {short(speed)}")
+            lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
+            t = np.concatenate([[0.0], np.cumsum(np.maximum(lengths / speed, 0.5))])
+        durations = np.diff(t)
+        coefficients = np.stack([min_derivative_spline(p[:, axis], durations, DEGREE, 4) for axis in range(3)],
+                                axis=1)
+        if self.yaw is None:
+            yaw = np.zeros(len(p))
+        else:
+            try:
+                yaw = np.array(self.yaw, dtype=float)
+            except (TypeError, ValueError):
+                raise UspsError("yaw", f"must be numbers, got {short(self.yaw)}") from None
+            if yaw.shape != (len(p),) or not np.all(np.isfinite(yaw)):
+                raise UspsError("yaw", f"must be {len(p)} finite angles (rad), one per waypoint")
+        object.__setattr__(self, "points", tuple(tuple(float(v) for v in row) for row in p))
+        if self.times is not None:
+            object.__setattr__(self, "times", tuple(float(v) for v in t))
+        if self.yaw is not None:
+            object.__setattr__(self, "yaw", tuple(float(v) for v in yaw))
+        object.__setattr__(self, "knots", tuple(float(v) for v in t))
+        object.__setattr__(self, "coefficients", coefficients)
+        object.__setattr__(self, "yaw_coefficients", min_derivative_spline(yaw, durations, YAW_DEGREE, 2))
+
+    @property
+    def duration(self) -> float:
+        return self.knots[-1] - self.knots[0]
+
+    def eval(self, t: float) -> np.ndarray:
+        """q_d and its 1st…4th derivatives at t, shape (5, 3) (NumPy, from the coefficient table)."""
+        return evaluate(self.knots, self.coefficients, t, 5)
+
+    def yaw_at(self, t: float) -> np.ndarray:
+        """ψ_c, ψ̇_c, ψ̈_c at t."""
+        return evaluate(self.knots, self.yaw_coefficients[:, None, :], t, 3)[:, 0]
+
+
+def evaluate(knots, coefficients, t, n_derivatives):
+    """Rows 0…n_derivatives−1 of the derivatives at t of a normalised-time piecewise polynomial; constant
+    (derivatives 0) before the first and after the last knot."""
+    knots = np.asarray(knots)
+    n = len(knots) - 1
+    t = float(t)
+    clamped = min(max(t, knots[0]), knots[-1])
+    i = min(max(int(np.searchsorted(knots, clamped, side="right")) - 1, 0), n - 1)
+    T = knots[i + 1] - knots[i]
+    tau = (clamped - knots[i]) / T
+    degree = coefficients.shape[-1] - 1
+    out = np.zeros((n_derivatives, coefficients.shape[1]))
+    for k in range(n_derivatives):
+        if k > 0 and not knots[0] < t < knots[-1]:
+            break  # at rest outside the waypoints
+        out[k] = coefficients[i] @ _derivative_row(degree, k, tau) / T ** k
+    return out
