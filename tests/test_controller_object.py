@@ -56,3 +56,33 @@ def test_bad_input_is_refused_by_name():
     x[spec.PAYLOAD_STATE.index("g1")] = 1.55
     with pytest.raises(usps.bindings.CError, match="USPS_E_SWING"):
         ctrl.step(0.0, x)
+
+
+def test_external_loop_example_flies_its_route():
+    import subprocess
+    import sys
+
+    from usps.examples import external_loop
+
+    x, errors = external_loop.fly()
+    assert np.abs(x[:3] - external_loop.ROUTE.points[-1]).max() < 0.02 and np.all(np.isfinite(errors))
+    r = subprocess.run([sys.executable, "-m", "usps.examples.external_loop"], capture_output=True, text=True)
+    assert r.returncode == 0 and "final position" in r.stdout, r.stderr
+
+
+def test_reference_plot(tmp_path):
+    from usps import plots
+    from usps.trajectory import Waypoints
+
+    plots.reference(Waypoints([[0, 0, 1], [1, 1, 2]], speed=0.5), tmp_path / "ref.png")
+    assert (tmp_path / "ref.png").stat().st_size > 10_000
+
+
+def test_controller_flies_waypoints_given_in_python():
+    from usps.trajectory import Waypoints
+
+    route = Waypoints([[0, 0, 1], [1, 0, 1.5]], times=[0, 5])
+    ctrl = usps.Controller("fig3a", "pd", trajectory=route)
+    assert np.allclose(ctrl.reference(2.0), route.eval(2.0), rtol=0, atol=1e-12)  # C and NumPy evaluators
+    res = sim.simulate("fig3a", "pd", trajectory=route, duration=8.0)
+    assert res.ok and np.abs(res.position[-1] - [1, 0, 1.5]).max() < 0.01

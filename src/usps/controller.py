@@ -7,6 +7,7 @@ reference evaluator and one prechecked controller call.
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 
 import numpy as np
@@ -19,13 +20,15 @@ class Controller:
     """The cascade controller of a scenario, for an external loop.
 
     ``Controller("fig2a", "nested-sat", kc1=3.0, m_p=0.25)``: a built-in name, a TOML path or a Scenario,
-    then the controller name and overrides of parameters and gains by name (as ``usps simulate --param``).
+    then the controller name and overrides of parameters and gains by name (as ``usps simulate --param``);
+    ``trajectory=`` a Waypoints or Trajectory to fly instead of the scenario's reference.
     ``step(t, x)`` takes the plant state (the 16-entry slung-payload layout ``spec.PAYLOAD_STATE``, or the
     12-entry UAV layout) and returns ``(F, tau)``: the thrust (N) and the body torque (N m, 3 entries).
     The PID integrator of (31) lives here: it advances by the time between steps; ``reset()`` clears it.
     """
 
-    def __init__(self, scenario, controller: str | None = None, *, precision: str = "double", **overrides):
+    def __init__(self, scenario, controller: str | None = None, *, trajectory=None, precision: str = "double",
+                 **overrides):
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
         params = {k: v for k, v in overrides.items() if k in scenarios.PARAM_NAMES}
         gains = {k: v for k, v in overrides.items() if k in scenarios.GAIN_NAMES}
@@ -34,6 +37,8 @@ class Controller:
             raise UspsError(unknown[0], "is not a parameter or gain; known: "
                                         + ", ".join(scenarios.PARAM_NAMES + scenarios.GAIN_NAMES))
         self.config: SimConfig = sc.config(controller, None, params, gains)
+        if trajectory is not None:  # a Waypoints or Trajectory instead of the scenario's reference
+            self.config = dataclasses.replace(self.config, trajectory=trajectory)
         self.scenario = sc.name
         lib = self._lib = bindings.lib(precision)
         ffi, c = lib.ffi, lib.lib

@@ -110,6 +110,31 @@ def sweep(table, path):
     plt.close(fig)
 
 
+def reference(traj, path, t_end=None, n=600):
+    """q_d and its four derivatives against time, one row per order (a Waypoints or a Trajectory)."""
+    plt = _plt()
+    t_end = (traj.knots[-1] + 1.0) if t_end is None and hasattr(traj, "knots") else (t_end or 30.0)
+    t = np.linspace(0.0, t_end, n)
+    values = np.array([traj.eval(ti) for ti in t])  # (n, 5, 3)
+    labels = ["$q_d$ (m)", "$\\dot q_d$ (m/s)", "$\\ddot q_d$ (m/s$^2$)", "$q_d^{(3)}$ (m/s$^3$)",
+              "$q_d^{(4)}$ (m/s$^4$)"]
+    fig, axes = plt.subplots(5, 1, figsize=(7, 9), sharex=True)
+    for k, ax in enumerate(axes):
+        for axis, name in enumerate("xyz"):
+            ax.plot(t, values[:, k, axis], label=name)
+        ax.set_ylabel(labels[k])
+        ax.grid(alpha=0.3)
+    if hasattr(traj, "knots"):
+        for ax in axes:
+            for tk in traj.knots:
+                ax.axvline(tk, color="k", lw=0.5, alpha=0.3)
+    axes[0].legend(ncol=3)
+    axes[-1].set_xlabel("t (s)")
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
 def animate(res, path, fps=20, seconds=None):
     """3D animation of UAV, tether and payload (GIF via Pillow)."""
     plt = _plt()

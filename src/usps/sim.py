@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import numbers
 import os
@@ -149,12 +150,12 @@ def plan(duration, dt, sample_dt, n_x) -> tuple:
 def simulate(scenario, controller: str | None = None, *, x0=None, saturation: str | None = None,
              duration: float | None = None, dt: float | None = None, sample_dt: float = 0.01,
              params: dict | None = None, gains: dict | None = None, init: dict | None = None,
-             precision: str = "double") -> Result:
+             trajectory=None, precision: str = "double") -> Result:
     """Run a closed loop through the generated C simulator.
 
     scenario: a built-in name, a TOML path or a Scenario (controller, saturation, params, gains and init
     override its fields); or a SimConfig, with x0 (a state vector or a dict of initial-state names), duration
-    and dt given here.
+    and dt given here. trajectory: a Waypoints or Trajectory instead of the scenario's reference.
     """
     if not isinstance(scenario, (SimConfig, scenarios.Scenario, str, os.PathLike)):
         raise UspsError("scenario", f"must be a scenario name, a TOML path, a Scenario or a SimConfig, "
@@ -172,6 +173,8 @@ def simulate(scenario, controller: str | None = None, *, x0=None, saturation: st
     else:
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
         cfg, name = sc.config(controller, saturation, params, gains), sc.name
+        if trajectory is not None:
+            cfg = dataclasses.replace(cfg, trajectory=trajectory)
         x0 = sc.initial_state(cfg, init)
         duration, dt = (sc.duration if duration is None else duration), (sc.dt if dt is None else dt)
     n_steps, every = plan(duration, dt, sample_dt, len(cfg.state_names))
