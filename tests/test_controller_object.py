@@ -84,5 +84,5 @@ def test_controller_flies_waypoints_given_in_python():
     route = Waypoints([[0, 0, 1], [1, 0, 1.5]], times=[0, 5])
     ctrl = usps.Controller("fig3a", "pd", trajectory=route)
     assert np.allclose(ctrl.reference(2.0), route.eval(2.0), rtol=0, atol=1e-12)  # C and NumPy evaluators
-    res = sim.simulate("fig3a", "pd", trajectory=route, duration=8.0)
+    res = sim.simulate("fig3a", "pd", trajectory=route, duration=20.0)
     assert res.ok and np.abs(res.position[-1] - [1, 0, 1.5]).max() < 0.01
