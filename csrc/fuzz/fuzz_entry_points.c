@@ -64,6 +64,9 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size); /* libFuzzer's ent
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   reader r = {data, size, 0};
   usps_sim_config cfg;
+  usps_waypoints wp;
+  int table_nonfinite = 0; /* a NaN in a waypoint table: refused by the run check, or NaN references */
+  int sinusoid_nonfinite = 0;
   usps_reference ref;
   usps_control out;
   usps_real x[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR], xdot[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR];
@@ -103,9 +106,23 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   }
   cfg.gains.alpha = USPS_R(0.5) + USPS_R(0.5) * take(&r, &nonfinite);
   cfg.gains.sat_level = USPS_R(1.5) + take(&r, &nonfinite);
-  fill(&r, cfg.traj.center, 3, &nonfinite);
-  fill(&r, cfg.traj.amplitude, 3, &nonfinite);
-  fill(&r, cfg.traj.omega, 3, &nonfinite);
+  fill(&r, cfg.traj.center, 3, &sinusoid_nonfinite);
+  fill(&r, cfg.traj.amplitude, 3, &sinusoid_nonfinite);
+  fill(&r, cfg.traj.omega, 3, &sinusoid_nonfinite);
+  if (!(take_byte(&r) & 1)) {
+    nonfinite |= sinusoid_nonfinite; /* with a waypoint table the sinusoid's fields are unused */
+  } else { /* a waypoint table instead: any segment count, knots and coefficients */
+    int i, n;
+    memset(&wp, 0, sizeof wp);
+    wp.n_segments = (int)(int8_t)take_byte(&r);
+    n = wp.n_segments >= 1 && wp.n_segments <= USPS_MAX_SEGMENTS ? wp.n_segments : 1;
+    for (i = 0; i <= n; ++i) wp.knots[i] = (i > 0 ? wp.knots[i - 1] : USPS_R(0.0)) + take(&r, &table_nonfinite);
+    for (i = 0; i < n; ++i) {
+      fill(&r, &wp.coef[i][0][0], 3 * (USPS_WAYPOINT_DEGREE + 1), &table_nonfinite);
+      fill(&r, wp.yaw[i], USPS_YAW_DEGREE + 1, &table_nonfinite);
+    }
+    cfg.traj.waypoints = &wp;
+  }
   fill(&r, d, 3, &nonfinite);
   n_x = usps_sim_state_size(cfg.gains.controller);
   CHECK(n_x > 0);
@@ -114,7 +131,7 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     int chibar_nonfinite = 0;
     fill(&r, x, n_x - USPS_N_CHIBAR, &nonfinite);
     fill(&r, x + n_x - USPS_N_CHIBAR, USPS_N_CHIBAR, with_payload ? &chibar_nonfinite : &nonfinite);
-    sim_nonfinite = nonfinite || chibar_nonfinite;
+    sim_nonfinite = nonfinite || chibar_nonfinite || table_nonfinite;
   }
 
   /* one controller step */
@@ -128,7 +145,8 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       CHECK(finite_all(out.dtheta_c, 3) && finite_all(out.ddtheta_c, 3));
     }
   } else {
-    CHECK(status == USPS_E_NONFINITE); /* non-finite data, or finite data whose derivatives overflow */
+    /* non-finite data, finite data whose derivatives overflow, or a waypoint table of a wrong size */
+    CHECK(status == USPS_E_NONFINITE || (cfg.traj.waypoints != NULL && status == USPS_E_CONFIG));
   }
 
   /* the closed-loop derivative and a short run */
