@@ -10,7 +10,7 @@ from tests.cbuild import GENERATED, STRICT
 
 SOURCES = sorted(p.name for p in GENERATED.glob("*.c"))
 # clang comes with `make test`'s Debian tools; gcc is always there
-COMPILERS = ["gcc", pytest.param("clang", marks=pytest.mark.toolchain)]
+COMPILERS = ["gcc", pytest.param("clang", marks=[pytest.mark.toolchain, pytest.mark.slow])]
 
 
 @pytest.mark.parametrize("cc", COMPILERS)
@@ -33,6 +33,7 @@ def test_headers_compile_as_cpp(tmp_path):
     assert r.returncode == 0, r.stderr
 
 
+@pytest.mark.slow
 def test_no_double_in_single_precision_objects(tmp_path):
     """With USPS_SINGLE_PRECISION no double-precision libm call or conversion is left in the code."""
     for src in SOURCES:

@@ -58,6 +58,7 @@ def test_bad_input_is_refused_by_name():
         ctrl.step(0.0, x)
 
 
+@pytest.mark.slow
 def test_external_loop_example_flies_its_route():
     import subprocess
     import sys

@@ -42,6 +42,7 @@ def test_mass_matrix_positive_definite_inside_assumption_1():
         assert np.linalg.eigvalsh(np.array(f(xi1, params), dtype=float)).min() > 0
 
 
+@pytest.mark.slow
 def test_det_mass_matrix_vanishes_exactly_when_cos_gamma2_is_zero():
     det = sp.factor(sp.trigsimp(model.mass_matrix().det(method="berkowitz")))
     expected = model.m_t * model.m_q**2 * model.m_p**2 * model.l**4 * sp.cos(model.g2) ** 2
