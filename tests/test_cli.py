@@ -239,7 +239,7 @@ def test_a_failed_write_keeps_the_previous_file_and_names_the_path(tmp_path, cap
     monkeypatch.setattr(sim.csv, "writer", lambda f: type("W", (), {"writerow": disk_full})())
     code, err = run(["simulate", "--scenario", "fig2a", "--duration", "1", "--out", str(out)], capsys)
     assert code == 2 and str(out) in err and "No space left on device" in err and err.count("\n") == 1
-    assert out.read_bytes() == good and [p.name for p in tmp_path.iterdir()] == ["good.csv"]
+    assert out.read_bytes() == good and sorted(p.name for p in tmp_path.iterdir()) == ["good.csv", "good.csv.json"]
 
 
 def test_interrupted_simulate_keeps_the_previous_file(tmp_path, capsys, monkeypatch):
@@ -261,7 +261,7 @@ def test_interrupted_simulate_keeps_the_previous_file(tmp_path, capsys, monkeypa
     monkeypatch.setattr(sim.csv, "writer", interrupt_after_some_rows)
     code, err = run(["simulate", "--scenario", "fig2a", "--duration", "1", "--out", str(out)], capsys)
     assert code == 130 and err == "usps: interrupted\n"
-    assert out.read_bytes() == good and [p.name for p in tmp_path.iterdir()] == ["good.csv"]
+    assert out.read_bytes() == good and sorted(p.name for p in tmp_path.iterdir()) == ["good.csv", "good.csv.json"]
 
 
 def test_interrupted_sweep_keeps_the_finished_runs_marked_partial(tmp_path, capsys, monkeypatch):
@@ -297,3 +297,43 @@ def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
     assert not (tmp_path / "sweep.csv").exists()
     code, err = run(["sweep", "--n", "4", "--duration", "1", "--out", str(tmp_path)], capsys)
     assert code == 0, err
+
+
+def test_outputs_read_back_alone(tmp_path, capsys):
+    import json
+
+    import usps
+
+    csv_path, npz_path = tmp_path / "r.csv", tmp_path / "r.npz"
+    for out in (csv_path, npz_path):
+        assert run(["simulate", "--scenario", "fig2a", "--duration", "0.5", "--out", str(out)], capsys)[0] == 0
+    header, data = read_csv(csv_path)
+    meta = json.loads((tmp_path / "r.csv.json").read_text())
+    assert list(meta["columns"]) == header and meta["columns"]["tau_x"] == "N m" and meta["columns"]["g1"] == "rad"
+    assert meta["scenario"] == "fig2a" and meta["usps_version"] == usps.__version__ and meta["status"] == "USPS_OK"
+    z = np.load(npz_path)
+    assert len(z["log_names"]) == len(z["log_units"]) == z["aux"].shape[1]  # a name and a unit per column
+    assert len(z["state_units"]) == z["x"].shape[1] and json.loads(str(z["metadata"]))["scenario"] == "fig2a"
+
+
+def test_help_gives_units_and_defaults(capsys):
+    for command, expected in (("simulate", ["(s; default: the scenario's)", "output sample period (s) (default: 0.01)",
+                                            "(rad)", ".csv or .npz"]),
+                              ("sweep", ["number of runs (default: 1000)", "(>= 0) (default: 0)",
+                                         "(default: 2)", "(deg) (default: 10.0)"])):
+        with pytest.raises(SystemExit):
+            cli.main([command, "--help"])
+        text = " ".join(capsys.readouterr().out.split())
+        for piece in expected:
+            assert piece in text, (command, piece)
+
+
+@pytest.mark.parametrize("args,hint", [
+    (["--scenario", "fig2"], "(did you mean fig2"),
+    (["--scenario", "fig2a", "--controller", "nested_sat"], "(did you mean nested-sat?)"),
+    (["--scenario", "fig2a", "--param", "kc11=2"], "(did you mean kc1?)"),
+    (["--scenario", "fig2a", "--init", "qz2=2"], "(did you mean qz?)"),
+])
+def test_a_misspelled_name_gets_the_nearest_one(args, hint, tmp_path, capsys):
+    code, err = run(["simulate", *args, "--out", str(tmp_path / "r.csv")], capsys)
+    assert code == 2 and hint in err and err.count("\n") == 1, err

@@ -6,7 +6,7 @@ import json
 import pathlib
 import sys
 
-from usps.config import UspsError, short
+from usps.config import UspsError, short, suggest
 
 EXIT_USAGE = 2   # bad input: one line naming the field and the rule
 EXIT_STOPPED = 3  # the run left the model's domain: samples so far written, the event reported
@@ -55,15 +55,7 @@ def _pairs(items, what):
 def _split_params(pairs):
     from usps import scenarios
 
-    params, gains = {}, {}
-    for k, v in pairs.items():
-        if k in scenarios.PARAM_NAMES:
-            params[k] = v
-        elif k in scenarios.GAIN_NAMES:
-            gains[k] = v
-        else:
-            raise UspsError(k, f"is not a parameter or gain; known: {', '.join(scenarios.PARAM_NAMES + scenarios.GAIN_NAMES)}")
-    return params, gains
+    return scenarios.split_overrides(pairs)
 
 
 def progress_bar(label):
@@ -159,7 +151,8 @@ def cmd_scenarios(a):
 
     if a.name:
         if a.name not in scenarios.builtin_names():
-            raise UspsError("scenario", f"{short(a.name)} is not built in ({', '.join(scenarios.builtin_names())})")
+            names = scenarios.builtin_names()
+            raise UspsError("scenario", f"{short(a.name)} is not built in ({', '.join(names)}){suggest(a.name, names)}")
         print((scenarios.BUILTIN_DIR / f"{a.name}.toml").read_text(), end="")
         return 0
     for name in scenarios.builtin_names():
@@ -168,52 +161,73 @@ def cmd_scenarios(a):
     return 0
 
 
+class _DefaultsShown(argparse.HelpFormatter):
+    """Shows an option's default where it has one (None means: the scenario's, said in the help)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default is not None and action.default is not argparse.SUPPRESS and action.default is not False \
+                and "%(default)" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
 def parser():
     from usps import spec
 
-    ap = argparse.ArgumentParser(prog="usps", description="UAV slung-payload simulation through the generated C.")
+    ap = argparse.ArgumentParser(prog="usps", description="UAV slung-payload simulation through the generated C. "
+                                 "SI units throughout; angles in radians on input (plots show degrees).")
     sub = ap.add_subparsers(dest="command", required=True)
+    fmt = _DefaultsShown
+    controllers = f"payload: {', '.join(spec.PAYLOAD_CONTROLLERS)}; UAV: {', '.join(spec.UAV_CONTROLLERS)} " \
+                  "(default: the scenario's)"
+    params = f"parameter or gain (SI): {', '.join(spec.PARAMS + spec.INERTIA)}, " \
+             f"{', '.join(spec.GAIN_VECTORS + spec.GAIN_SCALARS)}; x,y,z for a vector; repeatable"
 
-    s = sub.add_parser("simulate", help="one closed-loop run to CSV (or .npz)")
-    s.add_argument("--scenario", required=True, help="built-in name or a TOML file")
-    s.add_argument("--controller", help=f"payload: {', '.join(spec.PAYLOAD_CONTROLLERS)}; "
-                                        f"UAV: {', '.join(spec.UAV_CONTROLLERS)}")
-    s.add_argument("--saturation", choices=spec.SATURATIONS)
-    s.add_argument("--duration", type=float)
-    s.add_argument("--dt", type=float)
+    s = sub.add_parser("simulate", help="one closed-loop run to CSV or .npz (with a .json of units)",
+                       formatter_class=fmt)
+    s.add_argument("--scenario", required=True, help="built-in name (usps scenarios) or a TOML file")
+    s.add_argument("--controller", help=controllers)
+    s.add_argument("--saturation", choices=spec.SATURATIONS, help="sigma of (19)-(21), (29), (30) "
+                                                                  "(default: the scenario's)")
+    s.add_argument("--duration", type=float, help="simulated time (s; default: the scenario's)")
+    s.add_argument("--dt", type=float, help="RK4 step (s; default: the scenario's)")
     s.add_argument("--sample-dt", type=float, default=0.01, help="output sample period (s)")
-    s.add_argument("--param", action="append", metavar="NAME=VALUE", help="m_q, m_p, l, g, Jxx, Jyy, Jzz, gains")
-    s.add_argument("--init", action="append", metavar="NAME=VALUE", help="qx..., g1, g2, phi, theta, psi, rates")
-    s.add_argument("--out", required=True)
+    s.add_argument("--param", action="append", metavar="NAME=VALUE", help=params)
+    s.add_argument("--init", action="append", metavar="NAME=VALUE",
+                   help="initial state: qx qy qz (m), g1 g2 phi theta psi (rad), vqx.. (m/s), dg1 dg2 wx wy wz "
+                        "dphi dtheta dpsi (rad/s); repeatable")
+    s.add_argument("--out", required=True, help="output file: .csv or .npz")
     s.set_defaults(func=cmd_simulate)
 
-    r = sub.add_parser("report", help="reproduce Fig. 2 and Fig. 3, with metrics.md")
-    r.add_argument("--out", required=True)
+    r = sub.add_parser("report", help="reproduce Fig. 2 and Fig. 3, with metrics.md", formatter_class=fmt)
+    r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(func=cmd_report)
 
-    n = sub.add_parser("animate", help="3D animation (GIF)")
-    n.add_argument("--scenario", required=True)
-    n.add_argument("--controller")
-    n.add_argument("--duration", type=float)
-    n.add_argument("--out", required=True)
+    n = sub.add_parser("animate", help="3D animation (GIF)", formatter_class=fmt)
+    n.add_argument("--scenario", required=True, help="built-in name or a TOML file")
+    n.add_argument("--controller", help=controllers)
+    n.add_argument("--duration", type=float, help="simulated time (s; default: the scenario's)")
+    n.add_argument("--out", required=True, help="output file: .gif")
     n.set_defaults(func=cmd_animate)
 
-    w = sub.add_parser("sweep", help="Monte Carlo over initial conditions (batch C API, several threads)")
-    w.add_argument("--scenario", default="fig2a")
-    w.add_argument("--controller")
-    w.add_argument("--n", type=int, default=1000)
-    w.add_argument("--seed", type=int, default=0)
+    w = sub.add_parser("sweep", help="Monte Carlo over initial conditions (batch C API, several threads)",
+                       formatter_class=fmt)
+    w.add_argument("--scenario", default="fig2a", help="built-in name or a TOML file")
+    w.add_argument("--controller", help=controllers)
+    w.add_argument("--n", type=int, default=1000, help="number of runs")
+    w.add_argument("--seed", type=int, default=0, help="seed of the perturbations (>= 0)")
     w.add_argument("--spread", type=float, default=0.5, help="± initial position perturbation (m)")
     w.add_argument("--gamma-max", type=float, default=10.0, help="± initial swing angles (deg)")
-    w.add_argument("--duration", type=float)
-    w.add_argument("--dt", type=float)
-    w.add_argument("--threads", type=int, default=2)
-    w.add_argument("--param", action="append", metavar="NAME=VALUE")
-    w.add_argument("--out", required=True)
+    w.add_argument("--duration", type=float, help="simulated time per run (s; default: the scenario's)")
+    w.add_argument("--dt", type=float, help="RK4 step (s; default: the scenario's)")
+    w.add_argument("--threads", type=int, default=2, help="threads running batch C calls (>= 1)")
+    w.add_argument("--param", action="append", metavar="NAME=VALUE", help=params)
+    w.add_argument("--out", required=True, help="output folder (sweep.csv, summary.json, sweep.png)")
     w.set_defaults(func=cmd_sweep)
 
     c = sub.add_parser("scenarios", help="list the built-in scenarios, or print one as TOML to copy and edit")
-    c.add_argument("name", nargs="?")
+    c.add_argument("name", nargs="?", help="a built-in scenario to print")
     c.set_defaults(func=cmd_scenarios)
     return ap
 

@@ -28,6 +28,14 @@ def short(value, limit=40):
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+def suggest(name, choices) -> str:
+    """' (did you mean X?)' for the nearest of choices to a misspelled name, or ''."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
 def _finite(name, value):
     # numbers only: a string such as "123" is not silently read as a number
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -143,7 +151,7 @@ class Gains:
         names = spec.controllers_of(family)
         if not isinstance(name, str) or name not in names:
             raise UspsError("controller", f"must be one of {', '.join(names)} for a {family} scenario, "
-                                          f"got {short(name)}")
+                                          f"got {short(name)}{suggest(name, names)}")
         equation = names[name]
         return cls(equation=equation, **{**spec.controller(equation).default_gains(), **overrides})
 
@@ -238,7 +246,8 @@ def initial_state(config, **values):
             x[names.index(name)] = _finite(name, value)
         else:
             known = [n for n in names if not n.startswith("chibar")] + list(EULER_RATES)
-            raise UspsError(name, f"is not an initial-state name of this plant; known: {', '.join(known)}")
+            raise UspsError(name, f"is not an initial-state name of this plant{suggest(name, known)}; "
+                                  f"known: {', '.join(known)}")
     check_state(names, x)
     if euler_rates.any():
         phi, theta = x[names.index("phi")], x[names.index("theta")]

@@ -30,12 +30,7 @@ class Controller:
     def __init__(self, scenario, controller: str | None = None, *, trajectory=None, precision: str = "double",
                  **overrides):
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
-        params = {k: v for k, v in overrides.items() if k in scenarios.PARAM_NAMES}
-        gains = {k: v for k, v in overrides.items() if k in scenarios.GAIN_NAMES}
-        unknown = sorted(set(overrides) - set(params) - set(gains))
-        if unknown:
-            raise UspsError(unknown[0], "is not a parameter or gain; known: "
-                                        + ", ".join(scenarios.PARAM_NAMES + scenarios.GAIN_NAMES))
+        params, gains = scenarios.split_overrides(overrides)
         self.config: SimConfig = sc.config(controller, None, params, gains)
         if trajectory is not None:  # a Waypoints or Trajectory instead of the scenario's reference
             self.config = dataclasses.replace(self.config, trajectory=trajectory)

@@ -12,7 +12,7 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 from usps import spec
-from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial_state, short
+from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial_state, short, suggest
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = spec.FAMILIES
@@ -22,6 +22,17 @@ PARAM_NAMES = spec.PARAMS + spec.INERTIA
 GAIN_NAMES = spec.GAIN_VECTORS + spec.GAIN_SCALARS
 TRAJECTORY_NAMES = spec.TRAJECTORY_VECTORS + spec.TRAJECTORY_SCALARS
 WAYPOINT_NAMES = ("waypoints", "times", "speed", "yaw")
+
+
+def split_overrides(values: dict) -> tuple:
+    """Overrides by name (as `usps simulate --param` and Controller(**overrides) take them) as (params, gains)."""
+    params = {k: v for k, v in values.items() if k in PARAM_NAMES}
+    gains = {k: v for k, v in values.items() if k in GAIN_NAMES}
+    for k in values:
+        if k not in params and k not in gains:
+            known = PARAM_NAMES + GAIN_NAMES
+            raise UspsError(k, f"is not a parameter or gain{suggest(k, known)}; known: {', '.join(known)}")
+    return params, gains
 
 
 def builtin_names() -> list:
@@ -63,11 +74,11 @@ class Scenario:
                 J[i] = p.pop(name)
         for name in p:
             if name not in PARAM_NAMES:
-                raise UspsError(name, f"is not a parameter; known: {', '.join(PARAM_NAMES)}")
+                raise UspsError(name, f"is not a parameter{suggest(name, PARAM_NAMES)}; known: {', '.join(PARAM_NAMES)}")
         g = {**self.gains, **(gains or {})}
         for name in g:
             if name not in GAIN_NAMES:
-                raise UspsError(name, f"is not a gain; known: {', '.join(GAIN_NAMES)}")
+                raise UspsError(name, f"is not a gain{suggest(name, GAIN_NAMES)}; known: {', '.join(GAIN_NAMES)}")
         kind = self.saturation if saturation is None else saturation
         gains_obj = Gains.for_controller(self.family, controller or self.controller, saturation=kind, **g)
         return SimConfig(params=Params(J=tuple(J), **p), gains=gains_obj, trajectory=self.reference(),
@@ -135,7 +146,8 @@ def from_dict(name: str, data: dict) -> Scenario:
     """A Scenario from parsed TOML; every key and value is checked and a mistake names its key."""
     unknown = set(data) - _TOP_KEYS
     if unknown:
-        raise UspsError(sorted(unknown)[0], f"is not a scenario key; known: {', '.join(sorted(_TOP_KEYS))}")
+        key = sorted(unknown)[0]
+        raise UspsError(key, f"is not a scenario key{suggest(key, _TOP_KEYS)}; known: {', '.join(sorted(_TOP_KEYS))}")
     family = data.get("family")
     if family not in FAMILIES:
         raise UspsError("family", f"must be one of {', '.join(FAMILIES)}, got {short(family)}")
@@ -180,7 +192,7 @@ def load(name_or_path) -> Scenario:
         path = BUILTIN_DIR / f"{name_or_path}.toml"
     elif not path.exists():
         raise UspsError("scenario", f"{short(name_or_path)} is neither a built-in scenario "
-                                    f"({', '.join(builtin_names())}) nor a TOML file")
+                                    f"({', '.join(builtin_names())}) nor a TOML file{suggest(name_or_path, builtin_names())}")
     if not path.is_file():
         raise UspsError("scenario", f"{short(str(path))} is not a regular file")
     if path.stat().st_size > MAX_SCENARIO_BYTES:

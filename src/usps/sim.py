@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import math
 import numbers
 import os
@@ -77,7 +78,7 @@ class Result:
             cols[f"qd_{axis}"] = self.qd[:, i]
         cols["F"] = self.log("F")[:, 0]
         for name in ("tau", "Fc", "theta_c", "dtheta_c", "ddtheta_c"):
-            for i, axis in enumerate(("x", "y", "z") if name in ("tau", "Fc") else ("phi", "theta", "psi")):
+            for i, axis in enumerate(spec.LOG_AXES[name]):
                 cols[f"{name}_{axis}"] = self.log(name)[:, i]
         if self.config.gains.has_payload:
             cols["tension"] = self.tension
@@ -87,20 +88,44 @@ class Result:
         cols["status"] = status
         return cols
 
+    def units(self) -> dict:
+        """The SI unit of every CSV column."""
+        out = {}
+        for name in self.columns():
+            base = name.rsplit("_", 1)[0] if name not in spec.LOG_UNITS and name not in self.state_names else name
+            out[name] = ("s" if name == "t" else "" if name == "status" else
+                         spec.state_unit(name) if name in self.state_names else spec.LOG_UNITS[base])
+        return out
+
+    def metadata(self) -> dict:
+        """What a file of this run needs to read back alone: columns with units, scenario, controller,
+        status and the package version."""
+        from usps import __version__
+
+        return {"usps_version": __version__, "scenario": self.scenario, "controller_equation":
+                self.config.gains.equation, "saturation": self.config.gains.saturation, "status": self.status_name,
+                "stop_time_s": self.stop_time, "columns": self.units()}
+
     def to_csv(self, path):
-        """Write the columns as CSV; the file appears only when complete."""
+        """Write the columns as CSV, and beside it PATH.json with every column's unit, the scenario and the
+        package version; each file appears only when complete."""
         cols = self.columns()
         with files.atomic_open(path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(cols)
             for row in zip(*cols.values()):
                 w.writerow([int(v) if isinstance(v, (np.integer, int)) else repr(float(v)) for v in row])
+        # after the CSV: a failed CSV write leaves both the previous CSV and its description
+        files.write_text(str(path) + ".json", json.dumps(self.metadata(), indent=1) + "\n")
 
     def to_npz(self, path):
         """Write the arrays as .npz; the file appears only when complete."""
         with files.atomic_open(path, "wb") as f:
             np.savez(f, t=self.t, x=self.x, aux=self.aux, state_names=np.array(self.state_names),
-                     log_names=np.array([n for n, _ in spec.LOG]), status=self.status, stop_time=self.stop_time)
+                     state_units=np.array([spec.state_unit(n) for n in self.state_names]),
+                     log_names=np.array(spec.log_columns()),
+                     log_units=np.array([spec.LOG_UNITS[n] for n, size in spec.LOG for _ in range(size)]),
+                     status=self.status, stop_time=self.stop_time, metadata=json.dumps(self.metadata()))
 
 
 def _positive_time(name, v):

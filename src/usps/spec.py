@@ -175,6 +175,31 @@ LOG = (("Fc", 3), ("F", 1), ("theta_c", 3), ("dtheta_c", 3), ("ddtheta_c", 3), (
 N_LOG = sum(n for _, n in LOG)
 
 
+# SI units of every logged quantity and of every state entry, for self-describing outputs
+LOG_UNITS = {"Fc": "N", "F": "N", "theta_c": "rad", "dtheta_c": "rad/s", "ddtheta_c": "rad/s^2",
+             "tau_hat": "rad/s^2", "tau": "N m", "tension": "N", "qd": "m"}
+# the axes of each 3-vector of the log: inertial x y z for forces and positions, phi theta psi for attitudes
+LOG_AXES = {name: ("phi", "theta", "psi") if name in ("theta_c", "dtheta_c", "ddtheta_c", "tau_hat") else
+            ("x", "y", "z") for name, n in LOG if n == 3}
+
+
+def state_unit(name: str) -> str:
+    """The SI unit of a simulator state entry (plant state or χ̄)."""
+    if name.startswith("chibar"):
+        return "m s"
+    if name in XI1[:3]:
+        return "m"
+    if name in XI2[:3]:
+        return "m/s"
+    return "rad/s" if name in XI2 + OMEGA else "rad"
+
+
+def log_columns() -> tuple:
+    """A name for every column of a log row (usps_sim's aux), in order: Fc_x, ..., F, ..., qd_z."""
+    return tuple(name if n == 1 else f"{name}_{axis}" for name, n in LOG
+                 for axis in (LOG_AXES.get(name, ("",)) if n == 3 else ("",)))
+
+
 def log_slices() -> dict:
     """Where each logged quantity sits in one log row."""
     out, offset = {}, 0
