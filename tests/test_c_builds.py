@@ -1,6 +1,5 @@
 """Every generated file builds warning-free with the promised strict flags, in double and single precision."""
 
-import pathlib
 import shutil
 import subprocess
 

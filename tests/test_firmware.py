@@ -5,7 +5,7 @@ import shutil
 import numpy as np
 import pytest
 
-from usps import firmware, sim
+from usps import firmware, sim, spec
 
 pytestmark = [pytest.mark.slow, pytest.mark.toolchain]
 
@@ -70,11 +70,5 @@ def test_instruction_counts_are_calibrated_and_within_their_ceilings(report):
     single = {(c["what"], c["equation"], c["saturation"]): c["instructions"] for c in costs["Cortex-M4F, single"]["costs"]}
     for equation, ceiling in firmware.COST_CEILING.items():
         assert single[("step", equation, "tanh")] <= ceiling, (equation, single[("step", equation, "tanh")])
-    for c in spec_controllers():
-        assert single[("step", c, "tanh")] > 0 and single[("position_loop", c, "tanh")] > 0
-
-
-def spec_controllers():
-    from usps import spec
-
-    return [c.equation for c in spec.CONTROLLERS]
+    for c in spec.CONTROLLERS:
+        assert single[("step", c.equation, "tanh")] > 0 and single[("position_loop", c.equation, "tanh")] > 0

@@ -2,10 +2,8 @@
 command line, and the bindings. The property: valid input works, anything else is UspsError (exit 2 with one
 line on the command line) — never another exception, a traceback or a crash."""
 
-import math
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from usps import bindings, cli, reference as R, scenarios, sim, spec
-from usps.config import Gains, Params, SimConfig, UspsError
+from usps.config import Gains, Params, SimConfig
 from usps.trajectory import Waypoints, _derivative_row
 
 POINTS = [[0, 0, 1], [1, 0, 1.5], [1, 1, 2], [0, 1, 1]]

@@ -7,7 +7,7 @@ The C calls release the GIL (cffi does so for every call), so batches can run on
 import numpy as np
 
 from usps import spec
-from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, short
+from usps.config import Gains, Params, SimConfig, UspsError, short
 
 
 def _module(precision):
