@@ -52,10 +52,11 @@ def paper_outputs():
 
 
 def dynamics_outputs():
-    from derive import actuators, codegen, dynamics
+    from derive import actuators, aero, codegen, dynamics, wind
 
-    return codegen.generate(dynamics.functions() + actuators.functions(), "usps_dynamics", "usps_dyn",
-                            "derive/dynamics.py, derive/actuators.py, derive/model.py")
+    return codegen.generate(dynamics.functions() + actuators.functions() + aero.functions() + wind.functions(),
+                            "usps_dynamics", "usps_dyn",
+                            "derive/dynamics.py, derive/actuators.py, derive/aero.py, derive/wind.py, derive/model.py")
 
 
 def precision_header():
@@ -92,7 +93,9 @@ def c_api_context():
         swing_limit=spec.SWING_LIMIT, pitch_limit=spec.PITCH_LIMIT, params=spec.PARAMS,
         paper_params=spec.PAPER_PARAMS, paper_gains=spec.PAPER_GAINS, fig2_target=spec.FIG2_TARGET,
         trajectory_vectors=spec.TRAJECTORY_VECTORS, trajectory_scalars=spec.TRAJECTORY_SCALARS,
-        rotors=spec.ROTORS, n_rotors=spec.N_ROTORS, quad=spec.QUAD, max_segments=spec.MAX_SEGMENTS,
+        rotors=spec.ROTORS, n_rotors=spec.N_ROTORS, quad=spec.QUAD, max_segments=spec.MAX_SEGMENTS, max_delay=spec.MAX_DELAY,
+        random_channels=spec.RANDOM_CHANNELS, dryden_min_altitude=spec.DRYDEN_MIN_ALTITUDE,
+        dryden_min_airspeed=spec.DRYDEN_MIN_AIRSPEED,
         waypoint_degree=spec.WAYPOINT_DEGREE, yaw_degree=spec.YAW_DEGREE,
     )
 

@@ -128,7 +128,7 @@ def describe_ops(counts):
 # --- C emission ----------------------------------------------------------------------
 
 _MATH = ("sin", "cos", "tan", "asin", "acos", "atan2", "atan", "tanh", "exp", "log", "sqrt", "pow",
-         "fabs", "fmin", "fmax", "copysign", "floor", "ceil")
+         "fabs", "fmin", "fmax", "copysign", "floor", "ceil", "expm1")
 _MATH_RE = re.compile(r"(?<![\w.])(" + "|".join(_MATH) + r")\(")
 # CasADi prints constants as 1.5000000000000000e+00, 2., 0.
 _LITERAL_RE = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?)(?![\w.])")

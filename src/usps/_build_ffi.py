@@ -12,8 +12,8 @@ from cffi import FFI
 ROOT = pathlib.Path.cwd()  # setuptools runs build scripts from the project root
 GENERATED = ROOT / "generated"
 CSRC = ROOT / "csrc"
-HEADERS = (GENERATED / "usps_types.h", GENERATED / "usps_controller.h", GENERATED / "usps_sim.h",
-           GENERATED / "usps_actuators.h", CSRC / "usps_packed.h")
+HEADERS = (GENERATED / "usps_types.h", GENERATED / "usps_controller.h", GENERATED / "usps_actuators.h",
+           GENERATED / "usps_sim.h", CSRC / "usps_packed.h")
 # every generated source: the dynamics, one file per controller kernel, the controller and the simulator
 SOURCES = tuple(sorted(GENERATED.glob("*.c"))) + (CSRC / "usps_packed.c",)
 # the strict flags are enforced by the tests on the generated sources alone; cffi's glue is not pedantic-clean

@@ -170,14 +170,16 @@ FIG2_TARGET = (0.5, 1.0, 2.5)
 # --- the simulator's log ---------------------------------------------------------------------
 
 # what the simulator logs per sample besides the state
+# (the flight-like loop's: rotor thrusts, the wind at the vehicle and the plant state the controller saw;
+# in the paper's ideal loop these are 0, 0 and the true state)
 LOG = (("Fc", 3), ("F", 1), ("theta_c", 3), ("dtheta_c", 3), ("ddtheta_c", 3), ("tau_hat", 3), ("tau", 3),
-       ("tension", 1), ("qd", 3))
+       ("tension", 1), ("qd", 3), ("rotor", 4), ("wind", 3), ("measured", N_PAYLOAD_STATE))
 N_LOG = sum(n for _, n in LOG)
 
 
 # SI units of every logged quantity and of every state entry, for self-describing outputs
 LOG_UNITS = {"Fc": "N", "F": "N", "theta_c": "rad", "dtheta_c": "rad/s", "ddtheta_c": "rad/s^2",
-             "tau_hat": "rad/s^2", "tau": "N m", "tension": "N", "qd": "m"}
+             "tau_hat": "rad/s^2", "tau": "N m", "tension": "N", "qd": "m", "rotor": "N", "wind": "m/s"}
 # the axes of each 3-vector of the log: inertial x y z for forces and positions, phi theta psi for attitudes
 LOG_AXES = {name: ("phi", "theta", "psi") if name in ("theta_c", "dtheta_c", "ddtheta_c", "tau_hat") else
             ("x", "y", "z") for name, n in LOG if n == 3}
@@ -194,10 +196,25 @@ def state_unit(name: str) -> str:
     return "rad/s" if name in XI2 + OMEGA else "rad"
 
 
+def _log_names(name, n) -> tuple:
+    if n == 1:
+        return (name,)
+    if name == "rotor":
+        return tuple(f"rotor{i + 1}" for i in range(n))
+    if name == "measured":
+        return tuple(f"measured_{s}" for s in PAYLOAD_STATE)
+    return tuple(f"{name}_{axis}" for axis in LOG_AXES[name])
+
+
 def log_columns() -> tuple:
-    """A name for every column of a log row (usps_sim's aux), in order: Fc_x, ..., F, ..., qd_z."""
-    return tuple(name if n == 1 else f"{name}_{axis}" for name, n in LOG
-                 for axis in (LOG_AXES.get(name, ("",)) if n == 3 else ("",)))
+    """A name for every column of a log row (usps_sim's aux), in order: Fc_x, ..., qd_z, rotor1, ..., measured_wz."""
+    return tuple(c for name, n in LOG for c in _log_names(name, n))
+
+
+def log_units() -> tuple:
+    """The SI unit of every column of a log row, in the order of log_columns()."""
+    return tuple(state_unit(s) if name == "measured" else LOG_UNITS[name] for name, n in LOG
+                 for s in (PAYLOAD_STATE if name == "measured" else range(n)))
 
 
 def log_slices() -> dict:
@@ -228,6 +245,21 @@ ROTORS = (Rotor("front_right", 1, -1, 1), Rotor("rear_left", -1, 1, 1), Rotor("f
 N_ROTORS = len(ROTORS)
 # geometry and limits of the actuator layer, in this order in usps_quad
 QUAD = ("arm_length", "yaw_coefficient", "rotor_thrust_max")
+
+
+# --- the flight-like loop ----------------------------------------------------------------
+
+# the longest command delay the simulator's fixed ring buffer holds, in control periods
+MAX_DELAY = 16
+# sensor-noise sigmas by the plant-state block they act on (the scenario's [noise] keys)
+NOISE_BLOCKS = {"position": "q", "velocity": "v", "swing": "gamma", "swing_rate": "dgamma", "attitude": "Theta",
+                "body_rate": "omega"}
+# random channels of the counter-based generator (Philox4x64-10): counter = (channel, index, block, 0)
+RANDOM_CHANNELS = ("noise", "gust", "gust_initial")
+# Dryden low-altitude forms (MIL-HDBK-1797): below 10 ft the 10 ft length scales; the airspeed through the
+# frozen turbulence is the mean wind speed, at least this (m/s)
+DRYDEN_MIN_ALTITUDE = 3.048
+DRYDEN_MIN_AIRSPEED = 1.0
 
 
 # --- status codes and guards -----------------------------------------------------------------
