@@ -183,7 +183,33 @@ class Lib:
         s.thrust_max = cfg.thrust_max
         s.torque_max = list(cfg.torque_max)
         s.stop_on_slack = int(cfg.stop_on_slack)
+        self._flight(s.flight, cfg)
         return s
+
+    def _flight(self, f, cfg: SimConfig):
+        """The usps_flight fields of a validated SimConfig (left zero, the ideal loop, where it sets nothing)."""
+        f.control_period = cfg.loop.period
+        f.delay_periods = cfg.loop.delay_periods
+        if cfg.controller_model is not None:
+            f.controller_model = 1
+            f.controller_params = self.params(cfg.controller_model)[0]
+        f.disturbance_unknown = int(not cfg.disturbance_known)
+        if cfg.wind is not None:
+            f.wind_mean = list(cfg.wind.mean)
+            f.turbulence = cfg.wind.sigma
+            f.altitude = cfg.wind.altitude
+            f.wind_seed = cfg.wind.seed
+        if cfg.drag is not None:
+            f.drag = list(cfg.drag.coefficients)
+        if cfg.noise is not None:
+            f.noise_seed = cfg.noise.seed
+            f.noise = cfg.noise.sigmas(cfg.gains.has_payload)
+        f.stream = cfg.stream
+        if cfg.actuators is not None:
+            a = cfg.actuators
+            f.actuators = 1
+            f.quad = self.quad(a.arm_length, a.yaw_coefficient, a.rotor_thrust_max)[0]
+            f.motor_time_constant = a.motor_time_constant
 
     # --- controller and simulator ---------------------------------------------------
     # Every array is converted, then its shape checked against the size the C code reads or writes

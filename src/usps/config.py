@@ -204,8 +204,27 @@ class SimConfig:
     thrust_max: float = 0.0
     torque_max: tuple = (0.0, 0.0, 0.0)
     stop_on_slack: bool = True
+    # the flight-like loop (usps.flight); None / defaults: the paper's ideal loop
+    loop: object = None
+    controller_model: object = None  # Params the controller believes; None: the plant's
+    disturbance_known: bool = True  # False: the controller is told d = 0
+    wind: object = None
+    drag: object = None
+    noise: object = None
+    actuators: object = None
+    stream: int = 0  # the random stream (turbulence, noise) of this run
 
     def __post_init__(self):
+        from usps import flight
+
+        if self.loop is None:
+            object.__setattr__(self, "loop", flight.Loop())
+        for name, cls in (("loop", flight.Loop), ("wind", flight.Wind), ("drag", flight.Drag),
+                          ("noise", flight.Noise), ("actuators", flight.Actuators), ("controller_model", Params)):
+            if getattr(self, name) is not None:
+                _require(name, getattr(self, name), cls)
+        _require("disturbance_known", self.disturbance_known, bool)
+        object.__setattr__(self, "stream", flight._seed("stream", self.stream))
         _require("params", self.params, Params)
         _require("gains", self.gains, Gains)
         from usps.trajectory import Waypoints
@@ -217,6 +236,14 @@ class SimConfig:
         object.__setattr__(self, "disturbance", _triple("d", self.disturbance, _finite))
         object.__setattr__(self, "thrust_max", _limit("thrust_max", self.thrust_max))
         object.__setattr__(self, "torque_max", _triple("torque_max", self.torque_max, _limit))
+        flight.check(self)
+
+    @property
+    def flight_like(self) -> bool:
+        """Whether any part of the flight-like loop is on (else: the paper's ideal loop)."""
+        return (self.loop.control_rate_hz > 0 or self.controller_model is not None or not self.disturbance_known
+                or self.wind is not None or self.drag is not None or self.noise is not None
+                or self.actuators is not None)
 
     @property
     def state_names(self) -> tuple:

@@ -16,8 +16,10 @@ from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = spec.FAMILIES
+FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators")
 _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "dt", "disturbance", "thrust_max",
-             "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory"}
+             "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory", *FLIGHT_TABLES}
+DISTURBANCE_KEYS = ("constant", "known")
 PARAM_NAMES = spec.PARAMS + spec.INERTIA
 GAIN_NAMES = spec.GAIN_VECTORS + spec.GAIN_SCALARS
 TRAJECTORY_NAMES = spec.TRAJECTORY_VECTORS + spec.TRAJECTORY_SCALARS
@@ -62,6 +64,9 @@ class Scenario:
     thrust_max: float = 0.0
     torque_max: tuple = (0.0, 0.0, 0.0)
     stop_on_slack: bool = True
+    disturbance_known: bool = True
+    # the flight-like loop's tables as read (None: absent); validated by config()
+    flight: dict = field(default_factory=dict)
 
     def config(self, controller: str | None = None, saturation: str | None = None, params: dict | None = None,
                gains: dict | None = None) -> SimConfig:
@@ -81,9 +86,23 @@ class Scenario:
                 raise UspsError(name, f"is not a gain{suggest(name, GAIN_NAMES)}; known: {', '.join(GAIN_NAMES)}")
         kind = self.saturation if saturation is None else saturation
         gains_obj = Gains.for_controller(self.family, controller or self.controller, saturation=kind, **g)
-        return SimConfig(params=Params(J=tuple(J), **p), gains=gains_obj, trajectory=self.reference(),
+        plant = Params(J=tuple(J), **p)
+        return SimConfig(params=plant, gains=gains_obj, trajectory=self.reference(),
                          disturbance=self.disturbance, thrust_max=self.thrust_max, torque_max=self.torque_max,
-                         stop_on_slack=self.stop_on_slack)
+                         stop_on_slack=self.stop_on_slack, disturbance_known=self.disturbance_known,
+                         **self.flight_config(plant))
+
+    def flight_config(self, plant: Params) -> dict:
+        """The SimConfig fields of the flight-like tables present in the scenario."""
+        from usps import flight
+
+        out = {}
+        for table, values in self.flight.items():
+            if table == "controller_model":
+                out[table] = model_params(plant, values)
+            else:
+                out[table] = flight.build(table, values)
+        return out
 
     def reference(self):
         """The scenario's reference: Waypoints when [trajectory] has waypoints, else the sinusoid family."""
@@ -109,6 +128,26 @@ class Scenario:
         return initial_state(config, **{**self.initial, **(init or {})})
 
 
+def model_params(plant: Params, values: dict) -> Params:
+    """[controller_model]: the plant's parameters with the named ones replaced (m_q, m_p, l, g, J, Jxx, ...)."""
+    known = PARAM_NAMES + ("J",)
+    kw = {n: getattr(plant, n) for n in spec.PARAMS}
+    J = list(plant.J)
+    for k, v in values.items():
+        if k not in known:
+            raise UspsError(f"controller_model.{k}", f"is not a parameter{suggest(k, known)}; known: {', '.join(known)}")
+        if k == "J":
+            J = list(v) if isinstance(v, (tuple, list)) else [v] * 3
+        elif k in spec.INERTIA:
+            J[spec.INERTIA.index(k)] = v
+        else:
+            kw[k] = v
+    try:
+        return Params(J=tuple(J), **kw)
+    except UspsError as e:
+        raise UspsError(f"controller_model.{e.field}", e.rule) from None
+
+
 def _number(where, v):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise UspsError(where, f"must be a number, got {short(v)}")
@@ -124,6 +163,18 @@ def _vector(where, v):
     if not isinstance(v, list) or len(v) != 3:
         raise UspsError(where, "must be a number or a list of 3 numbers")
     return tuple(_number(f"{where}[{i}]", e) for i, e in enumerate(v))
+
+
+def _flight_value(where, v):
+    """A value of a flight-like table: a number, a vector, a name (turbulence, layout) or a whole number (seeds,
+    delay periods; kept whole so a seed is not rounded through a float)."""
+    if isinstance(v, str):
+        return v
+    if isinstance(v, int) and not isinstance(v, bool):
+        return v
+    if isinstance(v, list):
+        return _vector(where, v)
+    return _number(where, v)
 
 
 def _waypoint_field(where, key, v):
@@ -160,13 +211,32 @@ def from_dict(name: str, data: dict) -> Scenario:
     for key in ("duration", "dt", "thrust_max"):
         if key in data:
             kw[key] = _number(key, data[key])
-    for key in ("disturbance", "torque_max"):
-        if key in data:
-            kw[key] = _vector(key, data[key])
+    if isinstance(data.get("disturbance"), dict):  # [disturbance] constant = [...], known = true | false
+        table = data["disturbance"]
+        for k in table:
+            if k not in DISTURBANCE_KEYS:
+                raise UspsError(f"disturbance.{k}", f"is not a key of [disturbance]{suggest(k, DISTURBANCE_KEYS)}; "
+                                                    f"known: {', '.join(DISTURBANCE_KEYS)}")
+        kw["disturbance"] = _vector("disturbance.constant", table.get("constant", 0.0))
+        known = table.get("known", True)
+        if not isinstance(known, bool):
+            raise UspsError("disturbance.known", "must be true or false")
+        kw["disturbance_known"] = known
+    elif "disturbance" in data:  # the top-level vector: a disturbance the controller is told (known = true)
+        kw["disturbance"] = _vector("disturbance", data["disturbance"])
+    if "torque_max" in data:
+        kw["torque_max"] = _vector("torque_max", data["torque_max"])
     if "stop_on_slack" in data:
         if not isinstance(data["stop_on_slack"], bool):
             raise UspsError("stop_on_slack", "must be true or false")
         kw["stop_on_slack"] = data["stop_on_slack"]
+    flight_tables = {}
+    for table in FLIGHT_TABLES:
+        if table in data:
+            if not isinstance(data[table], dict):
+                raise UspsError(table, "must be a table")
+            flight_tables[table] = {k: _flight_value(f"{table}.{k}", v) for k, v in data[table].items()}
+    kw["flight"] = flight_tables
     for table in ("params", "gains", "initial", "trajectory"):
         value = data.get(table, {})
         if not isinstance(value, dict):

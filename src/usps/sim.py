@@ -82,6 +82,22 @@ class Result:
                 cols[f"{name}_{axis}"] = self.log(name)[:, i]
         if self.config.gains.has_payload:
             cols["tension"] = self.tension
+        # the flight-like loop's columns, where that part is on
+        names, slices = spec.log_columns(), spec.log_slices()
+        extra = []
+        if self.config.actuators is not None:
+            extra.append("rotor")
+        if self.config.wind is not None:
+            extra.append("wind")
+        for name in extra:
+            for i in range(slices[name].start, slices[name].stop):
+                cols[names[i]] = self.aux[:, i]
+        if self.config.noise is not None:
+            start = slices["measured"].start
+            plant = [n for n in self.state_names if not n.startswith("chibar")]
+            for name in plant:
+                i = start + spec.PAYLOAD_STATE.index(name)
+                cols[names[i]] = self.aux[:, i]
         status = np.zeros(len(self.t), dtype=int)
         if len(status) and not self.ok:
             status[-1] = self.status  # the run stopped after this (valid) sample
@@ -90,21 +106,23 @@ class Result:
 
     def units(self) -> dict:
         """The SI unit of every CSV column."""
+        log_units = dict(zip(spec.log_columns(), spec.log_units()))
         out = {}
         for name in self.columns():
             base = name.rsplit("_", 1)[0] if name not in spec.LOG_UNITS and name not in self.state_names else name
             out[name] = ("s" if name == "t" else "" if name == "status" else
-                         spec.state_unit(name) if name in self.state_names else spec.LOG_UNITS[base])
+                         spec.state_unit(name) if name in self.state_names else
+                         log_units[name] if name in log_units else spec.LOG_UNITS[base])
         return out
 
     def metadata(self) -> dict:
         """What a file of this run needs to read back alone: columns with units, scenario, controller,
         status and the package version."""
-        from usps import __version__
+        from usps import __version__, flight
 
         return {"usps_version": __version__, "scenario": self.scenario, "controller_equation":
                 self.config.gains.equation, "saturation": self.config.gains.saturation, "status": self.status_name,
-                "stop_time_s": self.stop_time, "columns": self.units()}
+                "stop_time_s": self.stop_time, "flight": flight.describe(self.config), "columns": self.units()}
 
     def to_csv(self, path):
         """Write the columns as CSV, and beside it PATH.json with every column's unit, the scenario and the
@@ -124,7 +142,7 @@ class Result:
             np.savez(f, t=self.t, x=self.x, aux=self.aux, state_names=np.array(self.state_names),
                      state_units=np.array([spec.state_unit(n) for n in self.state_names]),
                      log_names=np.array(spec.log_columns()),
-                     log_units=np.array([spec.LOG_UNITS[n] for n, size in spec.LOG for _ in range(size)]),
+                     log_units=np.array(spec.log_units()),
                      status=self.status, stop_time=self.stop_time, metadata=json.dumps(self.metadata()))
 
 
@@ -204,6 +222,7 @@ def simulate(scenario, controller: str | None = None, *, x0=None, saturation: st
         duration, dt = (sc.duration if duration is None else duration), (sc.dt if dt is None else dt)
     n_steps, every = plan(duration, dt, sample_dt, len(cfg.state_names))
     dt = float(dt)
+    cfg.loop.check_step(dt)
     status, stop, X, A = bindings.lib(precision).run(cfg, x0, dt, n_steps, every)
     t = np.arange(len(X)) * every * dt
     # a run refused at its initial state (no sample at all) stopped at t = 0, not after one step
