@@ -82,9 +82,12 @@ def test_unknown_scenario_and_malformed_toml(tmp_path, capsys):
     bad.write_text("family = 'payload'\n[params\nm_q = 1\n")
     code, err = run(["simulate", "--scenario", str(bad), "--out", str(tmp_path / "x.csv")], capsys)
     assert code == 2 and "not valid TOML" in err
+    bad.write_text("family = 'payload'\nwindy = 3\n")
+    code, err = run(["simulate", "--scenario", str(bad), "--out", str(tmp_path / "x.csv")], capsys)
+    assert code == 2 and "windy is not a scenario key (did you mean wind?)" in err
     bad.write_text("family = 'payload'\nwind = 3\n")
     code, err = run(["simulate", "--scenario", str(bad), "--out", str(tmp_path / "x.csv")], capsys)
-    assert code == 2 and "wind is not a scenario key" in err
+    assert code == 2 and "wind must be a table" in err
 
 
 def test_user_toml_copied_from_builtin(tmp_path, capsys):

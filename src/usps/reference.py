@@ -480,3 +480,207 @@ def simulate(cfg, x0, dt, n_steps, every=1, feedforward=FEEDFORWARD):
         if (step + 1) % every == 0:
             out.append(x.copy())
     return np.array(out)
+
+
+# --- the flight-like loop (usps.flight), from its description in usps_sim.h, not from usps_sim.c ------
+
+def payload_jacobian(xi1, P):
+    """∂p/∂ξ₁ (3×5) of p = q + l (s₁c₂, s₂, −c₁c₂), by hand."""
+    l = P[2]
+    s1, c1, s2, c2 = math.sin(xi1[3]), math.cos(xi1[3]), math.sin(xi1[4]), math.cos(xi1[4])
+    return np.array([[1.0, 0, 0, l * c1 * c2, -l * s1 * s2], [0, 1.0, 0, 0, l * c2], [0, 0, 1.0, l * s1 * c2, l * c1 * s2]])
+
+
+def drag(v_rel, c):
+    """Quadratic drag −c |v_rel| v_rel, c = ½ ρ C_d A."""
+    v_rel = np.asarray(v_rel, float)
+    return -c * np.linalg.norm(v_rel) * v_rel
+
+
+def drag_forces(xi1, xi2, wind, coefficients, P):
+    """(f_q, f_p, Q): drag on the UAV, on the payload, and their generalised force by virtual work."""
+    Jp = payload_jacobian(xi1, P)
+    xi2 = np.asarray(xi2, float)
+    f_q = drag(xi2[:3] - wind, coefficients[0])
+    f_p = drag(Jp @ xi2 - wind, coefficients[1])
+    return f_q, f_p, np.concatenate([f_q, [0.0, 0.0]]) + Jp.T @ f_p
+
+
+def payload_acceleration_with(xi1, xi2, force, P, Q):
+    """ξ̇₂ with an extra generalised force Q: M ξ̇₂ = u + Q − C ξ₂ − G."""
+    M = np.array(mass_matrix(xi1, P), float)
+    rhs = np.array(force + [0.0, 0.0]) - np.array(matvec(coriolis_matrix(xi1, xi2, P), xi2)) - \
+        np.array(gravity_vector(xi1, P)) + Q
+    return np.linalg.solve(M, rhs)
+
+
+def tension_with_drag(xi1, xi2, force, wind, coefficients, P):
+    """T = n·(m_p (p̈ + g e_z) − f_p) from the payload's Newton equation with its drag."""
+    _, f_p, Q = drag_forces(xi1, xi2, wind, coefficients, P)
+    acc = payload_acceleration_with(xi1, xi2, force, P, Q)
+    jet = [Jet(xi1[k], xi2[k], 0.5 * acc[k]) for k in range(5)]
+    p = payload_position(jet, P)
+    n = np.array([(xi1[k] - p[k].c0) / P[2] for k in range(3)])
+    pdd = np.array([c.accel for c in p])
+    return float(n @ (P[1] * (pdd + np.array([0, 0, P[3]])) - f_p))
+
+
+def philox_normals(seed, stream, counter):
+    """Four normals of the flight loop from numpy.random.Philox (Random123's Philox4x64-10) at counter[4]."""
+    value = sum(int(c) << (64 * i) for i, c in enumerate(counter))
+    # numpy advances its counter before each block
+    g = np.random.Philox(counter=(value - 1) % 2**256, key=int(seed) + (int(stream) << 64))
+    r = [int(v) for v in g.random_raw(4)]
+    z = []
+    for a, b in ((r[0], r[1]), (r[2], r[3])):
+        u1 = ((a >> 11) + 1) * 2.0**-53
+        u2 = (b >> 11) * 2.0**-53
+        radius = math.sqrt(-2.0 * math.log(u1))
+        z += [radius * math.cos(2 * math.pi * u2), radius * math.sin(2 * math.pi * u2)]
+    return z
+
+
+class DrydenGusts:
+    """The Dryden shaping filters (MIL-HDBK-1797 low altitude), discretised by Van Loan's method."""
+
+    def __init__(self, wind, dt, seed, stream):
+        from scipy.linalg import cholesky, expm, solve_continuous_lyapunov
+
+        ft = min(max(wind.altitude, spec.DRYDEN_MIN_ALTITUDE), 304.8) / 0.3048
+        base = 0.177 + 0.000823 * ft
+        L_w = 0.3048 * ft
+        L_u = L_w / base**1.2
+        mean = np.asarray(wind.mean, float)
+        V = max(np.linalg.norm(mean), spec.DRYDEN_MIN_AIRSPEED)
+        horizontal = np.hypot(mean[0], mean[1])
+        self.along = mean[:2] / horizontal if horizontal > 0 else np.array([1.0, 0.0])
+        self.sigma = np.array([wind.intensity, wind.intensity, wind.intensity * base**0.4])
+        self.mean = mean
+        T_u = L_u / V
+        self.a = math.exp(-dt / T_u)
+        self.s = math.sqrt(1 - self.a**2)
+        self.filters = []
+        for T in (L_u / V, L_w / V):
+            A = np.array([[0.0, 1.0], [-1 / T**2, -2 / T]])
+            bb = np.outer([0.0, 1 / T**2], [0.0, 1 / T**2])
+            E = expm(np.block([[-A, bb], [np.zeros((2, 2)), A.T]]) * dt)
+            Phi = E[2:, 2:].T
+            Q = Phi @ E[:2, 2:]
+            P = solve_continuous_lyapunov(A, -bb)
+            c = math.sqrt(T) * np.array([1.0, math.sqrt(3) * T])
+            self.filters.append((Phi, cholesky(0.5 * (Q + Q.T), lower=True), cholesky(P, lower=True), c))
+        self.seed, self.stream = seed, stream
+        z = philox_normals(seed, stream, (2, 0, 0, 0)) + philox_normals(seed, stream, (2, 0, 1, 0))
+        self.xu = z[0]
+        self.x = [f[2] @ np.array(z[1 + 2 * k:3 + 2 * k]) for k, f in enumerate(self.filters)]
+
+    def advance(self, step):
+        z = philox_normals(self.seed, self.stream, (1, step, 0, 0)) + philox_normals(self.seed, self.stream, (1, step, 1, 0))
+        self.xu = self.a * self.xu + self.s * z[0]
+        self.x = [f[0] @ x + f[1] @ np.array(z[1 + 2 * k:3 + 2 * k]) for k, (f, x) in enumerate(zip(self.filters, self.x))]
+
+    def wind(self):
+        u = self.sigma[0] * self.xu
+        v, w = (self.sigma[1 + k] * (f[3] @ x) for k, (f, x) in enumerate(zip(self.filters, self.x)))
+        e = self.along
+        return self.mean + np.array([u * e[0] - v * e[1], u * e[1] + v * e[0], w])
+
+
+def mixer(arm_length, yaw_coefficient):
+    """B with (F, τ) = B T for the rotor table of usps.spec (quad-X)."""
+    a = arm_length / math.sqrt(2)
+    return np.array([[1.0] * spec.N_ROTORS, [a * r.y for r in spec.ROTORS], [-a * r.x for r in spec.ROTORS],
+                     [-r.spin * yaw_coefficient for r in spec.ROTORS]])
+
+
+def simulate_flight(cfg, x0, dt, n_steps):
+    """The flight-like loop of a SimConfig, step by step: returns the states after every step (n_steps + 1 × n_x)
+    and the rotor thrusts and wind at each of them. Allocation here is the exact inverse B⁻¹: configure rotors that
+    never saturate (it raises otherwise)."""
+    P = cfg.params.vector
+    J = np.asarray(cfg.params.J, float)
+    payload = cfg.gains.has_payload
+    blocks = spec.state_slices(payload)
+    n_plant = spec.N_PAYLOAD_STATE if payload else spec.N_UAV_STATE
+    believed = cfg.controller_model or cfg.params
+    told = np.asarray(cfg.disturbance, float) if cfg.disturbance_known else np.zeros(3)
+    d = np.asarray(cfg.disturbance, float)
+    period = cfg.loop.period
+    ticks = int(round(period / dt)) if period > 0 else 0
+    coefficients = cfg.drag.coefficients if cfg.drag is not None else (0.0, 0.0)
+    act = cfg.actuators
+    B = mixer(act.arm_length, act.yaw_coefficient) if act is not None else None
+    lag = act is not None and act.motor_time_constant > 0
+    gusts = DrydenGusts(cfg.wind, dt, cfg.wind.seed, cfg.stream) if cfg.wind is not None and cfg.wind.sigma > 0 else None
+    mean_wind = np.asarray(cfg.wind.mean, float) if cfg.wind is not None else np.zeros(3)
+    sigmas = np.array(cfg.noise.sigmas(payload)[:n_plant]) if cfg.noise is not None else np.zeros(n_plant)
+
+    def command(t, seen, chibar):
+        qd, psi = reference_at(cfg.trajectory, t)
+        c = control(believed, cfg.gains, seen, qd, psi, chibar, told)
+        F = min(c.F, cfg.thrust_max) if cfg.thrust_max > 0 else c.F
+        tau = np.array([np.clip(c.tau[i], -m, m) if m > 0 else c.tau[i] for i, m in enumerate(cfg.torque_max)])
+        rotors = None
+        if B is not None:
+            rotors = np.linalg.solve(B, np.concatenate([[F], tau]))
+            if np.any(rotors < 0) or np.any(rotors > act.rotor_thrust_max):
+                raise ValueError("the reference allocates without saturation: a rotor left [0, rotor_thrust_max]")
+        return F, tau, rotors, c.dchibar
+
+    def xdot(t, y, held, wind):
+        x = y[:n_plant]
+        if held is None:
+            F, tau, rotors, dchibar = command(t, x, y[n_plant:n_plant + 3])
+        else:
+            (F, tau, rotors, _), dchibar = held, np.zeros(3)
+        out = np.zeros_like(y)
+        if B is not None:
+            T = y[n_plant + 3:] if lag else rotors
+            if lag:
+                out[n_plant + 3:] = (rotors - T) / act.motor_time_constant
+            wrench = B @ T
+            F, tau = wrench[0], wrench[1:]
+        Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
+        e = np.array(thrust_direction(Theta))
+        if payload:
+            xi1, xi2 = x[blocks["xi1"]], x[blocks["xi2"]]
+            Q = drag_forces(xi1, xi2, wind, coefficients, P)[2]
+            acc = payload_acceleration_with(list(xi1), list(xi2), list(F * e), P, Q)
+            acc[:3] += d
+            rates = xi2
+        else:
+            v = x[blocks["v"]]
+            acc = F * e / P[0] - np.array([0, 0, P[3]]) + d + drag(v - wind, coefficients[0]) / P[0]
+            rates = v
+        out[:n_plant] = np.concatenate([rates, acc, euler_rates(Theta) @ w, rigid_body(w, tau, J)])
+        out[n_plant:n_plant + 3] = dchibar
+        return out
+
+    y = np.concatenate([np.asarray(x0, float), np.zeros(spec.N_ROTORS if lag else 0)])
+    queue, held, wind = [], None, mean_wind
+    states, rotor_log, wind_log = [], [], []
+    for step in range(n_steps + 1):
+        t = step * dt
+        if gusts is not None:
+            if step > 0:
+                gusts.advance(step)
+            wind = gusts.wind()
+        if ticks and step % ticks == 0:
+            k = step // ticks
+            z = sum((philox_normals(cfg.noise.seed, cfg.stream, (0, k, b, 0)) for b in range((n_plant + 3) // 4)), []) \
+                if cfg.noise is not None and cfg.noise.on else [0.0] * n_plant
+            seen = y[:n_plant] + sigmas * np.array(z[:n_plant]) if cfg.noise is not None and cfg.noise.on else y[:n_plant]
+            queue.append(command(t, seen, y[n_plant:n_plant + 3]))
+            held = queue[max(k - cfg.loop.delay_periods, 0)]
+            if not payload:  # (31)'s integrator, once per period
+                y[n_plant:n_plant + 3] += period * queue[-1][3]
+        if step == 0 and lag:
+            y[n_plant + 3:] = (held or command(0.0, y[:n_plant], y[n_plant:n_plant + 3]))[2]
+        states.append(y[:n_plant + 3].copy())
+        if B is not None:
+            rotor_log.append(y[n_plant + 3:].copy() if lag else (held or command(t, y[:n_plant], y[n_plant:n_plant + 3]))[2])
+        wind_log.append(np.array(wind, float))
+        if step == n_steps:
+            break
+        y = rk4_step(lambda s, v: xdot(s, v, held, wind), t, y, dt)
+    return np.array(states), np.array(rotor_log), np.array(wind_log)
