@@ -144,11 +144,12 @@ def test_report_reproduces_the_figures_with_verdicts(tmp_path, capsys):
     code, err = run(["report", "--out", str(tmp_path)], capsys)
     assert code == 0, err
     for name in ("fig2.png", "fig3.png", "fig2_other_controllers.png", "fig2a_pd_attitude_thrust_tension.png",
-                 "fig3b_pid_attitude_thrust.png"):
+                 "fig3b_pid_attitude_thrust.png", "fig4.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     md = (tmp_path / "metrics.md").read_text()
     for claim in ("without overshoot", "(20) is slightly slower than (18)", "keeps a small steady error",
-                  "PID (31) removes it"):
+                  "PID (31) removes it", "(18): *settling time 8.5 s*", "(18) performs slightly better than (20)",
+                  "steady swing errors below"):
         line = next(l for l in md.splitlines() if claim in l)
         assert "**agrees**" in line or "**does not agree**" in line
     assert md.count("| fig2a (18) pd |") == 1 and md.count("| fig3b (31) pid |") == 1

@@ -200,7 +200,7 @@ def parser():
     s.add_argument("--out", required=True, help="output file: .csv or .npz")
     s.set_defaults(func=cmd_simulate)
 
-    r = sub.add_parser("report", help="reproduce Fig. 2 and Fig. 3, with metrics.md", formatter_class=fmt)
+    r = sub.add_parser("report", help="reproduce Fig. 2 and 3, fly Fig. 4 flight-like, with metrics.md", formatter_class=fmt)
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(func=cmd_report)
 

@@ -54,3 +54,16 @@ def summary(res):
         m["final_swing_deg"] = float(np.degrees(np.abs(g[tail]).max()))
         m["min_tension_N"] = float(res.tension.min())
     return m
+
+
+def experiment(res, band=0.05):
+    """The figures the paper gives for its experiment (Section V-B): settling time t_s (here: the last time
+    |q - q_d| was above band * |q(0) - q_d|; the paper does not define its band), the MAE of |q - q_d| after
+    t_s, and the MAE and maximum of |gamma| (deg) over the run."""
+    e = np.linalg.norm(res.position - res.qd, axis=1)
+    above = np.nonzero(e > band * e[0])[0]
+    t_s = float(res.t[min(above[-1] + 1, len(res.t) - 1)]) if len(above) else 0.0
+    g = np.degrees(np.linalg.norm(res.x[:, spec.PAYLOAD["gamma"]], axis=1))
+    tail = res.t >= 0.9 * res.t[-1]
+    return {"settling_time_s": t_s, "mae_after_settling_m": float(e[res.t >= t_s].mean()),
+            "swing_mae_deg": float(g.mean()), "swing_max_deg": float(g.max()), "final_swing_deg": float(g[tail].max())}

@@ -69,6 +69,27 @@ def fig3(runs, path):
     plt.close(fig)
 
 
+def fig4(runs, path):
+    """As the paper's Fig. 4: position errors and swing angles of each run; runs: {label: Result}."""
+    plt = _plt()
+    fig, axes = plt.subplots(len(runs), 2, figsize=(12, 3.6 * len(runs)), squeeze=False)
+    for row, (label, r) in enumerate(runs.items()):
+        e = r.position - r.qd
+        for i, axis in enumerate("xyz"):
+            axes[row, 0].plot(r.t, e[:, i], color=f"C{i}", lw=1, label=f"q_{axis} - q_d{axis}")
+        for i in range(2):
+            axes[row, 1].plot(r.t, np.degrees(r.x[:, spec.PAYLOAD["gamma"]][:, i]), color=f"C{i + 3}", lw=1,
+                              label=f"gamma_{i + 1}")
+        axes[row, 0].set(title=f"{label}: position errors", xlabel="t [s]", ylabel="m")
+        axes[row, 1].set(title=f"{label}: swing angles", xlabel="t [s]", ylabel="deg")
+        for ax in axes[row]:
+            ax.legend(fontsize=9)
+            ax.grid(alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
 def attitude_thrust_tension(res, path, title):
     plt = _plt()
     has_payload = res.config.gains.has_payload

@@ -1,4 +1,5 @@
-"""`usps report`: the paper's Fig. 2 and Fig. 3 reproduced, with metrics and the paper's claims checked."""
+"""`usps report`: the paper's Fig. 2 and Fig. 3 reproduced, and its Fig. 4 experiment flown in the flight-like loop,
+with metrics and the paper's claims checked."""
 
 import numpy as np
 
@@ -87,5 +88,60 @@ def write(out, progress=None):
               f"{hand:.3f} m): {_verdict(pd_d > 0.02)}.",
               f"- *PID (31) removes it and tracks the reference perfectly*: {pid_d:.2e} m: "
               f"{_verdict(pid_d < 0.1 * pd_d)}.\n"]
+    lines += fig4_section(out, progress)
     files.write_text(out / "metrics.md", "\n".join(lines))
     return m
+
+
+FIG4 = ("pd", "nested-sat")
+# a factor this far from the paper's figure is taken as agreeing in magnitude
+FIG4_FACTOR = 1.5
+
+
+def fig4_section(out, progress=None):
+    """Fig. 4, the experiment, run in the flight-like loop of the fig4 scenario, against the paper's figures."""
+    sc = scenarios.load("fig4")
+    runs = {c: sim.simulate(sc, c) for c in FIG4}
+    if progress:
+        progress(1, 1)
+    plots.fig4({f"fig4 {EQ[c]} {c}": runs[c] for c in FIG4}, out / "fig4.png")
+    m = {c: metrics.experiment(r) for c, r in runs.items()}
+    cfg = runs[FIG4[0]].config
+    paper = {c: spec.PAPER_FIG4[spec.PAYLOAD_CONTROLLERS[c]] for c in FIG4}
+    keys = ("settling_time_s", "mae_after_settling_m", "swing_mae_deg", "swing_max_deg")
+    head = "| figure | " + " | ".join(f"{EQ[c]} paper | {EQ[c]} here" for c in FIG4) + " |\n|" + "---|" * 5 + "\n"
+    rows = "".join(f"| {k} | " + " | ".join(f"{paper[c][k]:.3g} | {m[c][k]:.3g}" for c in FIG4) + " |\n" for k in keys)
+    rows += f"| final_swing_deg | < {spec.PAPER_FIG4_STEADY_SWING_DEG} | {m[FIG4[0]]['final_swing_deg']:.3g} | " \
+            f"< {spec.PAPER_FIG4_STEADY_SWING_DEG} | {m[FIG4[1]]['final_swing_deg']:.3g} |\n"
+
+    def near(c, k):
+        return 1 / FIG4_FACTOR <= m[c][k] / paper[c][k] <= FIG4_FACTOR
+
+    a = cfg.actuators
+    lines = ["\n## Fig. 4: the experiment, in the flight-like loop\n",
+             f"The fig4 scenario: q(0) = hover at rest at {tuple(float(v) for v in sc.initial_state(cfg)[:3])} m (not "
+             f"printed in the paper) to q_d = {spec.FIG4_TARGET} m; controller at {cfg.loop.control_rate_hz:g} Hz with "
+             f"{cfg.loop.delay_periods} period of delay, motion-capture noise (position {cfg.noise.position:g} m, "
+             f"attitude {cfg.noise.attitude:g} rad, 1-sigma), drag, quad-X rotors of {a.rotor_thrust_max:g} N with a "
+             f"{a.motor_time_constant:g} s lag; every value cited in src/usps/scenarios/fig4.toml, none tuned to the "
+             f"paper. Settling: the last time |q - q_d| was above 5 % of its initial value (the paper does not give "
+             f"its band). MAE of |gamma| and its maximum over the whole run.\n",
+             "![Fig. 4](fig4.png)\n", head + rows,
+             f"\nWhat the paper measured, and whether this simulated flight agrees (magnitudes: within a factor "
+             f"{FIG4_FACTOR:g}):\n"]
+    for c in FIG4:
+        lines.append(f"- {EQ[c]}: *settling time 8.5 s*: {m[c]['settling_time_s']:.1f} s: "
+                     f"{_verdict(near(c, 'settling_time_s'))}; *MAE {paper[c]['mae_after_settling_m']} m after t_s*: "
+                     f"{m[c]['mae_after_settling_m']:.3f} m: {_verdict(near(c, 'mae_after_settling_m'))}; *swing MAE "
+                     f"{paper[c]['swing_mae_deg']} deg, max {paper[c]['swing_max_deg']} deg*: "
+                     f"{m[c]['swing_mae_deg']:.2f} / {m[c]['swing_max_deg']:.2f} deg: "
+                     f"{_verdict(near(c, 'swing_mae_deg') and near(c, 'swing_max_deg'))}.")
+    better = m["pd"]["mae_after_settling_m"] < m["nested-sat"]["mae_after_settling_m"]
+    steady = max(m[c]["final_swing_deg"] for c in FIG4)
+    lines += [f"- *(18) performs slightly better than (20)* (MAE after t_s): {_verdict(better)}.",
+              f"- *steady swing errors below {spec.PAPER_FIG4_STEADY_SWING_DEG} deg*: largest over the last 10 % "
+              f"{steady:.2f} deg: {_verdict(steady < spec.PAPER_FIG4_STEADY_SWING_DEG)}.",
+              "\nWhere the simulated flight swings far less than the experiment, the gap is what this model leaves "
+              "out: the paper names turbulence and actuator vibration, and the start of the flight (take-off, first "
+              "transient) is not printed.\n"]
+    return lines

@@ -166,6 +166,11 @@ WAYPOINT_DEGREE = 9
 YAW_DEGREE = 5
 # the paper's references: Fig. 2 set point, Fig. 3 helix (Section V-A), Fig. 4 experiment (Section V-B)
 FIG2_TARGET = (0.5, 1.0, 2.5)
+# Section V-B, the experiment (Fig. 4): q_d = (1, 0.5, 1.6) m with (18) and (20), and what the paper measured
+FIG4_TARGET = (1.0, 0.5, 1.6)
+PAPER_FIG4 = {18: {"settling_time_s": 8.5, "mae_after_settling_m": 0.064, "swing_mae_deg": 4.34, "swing_max_deg": 9.71},
+              20: {"settling_time_s": 8.5, "mae_after_settling_m": 0.091, "swing_mae_deg": 4.38, "swing_max_deg": 12.8}}
+PAPER_FIG4_STEADY_SWING_DEG = 2.7  # "small steady errors less than 2.7 deg on the swing angles"
 
 # --- the simulator's log ---------------------------------------------------------------------
 

@@ -209,6 +209,42 @@ def closed_loop():
     return {name: {"s_per_step": v, "sim_s_per_wall_s": dt / v} for name, v in per_step.items()}, agree
 
 
+# --- 3c. the flight-like loop against the ideal one ----------------------------------------------------
+
+def flight_loop():
+    """A closed-loop step with every part of the flight-like loop on (250 Hz control, one period of delay, a
+    controller model, unknown d, wind with Dryden gusts, drag, noise, rotors with lag) against the paper's ideal
+    step, same plant and controller, interleaved in the same run."""
+    import dataclasses
+
+    from usps import bindings, scenarios
+    from usps.flight import Actuators, Drag, Loop, Noise, Wind
+
+    sc = scenarios.load("fig2a")
+    cfg = sc.config("nested-sat")
+    x0 = sc.initial_state(cfg)
+    flight = dataclasses.replace(
+        cfg, loop=Loop(250.0, 1), controller_model=dataclasses.replace(cfg.params, m_p=0.25), disturbance_known=False,
+        wind=Wind(mean=(2.0, 0.0, 0.0), turbulence="dryden", intensity=0.5, seed=1),
+        drag=Drag(uav_cd_area=0.05, payload_cd_area=0.02),
+        noise=Noise(seed=1, position=0.01, velocity=0.02, swing=0.01, swing_rate=0.02, attitude=0.005, body_rate=0.01),
+        actuators=Actuators(0.2, 0.016, 6.6, 0.02))
+    # the same physics with the controller at every RK4 stage (no tick: no delay, no noise): the cost of the
+    # plant-side parts alone
+    continuous = dataclasses.replace(flight, loop=Loop(), noise=None)
+    L, dt, n = bindings.lib(), 1e-3, 30000
+    t = {"ideal": [], "flight": [], "continuous": []}
+    for _ in range(REPEATS):  # interleaved, so all see the same machine load
+        for name, c in (("ideal", cfg), ("flight", flight), ("continuous", continuous)):
+            t[name].append(timed(lambda: L.run(c, x0, dt, n, n), repeats=1)["median"])
+    statuses = [int(L.run(c, x0, dt, n, n)[0]) for c in (flight, continuous)]
+    ideal = np.array(t["ideal"])
+    return {"ideal_us": float(np.median(ideal)) / n * 1e6, "flight_us": float(np.median(t["flight"])) / n * 1e6,
+            "continuous_us": float(np.median(t["continuous"])) / n * 1e6,
+            "ratio": float(np.median(np.array(t["flight"]) / ideal)),
+            "continuous_ratio": float(np.median(np.array(t["continuous"]) / ideal)), "statuses": statuses}
+
+
 # --- 3b. the controller driven from an external loop ---------------------------------------------------
 
 def controller_step():
@@ -291,6 +327,8 @@ def main():
     result["python_call_ns"] = python_call()
     print("3. closed-loop RK4 step ...", file=sys.stderr)
     result["closed_loop"], result["closed_loop_vm_vs_c_max_diff"] = closed_loop()
+    print("3c. flight-like loop against the ideal loop ...", file=sys.stderr)
+    result["flight_loop"] = flight_loop()
     print("3b. controller object ...", file=sys.stderr)
     result["controller_step_s"] = controller_step()
     print("4. Monte Carlo, 10 000 runs ...", file=sys.stderr)
@@ -327,6 +365,17 @@ def report(r):
     for name, s in c.items():
         lines.append(f"| {name} | {s['s_per_step'] * 1e6:.2f} | {s['sim_s_per_wall_s']:.1f} | {s['s_per_step'] / cs:.0f}× |")
     lines.append(f"\nCasADi VM and C simulator agree to {r['closed_loop_vm_vs_c_max_diff']:.1e} after 2 s.")
+    fl = r["flight_loop"]
+    lines += ["\n## 3c. Flight-like loop against the ideal loop ((20), dt = 1 ms, same run, interleaved)\n",
+              "Everything on: 250 Hz control with one period of delay, a wrong payload mass in the controller, "
+              "unknown d, 2 m/s wind with Dryden gusts, drag on UAV and payload, noise on every state, quad-X rotors "
+              "with a 20 ms lag.\n", "| loop | µs/step |", "|---|---|",
+              f"| ideal (the paper's) | {fl['ideal_us']:.2f} |", f"| flight-like, everything on | {fl['flight_us']:.2f} |",
+              f"| the same with the controller at every RK4 stage (no tick: no delay, no noise) | "
+              f"{fl['continuous_us']:.2f} |",
+              f"\nRatios against the ideal step (median of per-repeat ratios): everything on **{fl['ratio']:.2f}×** "
+              f"(goal ≤ 2×: the controller runs once per 4 steps instead of 4 times per step), plant-side parts with "
+              f"the continuous controller **{fl['continuous_ratio']:.2f}×**."]
     cs = r["controller_step_s"]
     lines += ["\n## 3b. One controller step from an external loop ((18), payload)\n", "| call | µs/call |", "|---|---|"]
     lines += [f"| {name} | {v * 1e6:.2f} |" for name, v in cs.items()]
