@@ -359,3 +359,28 @@ def test_c_refuses_bad_flight_fields():
     f = LIB.ffi.from_buffer
     assert LIB.lib.usps_sim_derivative(s, 0.0, f("double[]", x), f("double[]", xdot), f("double[]", log)) == \
         spec.STATUS_CODE["USPS_E_CONFIG"]
+
+
+def test_single_precision_flight_loop_follows_double():
+    # the same flight in float: the run stays within the single-precision trajectory bound of the ideal loop
+    cfg, x0, sc = setup("fig4", "pd")
+    cfg = dataclasses.replace(cfg, wind=Wind(mean=(1.0, 0.0, 0.0), turbulence="dryden", intensity=0.3, seed=2))
+    d = sim.simulate(cfg, x0=x0, duration=10, dt=sc.dt, precision="double")
+    s = sim.simulate(cfg, x0=x0, duration=10, dt=sc.dt, precision="single")
+    assert d.ok and s.ok
+    assert np.abs(d.position - s.position).max() < 1e-3
+
+
+def test_cli_refuses_a_bad_flight_table_in_one_line(tmp_path, capsys):
+    from usps import cli
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text('family = "payload"\n[actuators]\nlayout = "hexa-x"\narm_length = 0.2\nyaw_coefficient = 0.02\n'
+                   'rotor_thrust_max = 5.0\n')
+    code = cli.main(["simulate", "--scenario", str(bad), "--out", str(tmp_path / "x.csv")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "actuators.layout" in err and "quad-x" in err
+    bad.write_text('family = "payload"\n[loop]\ncontrol_rate_hz = 300.0\n')
+    code = cli.main(["simulate", "--scenario", str(bad), "--dt", "0.005", "--out", str(tmp_path / "x.csv")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "loop.control_rate_hz" in err and "dt = 0.005" in err

@@ -164,6 +164,43 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     if (status == USPS_OK) CHECK(n_samples == 2 && stop == 3);
   }
 
+  /* the same run in the flight-like loop: every usps_flight field from the input, mostly valid */
+  if (take_byte(&r) & 1) {
+    usps_real xs[2 * (USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR)], aux[2 * USPS_N_LOG];
+    /* the controller model and the rotor geometry are read only when switched on */
+    int n_samples = -1, stop = -1, flight_nonfinite = 0, model_nonfinite = 0, quad_nonfinite = 0;
+    uint8_t bits = take_byte(&r);
+    cfg.flight.control_period = (bits & 1) ? USPS_R(0.01) * (usps_real)(1 + take_byte(&r) % 3) : USPS_R(0.0);
+    if (bits & 2) cfg.flight.control_period += take(&r, &flight_nonfinite);
+    cfg.flight.delay_periods = cfg.flight.control_period > 0 ? (int)(take_byte(&r) % (USPS_MAX_DELAY + 3)) : 0;
+    cfg.flight.controller_model = (bits >> 2) & 1;
+    cfg.flight.controller_params = cfg.params;
+    cfg.flight.controller_params.m_p += take(&r, &model_nonfinite);
+    cfg.flight.disturbance_unknown = (bits >> 3) & 1;
+    fill(&r, cfg.flight.wind_mean, 3, &flight_nonfinite);
+    cfg.flight.turbulence = (bits & 16) ? take(&r, &flight_nonfinite) : USPS_R(0.0);
+    cfg.flight.altitude = USPS_R(3.0) + take(&r, &flight_nonfinite);
+    cfg.flight.wind_seed = take_byte(&r);
+    fill(&r, cfg.flight.drag, 2, &flight_nonfinite);
+    if (cfg.flight.control_period > 0) fill(&r, cfg.flight.noise, USPS_N_PAYLOAD_STATE, &flight_nonfinite);
+    cfg.flight.noise_seed = take_byte(&r);
+    cfg.flight.stream = take_byte(&r);
+    cfg.flight.actuators = (bits >> 5) & 1;
+    cfg.flight.quad.arm_length = USPS_R(0.2) + take(&r, &quad_nonfinite);
+    cfg.flight.quad.yaw_coefficient = USPS_R(0.02) + take(&r, &quad_nonfinite);
+    cfg.flight.quad.rotor_thrust_max = USPS_R(6.0) + take(&r, &quad_nonfinite);
+    if (cfg.flight.controller_model) flight_nonfinite |= model_nonfinite;
+    if (cfg.flight.actuators) flight_nonfinite |= quad_nonfinite;
+    cfg.flight.motor_time_constant = (bits & 64) ? take(&r, &flight_nonfinite) : USPS_R(0.0);
+    status = usps_sim_run(&cfg, x, USPS_R(0.01), 3, 2, xs, aux, &n_samples, &stop);
+    if (sim_nonfinite || flight_nonfinite) CHECK(status != USPS_OK);
+    CHECK(n_samples >= 0 && n_samples <= 2 && stop >= 0 && stop <= 3);
+    CHECK(finite_all(xs, n_samples * n_x) && finite_all(aux, n_samples * USPS_N_LOG));
+    if (status == USPS_OK) CHECK(n_samples == 2 && stop == 3);
+    /* the continuous derivative refuses a configuration with flight fields set */
+    if (cfg.flight.disturbance_unknown) CHECK(usps_sim_derivative(&cfg, USPS_R(0.0), x, xdot, log) != USPS_OK);
+  }
+
   /* the raw dynamics: pure arithmetic, they must not crash whatever the input */
   {
     usps_real p[4], res5[5], res25[25], T;
