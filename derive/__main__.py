@@ -87,7 +87,7 @@ def c_api_context():
         payload_state=spec.PAYLOAD_STATE, uav_state=spec.UAV_STATE, n_payload=spec.N_PAYLOAD_STATE,
         n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_log=spec.N_LOG, n_reference=spec.N_REFERENCE,
         n_gains=spec.N_GAINS, statuses=spec.STATUS, controllers=table, saturations=spec.SATURATIONS,
-        gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, reference=spec.REFERENCE,
+        gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, gain_flags=spec.GAIN_FLAGS, reference=spec.REFERENCE,
         reference_yaw=spec.REFERENCE_YAW, command_out=command_out, torque_out=torque_out,
         control_out=command_out + torque_out, attitude_kernel=inner.name(), log_fields=log_fields,
         swing_limit=spec.SWING_LIMIT, pitch_limit=spec.PITCH_LIMIT, params=spec.PARAMS,

@@ -26,7 +26,8 @@ def gain(name):
     if name in spec.GAIN_VECTORS:
         i = 3 * spec.GAIN_VECTORS.index(name)
         return gains[i:i + 3]
-    return gains[3 * len(spec.GAIN_VECTORS) + spec.GAIN_SCALARS.index(name)]
+    scalars = spec.GAIN_SCALARS + spec.GAIN_FLAGS
+    return gains[3 * len(spec.GAIN_VECTORS) + scalars.index(name)]
 
 
 def reference(name):
@@ -45,7 +46,7 @@ def reference_rate():
 
 def gain_table():
     """The gains of the equations, as slices of the gain input k."""
-    return {name: gain(name) for name in spec.GAIN_VECTORS + spec.GAIN_SCALARS}
+    return {name: gain(name) for name in spec.GAIN_VECTORS + spec.GAIN_SCALARS + spec.GAIN_FLAGS}
 
 
 # --- the two loops of the cascade ----------------------------------------------------------
@@ -65,6 +66,7 @@ def command_kernel(family, equation, saturation):
     else:
         Fc = eq.uav_force(b, equation, sigma, q - reference("qd"), qdot - reference("dqd"), chibar, k, m_q, g,
                           reference("ddqd"))
+    Fc = eq.compensated(b, Fc, m_q + m_p if family == "payload" else m_q, k["compensate"], d_known)
     F, theta_c = eq.attitude_command(b, Fc, reference("psi_c"))
     att = dynamics.attitude_sx(Theta)
     Thetadot = att["Pi"] @ w
@@ -160,7 +162,8 @@ def _doc(lines, f, inputs, outputs_of):
     return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines + io) + " */\n"
 
 
-GAINS_DOC = (f"k[{spec.N_GAINS}]", f"gains: {_entries(spec.GAIN_VECTORS)}, {_entries(spec.GAIN_SCALARS, 1)}")
+GAINS_DOC = (f"k[{spec.N_GAINS}]", f"gains: {_entries(spec.GAIN_VECTORS)}, {_entries(spec.GAIN_SCALARS, 1)}, "
+                                    f"{_entries(spec.GAIN_FLAGS, 1)} (0 or 1)")
 
 
 def kernel_doc(f, equation, saturation, whole_step):

@@ -146,6 +146,12 @@ def uav_force(b, equation, sigma, chi1, chi2, chibar, k, m_q, g, ddqd):
     return mu + m_q * g * b.vec(0, 0, 1) + m_q * ddqd
 
 
+def compensated(b, Fc, m, switch, d):
+    """F_c − switch·m·d: with switch = 1 the force cancels the disturbance acceleration d it is given (a
+    disturbance observer's estimate); switch = 0 is the paper's F_c, the same bits (x − 0 = x)."""
+    return Fc - m * (switch * d)
+
+
 def integrator_rate(b, equation, chi1):
     """(31) χ̄̇ = χ₁; the other controllers carry no integrator."""
     return chi1 if equation == 31 else b.vec(0, 0, 0)

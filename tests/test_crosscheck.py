@@ -78,9 +78,10 @@ def test_controller_against_reference_at_random_states():
     worst = {}
     for fam, name, sat in VARIANTS:
         P = Params(m_p=rng.uniform(0.05, 1.0)) if fam == "payload" else Params(m_p=0.0)
-        K = Gains.for_controller(fam, name, saturation=sat)
+        K0 = Gains.for_controller(fam, name, saturation=sat)
         n = spec.N_PAYLOAD_STATE if fam == "payload" else spec.N_UAV_STATE
-        for _ in range(per_variant):
+        for k in range(per_variant):
+            K = K0.replace(compensate=bool(k % 2))  # half the states with F_c cancelling the given d
             x = rng.uniform(-0.6, 0.6, n)
             qd = rng.uniform(-0.6, 0.6, (5, 3))
             chibar, psi, d = rng.uniform(-1, 1, 3), tuple(rng.uniform(-0.6, 0.6, 3)), rng.uniform(-0.3, 0.3, 3)

@@ -77,6 +77,7 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   memset(&cfg, 0, sizeof cfg);
   cfg.gains.controller = controllers[sel % USPS_N_CONTROLLERS];
   cfg.gains.saturation = (sel >> 3) & 1;
+  cfg.gains.compensate = (sel >> 4) & 1;
   with_payload = usps_controller_has_payload(cfg.gains.controller);
   /* parameters and gains: offset to be mostly valid, but the fuzzer can reach any value */
   cfg.params.m_q = USPS_R(1.0) + take(&r, &nonfinite);

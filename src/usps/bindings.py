@@ -119,6 +119,7 @@ class Lib:
         for name in spec.GAIN_VECTORS:
             setattr(s, name, list(getattr(k, name)))
         s.alpha, s.sat_level = k.alpha, k.sat_level
+        s.compensate = int(k.compensate)
         return s
 
     def reference(self, qd_derivs, psi=(0.0, 0.0, 0.0)):

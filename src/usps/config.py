@@ -128,6 +128,7 @@ class Gains:
     ktau2: tuple = _K["ktau2"]
     alpha: float = _K["alpha"]
     sat_level: float = _K["sat_level"]
+    compensate: bool = False  # F_c cancels the disturbance it is given (F_c - m d): a disturbance observer's estimate
 
     def __post_init__(self):
         if isinstance(self.equation, bool) or not isinstance(self.equation, numbers.Integral) or \
@@ -144,6 +145,9 @@ class Gains:
             raise UspsError("alpha", "must be in (0, 1]")
         object.__setattr__(self, "alpha", alpha)
         object.__setattr__(self, "sat_level", _positive("sat_level", self.sat_level))
+        if self.compensate not in (0, 1):  # bool, or the spec's 0 / 1
+            raise UspsError("compensate", f"must be true or false, got {short(self.compensate)}")
+        object.__setattr__(self, "compensate", bool(self.compensate))
 
     @classmethod
     def for_controller(cls, family: str, name: str, **overrides) -> "Gains":

@@ -364,8 +364,13 @@ def control(params, gains, x, qd, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0), d
             return [Jet(qd[k][i], qd[k + 1][i], 0.5 * qd[k + 2][i]) if t_order else qd[k][i] for i in range(3)]
 
         if payload:
-            return payload_force(eq, K, sigma, qj, vj, ref_jet(0), P)
-        return uav_force(eq, K, sigma, qj, vj, cb, ref_jet(0), ref_jet(1), ref_jet(2), P)
+            return compensate(payload_force(eq, K, sigma, qj, vj, ref_jet(0), P))
+        return compensate(uav_force(eq, K, sigma, qj, vj, cb, ref_jet(0), ref_jet(1), ref_jet(2), P))
+
+    def compensate(Fc):
+        """With K.compensate the force cancels the disturbance it is told: F_c − m d."""
+        m = P[0] + P[1] if payload else P[0]
+        return [Fc[i] - m * d[i] for i in range(3)] if K.compensate else Fc
 
     def psi_jet():
         return Jet(psi[0], psi[1], 0.5 * psi[2])
@@ -394,9 +399,9 @@ def control(params, gains, x, qd, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0), d
     cb_j = [Jet(chibar[i], chi1[i]) for i in range(3)]
     ref1 = [[Jet(qd[k][i], qd[k + 1][i]) for i in range(3)] for k in range(3)]
     if payload:
-        Fc1 = payload_force(eq, K, sigma, xi1_j[0:3], xi2_j[0:3], ref1[0], P)
+        Fc1 = compensate(payload_force(eq, K, sigma, xi1_j[0:3], xi2_j[0:3], ref1[0], P))
     else:
-        Fc1 = uav_force(eq, K, sigma, xi1_j, xi2_j, cb_j, ref1[0], ref1[1], ref1[2], P)
+        Fc1 = compensate(uav_force(eq, K, sigma, xi1_j, xi2_j, cb_j, ref1[0], ref1[1], ref1[2], P))
     F1, _ = attitude_command(Fc1, Jet(psi[0], psi[1]))
     a1 = translational_accel(xi1_j, xi2_j, F1, Th_j)
     # second-order jets of the translational state, then Θ_c on them

@@ -69,12 +69,15 @@ PAPER_PARAMS = {"m_q": 1.121, "m_p": 0.2, "l": 1.0, "g": 9.81, "J": (0.01, 0.008
 # g: the controller gain vector (diagonal gains per axis), as the generated kernels take it
 GAIN_VECTORS = ("kc1", "kc2", "kc3", "ki", "ktau1", "ktau2")  # each of 3 entries, x y z
 GAIN_SCALARS = ("alpha", "sat_level")
-N_GAINS = 3 * len(GAIN_VECTORS) + len(GAIN_SCALARS)
+# switches of the position loop, 0 or 1 (packed after the scalars): compensate makes F_c cancel the disturbance it
+# is given, F_c - m d (m = m_t with payload, m_q without), as a disturbance observer's estimate needs; 0 is the paper
+GAIN_FLAGS = ("compensate",)
+N_GAINS = 3 * len(GAIN_VECTORS) + len(GAIN_SCALARS) + len(GAIN_FLAGS)
 
 # Section V-A: k_c1 = 2, k_c2 = 4 (Fig. 2, and K = -diag(2, 2, 2, 4, 4, 4) of (28)), K_1 = -0.2 I (31),
 # k_tau1 = 2, k_tau2 = 4, alpha = 0.8 (17). k_c3 and the saturation level d_0 are not printed.
 PAPER_GAINS = {"kc1": (2.0, 2.0, 2.0), "kc2": (4.0, 4.0, 4.0), "kc3": (4.0, 4.0, 4.0), "ki": (0.2, 0.2, 0.2),
-               "ktau1": (2.0, 2.0, 2.0), "ktau2": (4.0, 4.0, 4.0), "alpha": 0.8, "sat_level": 1.0}
+               "ktau1": (2.0, 2.0, 2.0), "ktau2": (4.0, 4.0, 4.0), "alpha": 0.8, "sat_level": 1.0, "compensate": 0}
 
 # --- the controllers ------------------------------------------------------------------------
 

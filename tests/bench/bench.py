@@ -184,7 +184,7 @@ def closed_loop():
     J = ca.DM(list(cfg.params.J))
     gains = cfg.gains
     k = ca.DM([v for name in spec.GAIN_VECTORS for v in getattr(gains, name)] +
-              [getattr(gains, name) for name in spec.GAIN_SCALARS])
+              [getattr(gains, name) for name in spec.GAIN_SCALARS] + [float(gains.compensate)])
     r = ca.DM([*cfg.trajectory.center] + [0.0] * (spec.N_REFERENCE - 3))
     x = ca.SX.sym("x", len(cfg.state_names))
     blocks = spec.PAYLOAD
