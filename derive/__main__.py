@@ -52,11 +52,12 @@ def paper_outputs():
 
 
 def dynamics_outputs():
-    from derive import actuators, aero, codegen, dynamics, wind
+    from derive import actuators, aero, codegen, dynamics, estimators, wind
 
-    return codegen.generate(dynamics.functions() + actuators.functions() + aero.functions() + wind.functions(),
-                            "usps_dynamics", "usps_dyn",
-                            "derive/dynamics.py, derive/actuators.py, derive/aero.py, derive/wind.py, derive/model.py")
+    return codegen.generate(dynamics.functions() + actuators.functions() + aero.functions() + wind.functions()
+                            + estimators.functions(), "usps_dynamics", "usps_dyn",
+                            "derive/dynamics.py, derive/actuators.py, derive/aero.py, derive/wind.py, "
+                            "derive/estimators.py, derive/model.py")
 
 
 def precision_header():
@@ -123,7 +124,8 @@ def controller_outputs():
     ctx["sz_iw"] = max(int(f.sz_iw()) for f in kernels) if uses_work else 0
     ctx["kernel_headers"] = [f.name() + ".h" for f in kernels]
     for name in ("usps_types.h", "usps_controller.h", "usps_controller.c", "usps_sim.h", "usps_sim.c",
-                 "usps_paper_config.h", "usps_actuators.h", "usps_actuators.c"):
+                 "usps_paper_config.h", "usps_actuators.h", "usps_actuators.c", "usps_estimators.h",
+                 "usps_estimators.c"):
         files[name] = render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), **ctx)
     return files
 

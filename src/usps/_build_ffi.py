@@ -13,7 +13,7 @@ ROOT = pathlib.Path.cwd()  # setuptools runs build scripts from the project root
 GENERATED = ROOT / "generated"
 CSRC = ROOT / "csrc"
 HEADERS = (GENERATED / "usps_types.h", GENERATED / "usps_controller.h", GENERATED / "usps_actuators.h",
-           GENERATED / "usps_sim.h", CSRC / "usps_packed.h")
+           GENERATED / "usps_estimators.h", GENERATED / "usps_sim.h", CSRC / "usps_packed.h")
 # every generated source: the dynamics, one file per controller kernel, the controller and the simulator
 SOURCES = tuple(sorted(GENERATED.glob("*.c"))) + (CSRC / "usps_packed.c",)
 # the strict flags are enforced by the tests on the generated sources alone; cffi's glue is not pedantic-clean
@@ -51,7 +51,7 @@ def make(module, real, defines=()):
     ffi.cdef(f"typedef {real} usps_real;\n{casadi_fn}\n" + cdef_blocks() + "\n" + casadi_cdef())
     ffi.set_source(
         module,
-        '#include "usps_sim.h"\n#include "usps_actuators.h"\n#include "usps_dynamics.h"\n#include "usps_packed.h"\n',
+        '#include "usps_sim.h"\n#include "usps_actuators.h"\n#include "usps_estimators.h"\n#include "usps_dynamics.h"\n#include "usps_packed.h"\n',
         sources=[str(s.relative_to(ROOT)) for s in SOURCES],
         include_dirs=[str(GENERATED.relative_to(ROOT)), str(CSRC.relative_to(ROOT))],
         define_macros=[(d, None) for d in defines],

@@ -179,6 +179,8 @@ class Lib:
         s = self.ffi.new("usps_sim_config*")
         s.params = self.params(cfg.params)[0]
         s.gains = self.gains(cfg.gains)[0]
+        if cfg.estimator is not None and cfg.estimator.observer:  # the observer's choice: F_c cancels d_hat or not
+            s.gains.compensate = int(cfg.estimator.compensate)
         s.traj = self.trajectory(cfg.trajectory)[0]
         s.d = list(cfg.disturbance)
         s.thrust_max = cfg.thrust_max
@@ -211,6 +213,12 @@ class Lib:
             f.actuators = 1
             f.quad = self.quad(a.arm_length, a.yaw_coefficient, a.rotor_thrust_max)[0]
             f.motor_time_constant = a.motor_time_constant
+        if cfg.estimator is not None and cfg.estimator.observer:
+            f.observer = 1
+            f.observer_bandwidth = cfg.estimator.bandwidth
+        if cfg.commands is not None and cfg.commands.filtered:
+            f.command_filter = 1
+            f.filter_bandwidth = cfg.commands.filter_bandwidth
 
     # --- controller and simulator ---------------------------------------------------
     # Every array is converted, then its shape checked against the size the C code reads or writes

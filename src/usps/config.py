@@ -216,6 +216,8 @@ class SimConfig:
     drag: object = None
     noise: object = None
     actuators: object = None
+    estimator: object = None  # usps.flight.Estimator: the disturbance observer
+    commands: object = None  # usps.flight.Commands: Θ_c's derivatives by the model or a command filter
     stream: int = 0  # the random stream (turbulence, noise) of this run
 
     def __post_init__(self):
@@ -224,7 +226,8 @@ class SimConfig:
         if self.loop is None:
             object.__setattr__(self, "loop", flight.Loop())
         for name, cls in (("loop", flight.Loop), ("wind", flight.Wind), ("drag", flight.Drag),
-                          ("noise", flight.Noise), ("actuators", flight.Actuators), ("controller_model", Params)):
+                          ("noise", flight.Noise), ("actuators", flight.Actuators), ("controller_model", Params),
+                          ("estimator", flight.Estimator), ("commands", flight.Commands)):
             if getattr(self, name) is not None:
                 _require(name, getattr(self, name), cls)
         _require("disturbance_known", self.disturbance_known, bool)
@@ -247,7 +250,7 @@ class SimConfig:
         """Whether any part of the flight-like loop is on (else: the paper's ideal loop)."""
         return (self.loop.control_rate_hz > 0 or self.controller_model is not None or not self.disturbance_known
                 or self.wind is not None or self.drag is not None or self.noise is not None
-                or self.actuators is not None)
+                or self.actuators is not None or self.estimator is not None or self.commands is not None)
 
     @property
     def state_names(self) -> tuple:

@@ -174,9 +174,58 @@ class Actuators:
                                                                 self.motor_time_constant))
 
 
-# the scenario tables and their keys (exact names, as the issue fixed them); [controller_model] takes the
+ESTIMATES = ("none", "observer")
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """[estimator]: the disturbance observer (Chen et al. 2000, derive/estimators.py) on the measured state,
+    at `bandwidth` (rad/s, its error decays as e^{-bandwidth t}); its estimate is what the controller is told
+    as d, and with `compensate` F_c also cancels it (F_c - m d_hat). Runs once per tick."""
+
+    disturbance: str = "none"
+    bandwidth: float = 5.0
+    compensate: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.disturbance, str) or self.disturbance not in ESTIMATES:
+            raise UspsError("estimator.disturbance", f"must be one of {', '.join(ESTIMATES)}, got "
+                                                     f"{short(self.disturbance)}{suggest(self.disturbance, ESTIMATES)}")
+        object.__setattr__(self, "bandwidth", _positive("estimator.bandwidth", self.bandwidth))
+        if not isinstance(self.compensate, bool):
+            raise UspsError("estimator.compensate", "must be true or false")
+
+    @property
+    def observer(self) -> bool:
+        return self.disturbance == "observer"
+
+
+DERIVATIVES = ("model", "filter")
+
+
+@dataclass(frozen=True)
+class Commands:
+    """[commands]: Theta_c's derivatives by AD along the model's flow (the paper) or from the command filter
+    (Farrell et al. 2009, critically damped, `filter_bandwidth` rad/s: it follows a ramp 2/bandwidth behind)."""
+
+    derivatives: str = "model"
+    filter_bandwidth: float = 40.0
+
+    def __post_init__(self):
+        if not isinstance(self.derivatives, str) or self.derivatives not in DERIVATIVES:
+            raise UspsError("commands.derivatives", f"must be one of {', '.join(DERIVATIVES)}, got "
+                                                    f"{short(self.derivatives)}{suggest(self.derivatives, DERIVATIVES)}")
+        object.__setattr__(self, "filter_bandwidth", _positive("commands.filter_bandwidth", self.filter_bandwidth))
+
+    @property
+    def filtered(self) -> bool:
+        return self.derivatives == "filter"
+
+
+# the scenario tables and their keys (exact names, as the issues fixed them); [controller_model] takes the
 # parameter names and [disturbance] `constant` and `known`
-TABLES = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators}
+TABLES = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators, "estimator": Estimator,
+          "commands": Commands}
 
 
 def table_keys(table: str) -> tuple:
@@ -203,6 +252,10 @@ def check(cfg) -> None:
         cfg.noise.sigmas(payload)
         if not cfg.loop.control_rate_hz > 0:
             raise UspsError("noise", "needs loop.control_rate_hz > 0 (the controller sees a measurement at each tick)")
+    for name, on in (("estimator.disturbance", cfg.estimator is not None and cfg.estimator.observer),
+                     ("commands.derivatives", cfg.commands is not None and cfg.commands.filtered)):
+        if on and not cfg.loop.control_rate_hz > 0:
+            raise UspsError(name, "needs loop.control_rate_hz > 0 (it runs once per tick, as in firmware)")
     if cfg.drag is not None and not payload and cfg.drag.payload_cd_area > 0:
         raise UspsError("drag.payload_cd_area", "needs a slung-payload scenario")
     if cfg.controller_model is not None and payload:
@@ -223,7 +276,7 @@ def describe(cfg) -> dict:
         out["controller_model"] = asdict(cfg.controller_model)
     if not cfg.disturbance_known:
         out["disturbance"] = {"constant": list(cfg.disturbance), "known": False}
-    for name in ("wind", "drag", "noise", "actuators"):
+    for name in ("wind", "drag", "noise", "actuators", "estimator", "commands"):
         if getattr(cfg, name) is not None:
             out[name] = asdict(getattr(cfg, name))
     return out

@@ -16,7 +16,7 @@ from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = spec.FAMILIES
-FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators")
+FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators", "estimator", "commands")
 _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "dt", "disturbance", "thrust_max",
              "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory", *FLIGHT_TABLES}
 DISTURBANCE_KEYS = ("constant", "known")
