@@ -29,8 +29,11 @@ of the extracted attitude command Θ_c:
 
 delivering Θ_c ≈ θ_f, Θ̇_c ≈ θ̇_f, Θ̈_c ≈ θ̈_f without the model. For a held θ_c the error ε = θ_f − θ_c moves
 as (ε, θ̇_f)⁺ = e^{A h} (ε, θ̇_f), A = [[0, 1], [−ω², −2ω]], both eigenvalues −ω: stable for every ω, h. Its
-lag: a ramp of θ_c is followed 2/ω behind (the filter's low-frequency group delay), and its steady output
-derivative is exact.
+lag: a ramp of θ_c is followed 2/ω behind (the filter's low-frequency group delay) plus h/2 (the command is
+held over each period), and its steady output derivative is exact. Choosing ω: well above the position loop's
+bandwidth (√k_c1 ≈ 1.4 rad/s with the paper's gains) so the lag stays small against its time scale, well below
+the attitude loop's rate of change of noise (the filter is the only smoothing Θ̇_c, Θ̈_c get: Θ̈_c's noise
+grows as ω²), and ω h < 1; 20–40 rad/s at 100–250 Hz.
 """
 
 from functools import cache

@@ -181,7 +181,8 @@ ESTIMATES = ("none", "observer")
 class Estimator:
     """[estimator]: the disturbance observer (Chen et al. 2000, derive/estimators.py) on the measured state,
     at `bandwidth` (rad/s, its error decays as e^{-bandwidth t}); its estimate is what the controller is told
-    as d, and with `compensate` F_c also cancels it (F_c - m d_hat). Runs once per tick."""
+    as d (it enters the command derivatives along the model's flow), and with `compensate` F_c also cancels it
+    (F_c - m d_hat). Runs once per tick. With the command filter and compensate = false it has no effect."""
 
     disturbance: str = "none"
     bandwidth: float = 5.0
@@ -206,7 +207,8 @@ DERIVATIVES = ("model", "filter")
 @dataclass(frozen=True)
 class Commands:
     """[commands]: Theta_c's derivatives by AD along the model's flow (the paper) or from the command filter
-    (Farrell et al. 2009, critically damped, `filter_bandwidth` rad/s: it follows a ramp 2/bandwidth behind)."""
+    (Farrell et al. 2009, critically damped, `filter_bandwidth` rad/s: it follows a ramp 2/bandwidth + half a
+    control period behind)."""
 
     derivatives: str = "model"
     filter_bandwidth: float = 40.0

@@ -598,6 +598,68 @@ def mixer(arm_length, yaw_coefficient):
                      [-r.spin * yaw_coefficient for r in spec.ROTORS]])
 
 
+def model_acceleration(params, payload, x, F):
+    """The controller's model of q̈ at plant state x with thrust F along R e_z (no disturbance)."""
+    P = params.vector
+    blocks = spec.state_slices(payload)
+    force = F * np.array(thrust_direction(x[blocks["Theta"]]))
+    if payload:
+        return np.array(accelerations(list(x[blocks["xi1"]]), list(x[blocks["xi2"]]), list(force), P))[:3]
+    return force / P[0] - np.array([0.0, 0.0, P[3]])
+
+
+class Observer:
+    """The disturbance observer, per tick: the low-pass at rate L of the residual between the measured
+    acceleration (finite difference of the measured velocity) and the model's, written from its description."""
+
+    def __init__(self, bandwidth, h):
+        self.beta = 1.0 - math.exp(-bandwidth * h)
+        self.h = h
+        self.dhat = np.zeros(3)
+        self.last = None
+
+    def update(self, v):
+        if self.last is not None:
+            v_prev, a_prev = self.last
+            self.dhat = self.dhat + self.beta * ((v - v_prev) / self.h - a_prev - self.dhat)
+        return self.dhat
+
+    def predict(self, v, a):
+        self.last = (np.array(v, float), np.array(a, float))
+
+
+def wrap(e):
+    """An angle difference in (−π, π]."""
+    return -((-e + math.pi) % (2 * math.pi) - math.pi)
+
+
+class CommandFilter:
+    """θ̈_f = ω²(θ_c − θ_f) − 2ω θ̇_f per axis, the command held over each period, advanced by scipy's expm."""
+
+    def __init__(self, bandwidth, h):
+        from scipy.linalg import expm
+
+        self.w = bandwidth
+        self.Phi = expm(np.array([[0.0, 1.0], [-bandwidth**2, -2 * bandwidth]]) * h)
+        self.state = None
+
+    def step(self, theta_c):
+        theta_c = np.asarray(theta_c, float)
+        if self.state is None:
+            self.state = (theta_c.copy(), np.zeros(3), theta_c.copy())
+            return theta_c.copy(), np.zeros(3), np.zeros(3)
+        theta, rate, held = self.state
+        eps = theta - held
+        eps[2] = wrap(eps[2])
+        nxt = self.Phi @ np.vstack([eps, rate])
+        theta, rate = held + nxt[0], nxt[1]
+        e_new = theta - theta_c
+        e_new[2] = wrap(e_new[2])
+        accel = -self.w**2 * e_new - 2 * self.w * rate
+        self.state = (theta, rate, theta_c.copy())
+        return theta, rate, accel
+
+
 def simulate_flight(cfg, x0, dt, n_steps):
     """The flight-like loop of a SimConfig, step by step: returns the states after every step (n_steps + 1 × n_x)
     and the rotor thrusts and wind at each of them. Allocation here is the exact inverse B⁻¹: configure rotors that
@@ -620,9 +682,26 @@ def simulate_flight(cfg, x0, dt, n_steps):
     mean_wind = np.asarray(cfg.wind.mean, float) if cfg.wind is not None else np.zeros(3)
     sigmas = np.array(cfg.noise.sigmas(payload)[:n_plant]) if cfg.noise is not None else np.zeros(n_plant)
 
+    gains = cfg.gains
+    observer = cfilter = None
+    if cfg.estimator is not None and cfg.estimator.observer:
+        observer = Observer(cfg.estimator.bandwidth, period)
+        gains = gains.replace(compensate=cfg.estimator.compensate)
+    if cfg.commands is not None and cfg.commands.filtered:
+        cfilter = CommandFilter(cfg.commands.filter_bandwidth, period)
+
     def command(t, seen, chibar):
         qd, psi = reference_at(cfg.trajectory, t)
-        c = control(believed, cfg.gains, seen, qd, psi, chibar, told)
+        c = control(believed, gains, seen, qd, psi, chibar, told)
+        if cfilter is not None:  # the attitude loop on the filtered command, no model derivatives
+            Theta, w = seen[blocks["Theta"]], seen[blocks["omega"]]
+            c.theta_c, c.dtheta_c, c.ddtheta_c = cfilter.step(c.theta_c)
+            Thetadot = euler_rates(Theta) @ w
+            e = np.asarray(Theta) - c.theta_c
+            e[2] = wrap(e[2])
+            c.tau_hat = homogeneous_pd(e, Thetadot - c.dtheta_c, gains)
+            c.tau = input_transformation(np.asarray(Theta), Thetadot, c.ddtheta_c, c.tau_hat,
+                                         np.asarray(believed.J, float))
         F = min(c.F, cfg.thrust_max) if cfg.thrust_max > 0 else c.F
         tau = np.array([np.clip(c.tau[i], -m, m) if m > 0 else c.tau[i] for i, m in enumerate(cfg.torque_max)])
         rotors = None
@@ -675,8 +754,13 @@ def simulate_flight(cfg, x0, dt, n_steps):
             z = sum((philox_normals(cfg.noise.seed, cfg.stream, (0, k, b, 0)) for b in range((n_plant + 3) // 4)), []) \
                 if cfg.noise is not None and cfg.noise.on else [0.0] * n_plant
             seen = y[:n_plant] + sigmas * np.array(z[:n_plant]) if cfg.noise is not None and cfg.noise.on else y[:n_plant]
+            if observer is not None:
+                told = observer.update(seen[blocks["v"]])
             queue.append(command(t, seen, y[n_plant:n_plant + 3]))
             held = queue[max(k - cfg.loop.delay_periods, 0)]
+            if observer is not None:  # the wrench the firmware believes it applies over the coming period
+                F_applied = (B @ held[2])[0] if B is not None else held[0]
+                observer.predict(seen[blocks["v"]], model_acceleration(believed, payload, seen, F_applied))
             if not payload:  # (31)'s integrator, once per period
                 y[n_plant:n_plant + 3] += period * queue[-1][3]
         if step == 0 and lag:

@@ -168,7 +168,7 @@ def _vector(where, v):
 def _flight_value(where, v):
     """A value of a flight-like table: a number, a vector, a name (turbulence, layout) or a whole number (seeds,
     delay periods; kept whole so a seed is not rounded through a float)."""
-    if isinstance(v, str):
+    if isinstance(v, (str, bool)):  # names, and switches (estimator.compensate), checked by their table
         return v
     if isinstance(v, int) and not isinstance(v, bool):
         return v
