@@ -153,6 +153,10 @@ def test_report_reproduces_the_figures_with_verdicts(tmp_path, capsys):
         line = next(l for l in md.splitlines() if claim in l)
         assert "**agrees**" in line or "**does not agree**" in line
     assert md.count("| fig2a (18) pd |") == 1 and md.count("| fig3b (31) pid |") == 1
+    assert "## Robustness to model error" in md
+    for goal in ("Fig. 3(b) with the observer", "Fig. 2(a) with the wrong models above"):
+        line = next(l for l in md.splitlines() if l.startswith(f"- {goal}"))
+        assert "**met**" in line or "**missed**" in line
 
 
 # --- issue: inputs that crashed or misled, interruptions, concurrent writers, full disks ----------------

@@ -89,8 +89,87 @@ def write(out, progress=None):
               f"- *PID (31) removes it and tracks the reference perfectly*: {pid_d:.2e} m: "
               f"{_verdict(pid_d < 0.1 * pd_d)}.\n"]
     lines += fig4_section(out, progress)
+    lines += robustness_section()
     files.write_text(out / "metrics.md", "\n".join(lines))
     return m
+
+
+# the estimators as the robustness section runs them (rad/s), at this control rate (Hz)
+OBSERVER_BANDWIDTH, FILTER_BANDWIDTH, ROBUST_RATE = 5.0, 40.0, 200.0
+# the goals of the issue that asked for the estimators (m)
+GOAL_FIG3B = {"pd": 0.10, "pid": 1e-3}
+GOAL_MISMATCH = 0.01
+
+
+def _variants():
+    from usps.flight import Commands, Estimator
+
+    obs = Estimator("observer", OBSERVER_BANDWIDTH, True)
+    filt = Commands("filter", FILTER_BANDWIDTH)
+    return {"model": {}, "observer": {"estimator": obs}, "filter": {"commands": filt},
+            "observer + filter": {"estimator": obs, "commands": filt}}
+
+
+def _final_error(cfg, sc, duration, window=0.0):
+    """|q - q_d| at the end, or its mean over the last `window` seconds (gusts make one instant a lottery)."""
+    r = sim.simulate(cfg, x0=sc.initial_state(cfg), duration=duration, dt=sc.dt)
+    e = np.linalg.norm(r.position - r.qd, axis=1)
+    return float(e[r.t >= r.t[-1] - window].mean()) if r.ok else float("nan"), r.status_name
+
+
+def _goal(ok):
+    return "**met**" if ok else "**missed**"
+
+
+def robustness_section():
+    """Final position errors with d unknown, a wrong model and gusts: the paper's derivatives along the model's
+    flow against the disturbance observer and the command filter (usps.flight.Estimator, Commands)."""
+    import dataclasses
+
+    from usps.flight import Drag, Loop, Wind
+
+    variants = _variants()
+    head = "| case | " + " | ".join(variants) + " |\n|" + "---|" * (len(variants) + 1) + "\n"
+    rows, results = [], {}
+    sc = scenarios.load("fig3b")
+    for c in ("pd", "pid"):
+        cfg = dataclasses.replace(sc.config(c), disturbance_known=False, loop=Loop(ROBUST_RATE))
+        results[("fig3b", c)] = {v: _final_error(dataclasses.replace(cfg, **kw), sc, sc.duration)
+                                 for v, kw in variants.items()}
+        rows.append((f"Fig. 3(b) {EQ_UAV[c]}, d = 0.1 m/s^2 unknown, after {sc.duration:g} s", results[("fig3b", c)]))
+    sc = scenarios.load("fig2a")
+    gusts = dict(wind=Wind(mean=(2.0, 0.0, 0.0), turbulence="dryden", intensity=0.5, seed=1),
+                 drag=Drag(uav_cd_area=0.05, payload_cd_area=0.02))
+    for c in ("pd", "nested-sat"):
+        plant = sc.config(c)
+        cases = [(f"m_p = {m}", {"controller_model": dataclasses.replace(plant.params, m_p=m)}) for m in (0.1, 0.3)]
+        cases += [("l = 0.8", {"controller_model": dataclasses.replace(plant.params, l=0.8)}),
+                  ("2 m/s wind, Dryden 0.5 m/s, drag", gusts)]
+        for label, kw in cases:
+            cfg = dataclasses.replace(plant, loop=Loop(ROBUST_RATE), **kw)
+            windy = "wind" in label
+            results[("fig2a", c, label)] = {v: _final_error(dataclasses.replace(cfg, **vk), sc, 40.0, 10.0 * windy)
+                                            for v, vk in variants.items()}
+            rows.append((f"Fig. 2(a) {EQ[c]}, controller's {label} (plant m_p = 0.2, l = 1), after 40 s"
+                         if not windy else f"Fig. 2(a) {EQ[c]}, {label}, mean over 30-40 s",
+                         results[("fig2a", c, label)]))
+    table = head + "".join(f"| {name} | " + " | ".join(f"{e:.2e} m" if status == "USPS_OK" else status
+                                                     for e, status in res.values()) + " |\n" for name, res in rows)
+    fig3 = [f"{EQ_UAV[c]} {results[('fig3b', c)]['observer'][0]:.2e} m (goal <= {GOAL_FIG3B[c]:g} m): "
+            f"{_goal(results[('fig3b', c)]['observer'][0] <= GOAL_FIG3B[c])}" for c in ("pd", "pid")]
+    mismatch = [results[k]["observer"][0] for k in results if k[0] == "fig2a" and "wind" not in k[2]]
+    lines = ["\n## Robustness to model error\n",
+             f"The flight-like loop at {ROBUST_RATE:g} Hz with the paper's gains; final |q - q_d|. Columns: Theta_c's "
+             f"derivatives along the model's flow (the paper), the disturbance observer (Chen et al. 2000, "
+             f"{OBSERVER_BANDWIDTH:g} rad/s, its estimate told to the controller and cancelled in F_c), the command "
+             f"filter (Farrell et al. 2009, {FILTER_BANDWIDTH:g} rad/s) instead of the model's derivatives, both. "
+             "derive/estimators.py derives their error dynamics and proves them stable.\n", table,
+             "\nGoals:\n", "- Fig. 3(b) with the observer: " + "; ".join(fig3) + ".",
+             f"- Fig. 2(a) with the wrong models above, with the observer, within 40 s: largest "
+             f"{max(mismatch):.2e} m (goal <= {GOAL_MISMATCH:g} m): {_goal(max(mismatch) <= GOAL_MISMATCH)}.",
+             "- Without the observer, the nominal paper figures are unchanged bit for bit (the estimators are off "
+             "unless a scenario asks for them).\n"]
+    return lines
 
 
 FIG4 = ("pd", "nested-sat")
