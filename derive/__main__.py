@@ -76,8 +76,8 @@ def c_api_context():
 
     by_key = controllers.kernels()
     by_equation = {}
-    for (equation, saturation), (step, command) in by_key.items():
-        by_equation.setdefault(equation, []).append((saturation, step.name(), command.name()))
+    for (equation, saturation), (step, command, position) in by_key.items():
+        by_equation.setdefault(equation, []).append((saturation, step.name(), command.name(), position.name()))
     table = [{"enum": "USPS_CTRL_" + c.enum, "equation": c.equation, "payload": c.has_payload,
               "doc": f"({c.equation}) {c.name}", "kernels": by_equation[c.equation]} for c in spec.CONTROLLERS]
     k0, inner = next(iter(by_key.values()))[1], controllers.attitude_kernel()
@@ -105,14 +105,16 @@ def controller_outputs():
     from derive import codegen, controllers
 
     by_key, inner, ctx = c_api_context()
-    kernels = [f for pair in by_key.values() for f in pair] + [inner]
+    kernels = [f for group in by_key.values() for f in group] + [inner]
     source = "derive/controllers.py, derive/equations.py"
     files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner))
-    for (equation, saturation), (step, command) in by_key.items():
+    for (equation, saturation), (step, command, position) in by_key.items():
         files.update(codegen.generate([step], step.name(), step.name(), source,
                                       doc=controllers.kernel_doc(step, equation, saturation, True)))
         files.update(codegen.generate([command], command.name(), command.name(), source,
                                       doc=controllers.kernel_doc(command, equation, saturation, False)))
+        files.update(codegen.generate([position], position.name(), position.name(), source,
+                                      doc=controllers.kernel_doc(position, equation, saturation, False, False)))
     for f in kernels:
         # only usps_controller.c calls the kernels, always with every pointer valid; their only powers are
         # those of sig^a (17), on |x|, which the cheap non-negative power serves

@@ -94,6 +94,17 @@ def command_kernel(family, equation, saturation):
                        ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT)
 
 
+def position_kernel(command, family, equation, saturation):
+    """The position loop without Θ_c's derivatives (returned as 0): for a command filter that makes its own
+    (derive/estimators.py). The same expressions as the command kernel's F_c, F, Θ_c and χ̄̇, without the AD."""
+    x = dynamics.x_payload if family == "payload" else dynamics.x_uav
+    Fc, F, theta_c, _, _, dchibar = command(x, chibar, ref, d_known, p, gains)
+    zero = ca.SX.zeros(3)
+    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, zero, zero, dchibar)])
+    return ca.Function(position_name(family, equation, saturation), [x, chibar, ref, d_known, p, gains], outs,
+                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT)
+
+
 def step_kernel(command, attitude, family, equation, saturation):
     """One whole step: the two loops above composed symbolically, so their shared terms (the trigonometry of
     Θ, Θ̇ = Π ω) are computed once. Each output is the same expression as in the loops, so the same bits."""
@@ -139,15 +150,20 @@ def command_name(family, equation, saturation):
     return f"usps_cmd_{family}_{_suffix(equation, saturation)}"
 
 
+def position_name(family, equation, saturation):
+    return f"usps_pos_{family}_{_suffix(equation, saturation)}"
+
+
 def kernels():
-    """{(equation, saturation): (whole-step kernel, position-loop kernel)} for every controller × saturation
-    (the unsaturated ones once); the attitude loop is attitude_kernel(), the same for all."""
+    """{(equation, saturation): (whole-step kernel, position-loop kernel, position loop without derivatives)}
+    for every controller × saturation (the unsaturated ones once); the attitude loop is attitude_kernel()."""
     attitude = attitude_kernel()
     out = {}
     for c in spec.CONTROLLERS:
         for s in c.saturations:
             command = command_kernel(c.family, c.equation, s)
-            out[(c.equation, s)] = (step_kernel(command, attitude, c.family, c.equation, s), command)
+            out[(c.equation, s)] = (step_kernel(command, attitude, c.family, c.equation, s), command,
+                                    position_kernel(command, c.family, c.equation, s))
     return out
 
 
@@ -166,7 +182,7 @@ GAINS_DOC = (f"k[{spec.N_GAINS}]", f"gains: {_entries(spec.GAIN_VECTORS)}, {_ent
                                     f"{_entries(spec.GAIN_FLAGS, 1)} (0 or 1)")
 
 
-def kernel_doc(f, equation, saturation, whole_step):
+def kernel_doc(f, equation, saturation, whole_step, derivatives=True):
     """The docstring of one kernel's header (whole step, or position loop): equations, inputs, outputs, layout."""
     c = spec.controller(equation)
     plant = spec.PAYLOAD_STATE if c.has_payload else spec.UAV_STATE
@@ -188,6 +204,11 @@ def kernel_doc(f, equation, saturation, whole_step):
                  f"composition of {command_name(c.family, equation, saturation)} and {ATTITUDE_KERNEL}, with their "
                  "shared terms once."]
         return _doc(lines, f, inputs, "usps_command's fields, then usps_torque's")
+    if not derivatives:
+        lines = [f"{f.name()}: the position loop of {c.label}{sat} ({force}) without Theta_c's derivatives",
+                 "(returned as 0): attitude extraction (5)-(7) for a command filter (usps_command_filter_step) that",
+                 f"makes them; then {ATTITUDE_KERNEL}."]
+        return _doc(lines, f, inputs, "usps_command's fields")
     lines = [f"{f.name()}: the position loop of {c.label}{sat} ({force}):",
              "attitude extraction (5)-(7) and Theta_c', Theta_c'' by forward-mode AD along the closed-loop flow",
              f"(derive/equations.py). The attitude loop that follows is {ATTITUDE_KERNEL}."]

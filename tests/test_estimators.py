@@ -194,3 +194,24 @@ def test_estimator_tables_in_toml_and_their_errors(tmp_path):
     with pytest.raises(UspsError) as e:
         sim.simulate(str(path))
     assert e.value.field == "commands.derivatives" and "control_rate_hz" in e.value.rule
+
+
+def test_position_loop_without_derivatives_is_the_position_loop():
+    from usps.config import Gains
+
+    rng = np.random.default_rng(2)
+    for c in spec.CONTROLLERS:
+        P = Params() if c.has_payload else Params(m_p=0.0)
+        K = LIB.gains(Gains.for_controller(c.family, c.name, compensate=True))
+        n = spec.N_PAYLOAD_STATE if c.has_payload else spec.N_UAV_STATE
+        for _ in range(20):
+            x, chibar, d = rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, 3), rng.uniform(-0.3, 0.3, 3)
+            r = LIB.reference(rng.uniform(-0.5, 0.5, (5, 3)), rng.uniform(-0.5, 0.5, 3))
+            full, pos = FFI.new("usps_command*"), FFI.new("usps_command*")
+            args = (LIB.params(P), K, r, buf(x)) + (() if c.has_payload else (buf(chibar),)) + (buf(d),)
+            family = "payload" if c.has_payload else "uav"
+            assert getattr(LIB.lib, f"usps_command_{family}")(*args, full) == OK
+            assert getattr(LIB.lib, f"usps_position_{family}")(*args, pos) == OK
+            for name in ("Fc", "theta_c", "dchibar"):
+                assert list(getattr(pos, name)) == list(getattr(full, name)), (c.equation, name)
+            assert pos.F == full.F and list(pos.dtheta_c) == [0.0] * 3 and list(pos.ddtheta_c) == [0.0] * 3

@@ -72,3 +72,8 @@ def test_instruction_counts_are_calibrated_and_within_their_ceilings(report):
         assert single[("step", equation, "tanh")] <= ceiling, (equation, single[("step", equation, "tanh")])
     for c in spec.CONTROLLERS:
         assert single[("step", c.equation, "tanh")] > 0 and single[("position_loop", c.equation, "tanh")] > 0
+        # the estimators' ticks: each call returned USPS_OK (cycles.c prints a status line otherwise)
+        for what in ("observer", "command_filter", "step_with_observer", "step_with_filter"):
+            assert single[(what, c.equation, "tanh")] > 0, what
+    for target in costs.values():
+        assert target["errors"] == [], target["errors"]

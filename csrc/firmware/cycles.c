@@ -11,6 +11,7 @@
 #include <stdio.h>
 
 #include "usps_actuators.h"
+#include "usps_estimators.h"
 #include "usps_paper_config.h"
 #include "usps_sim.h"
 
@@ -61,8 +62,13 @@ static void measure(int controller, int saturation) {
   usps_control out;
   usps_command cmd;
   usps_torque tq;
+  usps_observer obs;
+  usps_command_filter cf;
   usps_real x[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR], chibar[USPS_N_CHIBAR] = {USPS_R(0.0)};
+  const usps_real h = USPS_R(0.005), L = USPS_R(5.0), w = USPS_R(40.0), F = USPS_R(13.0);
   int payload = usps_controller_has_payload(controller), k, s = 0;
+  int v = payload ? USPS_P_VQX : USPS_U_VQX, th = payload ? USPS_P_PHI : USPS_U_PHI;
+  int om = payload ? USPS_P_WX : USPS_U_WX;
   uint32_t t0;
   usps_paper_config(&c, controller);
   c.gains.saturation = saturation;
@@ -86,8 +92,25 @@ static void measure(int controller, int saturation) {
                                      : usps_control_uav_prechecked(&c.params, &c.gains, &r, x, chibar, c.d, &out));
   MEASURE("position_loop", payload ? usps_command_payload(&c.params, &c.gains, &r, x, c.d, &cmd)
                                    : usps_command_uav(&c.params, &c.gains, &r, x, chibar, c.d, &cmd));
-  MEASURE("attitude_loop", usps_attitude(&c.params, &c.gains, x + (payload ? USPS_P_PHI : USPS_U_PHI),
-                                         x + (payload ? USPS_P_WX : USPS_U_WX), &cmd, &tq));
+  MEASURE("attitude_loop", usps_attitude(&c.params, &c.gains, x + th, x + om, &cmd, &tq));
+  /* the estimators of a controller that survives model error, primed, then one tick each */
+  usps_observer_reset(&obs);
+  s |= usps_observer_predict(&obs, &c.params, payload, x, F);
+  MEASURE("observer", usps_observer_update(&obs, x + v, h, L) | usps_observer_predict(&obs, &c.params, payload, x, F));
+  usps_command_filter_reset(&cf);
+  s |= usps_command_filter_step(&cf, &cmd, h, w);
+  MEASURE("command_filter", usps_command_filter_step(&cf, &cmd, h, w));
+  /* whole ticks: the step with the observer; position loop, filter, attitude loop */
+  MEASURE("step_with_observer", usps_observer_update(&obs, x + v, h, L) |
+                                    (payload ? usps_control_payload(&c.params, &c.gains, &r, x, obs.dhat, &out)
+                                             : usps_control_uav(&c.params, &c.gains, &r, x, chibar, obs.dhat, &out)) |
+                                    usps_observer_predict(&obs, &c.params, payload, x, F));
+  MEASURE("position_loop_no_derivatives", payload ? usps_position_payload(&c.params, &c.gains, &r, x, c.d, &cmd)
+                                                  : usps_position_uav(&c.params, &c.gains, &r, x, chibar, c.d, &cmd));
+  MEASURE("step_with_filter", (payload ? usps_position_payload(&c.params, &c.gains, &r, x, c.d, &cmd)
+                                       : usps_position_uav(&c.params, &c.gains, &r, x, chibar, c.d, &cmd)) |
+                                  usps_command_filter_step(&cf, &cmd, h, w) |
+                                  usps_attitude(&c.params, &c.gains, x + th, x + om, &cmd, &tq));
 #undef MEASURE
   if (s != USPS_OK) printf("status %d for controller %d\n", s, controller);
   sink = out.tau[0] + tq.tau[0];

@@ -226,7 +226,8 @@ def instruction_costs(out):
                   "saturation": ("tanh", "algebraic")[int(m.group(3))], "instructions": int(m.group(4))}
                  for m in re.finditer(r"^cost (\w+) (\d+) (\d+) (\d+)$", text, re.M)]
         calibration = int(re.search(r"^calibration (\d+)", text, re.M).group(1))
-        result[name] = {"calibration": calibration, "costs": costs}
+        errors = re.findall(r"^status (-?\d+) for controller (\d+)$", text, re.M)
+        result[name] = {"calibration": calibration, "costs": costs, "errors": errors}
     return result
 
 
