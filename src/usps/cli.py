@@ -3,6 +3,7 @@
 import argparse
 import contextlib
 import json
+import math
 import pathlib
 import sys
 
@@ -58,14 +59,19 @@ def _split_params(pairs):
     return scenarios.split_overrides(pairs)
 
 
-def progress_bar(label):
+def progress_bar(label, unit="it"):
+    """A progress callback (done, total) drawing a tqdm bar on stderr."""
+    bar = None
+
     def show(done, total):
-        width = 30
-        filled = int(width * done / total)
-        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {done}/{total}")
+        nonlocal bar
+        from tqdm import tqdm
+
+        if bar is None:
+            bar = tqdm(total=total, desc=label, unit=unit, file=sys.stderr, dynamic_ncols=True)
+        bar.update(done - bar.n)
         if done >= total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+            bar.close()
     return show
 
 
@@ -108,42 +114,57 @@ def cmd_animate(a):
 
 
 def cmd_sweep(a):
-    import csv
+    import dataclasses
 
-    import numpy as np
-
-    from usps import files, montecarlo, plots
+    from usps import scenarios, sweep
 
     params, gains = _split_params(_pairs(a.param, "--param"))
+    sc = scenarios.load(a.scenario)
+    sc = dataclasses.replace(sc, params={**sc.params, **params}, gains={**sc.gains, **gains})
+    toml = sweep.from_toml(sc.sweep)
+    varies = list(a.vary or []) or toml.pop("varies")
+    toml.pop("varies", None)
+    if not varies:  # the classic Monte Carlo: initial position ± spread, swing ± gamma_max
+        varies = default_varies(sc, a.controller, a.spread, a.gamma_max)
+    kw = {**toml, **{k: v for k, v in (("n", a.n), ("seed", a.seed), ("chunk", a.chunk)) if v is not None}}
+    if "n" not in kw and not (a.vary or sc.sweep.get("vary")):
+        kw["n"] = 1000
     out = pathlib.Path(a.out)
     with _locked(out):
         try:
-            table = montecarlo.run(a.scenario, a.controller, n=a.n, seed=a.seed, spread=a.spread,
-                                   gamma_max_deg=a.gamma_max, duration=a.duration, dt=a.dt, threads=a.threads,
-                                   progress=progress_bar("sweep"), params=params, gains=gains)
-            partial = False
-        except montecarlo.Interrupted as e:
-            if not e.done:
-                raise KeyboardInterrupt from None
-            table, partial = e.table, True
-        name = "sweep.partial" if partial else "sweep"
-        with files.atomic_open(out / f"{name}.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(table)
-            for row in zip(*table.values()):
-                w.writerow([int(v) if isinstance(v, (bool, np.bool_, np.integer)) else repr(float(v)) for v in row])
-        conv = table["converged"]
-        summary = {"runs": int(len(conv)), "requested": a.n, "partial": partial, "converged": int(conv.sum()),
-                   "median_settling_s": float(np.median(table["t_settle"][conv])) if conv.any() else None,
-                   "max_swing_deg": float(np.degrees(table["max_swing"].max()))}
-        files.write_text(out / f"{name}.json" if partial else out / "summary.json", json.dumps(summary, indent=1) + "\n")
-        if partial:
-            print(f"usps: interrupted: {summary['runs']} of {a.n} runs kept in {out / (name + '.csv')}",
-                  file=sys.stderr)
+            summary = sweep.run(sc, varies, out=out, engine=a.engine, threads=a.threads, workers=a.workers,
+                                scheduler=a.scheduler, duration=a.duration, dt=a.dt, progress=progress_bar("sweep", "run"),
+                                controller=a.controller, **kw)
+        except sweep.Interrupted as e:
+            print(f"usps: interrupted: {e.summary['runs']} of {e.summary['requested']} runs kept in {out / 'runs'}; "
+                  "the same command resumes", file=sys.stderr)
             return EXIT_INTERRUPTED
-        plots.sweep(table, out / "sweep.png")
-    print(json.dumps(summary), file=sys.stderr)
+    print(json.dumps({k: summary[k] for k in ("runs", "requested", "converged") if k in summary}), file=sys.stderr)
     return 0
+
+
+def default_varies(sc, controller, spread, gamma_max):
+    """--spread and --gamma-max as varies around the scenario's initial state (the sweep of earlier releases)."""
+    import dataclasses
+
+    from usps.flight import _finite
+
+    spread = _finite("--spread", spread)
+    gamma_max = _finite("--gamma-max", gamma_max)
+    if not 0 < spread <= 1e3:
+        raise UspsError("--spread", "must be a number in (0, 1000] (m)")
+    if not 0 < gamma_max < 85:
+        raise UspsError("--gamma-max", "must be a number in (0, 85) (deg)")
+    s2 = dataclasses.replace(sc, controller=controller) if controller else sc
+    cfg = s2.config()
+    x0 = s2.initial_state(cfg)
+    names = cfg.state_names
+    out = [f"initial.{q}=uniform:{float(x0[names.index(q)] - spread)!r}:{float(x0[names.index(q)] + spread)!r}"
+           for q in ("qx", "qy", "qz")]
+    if cfg.gains.has_payload:
+        g = math.radians(gamma_max)
+        out += [f"initial.g1=uniform:{-g!r}:{g!r}", f"initial.g2=uniform:{-g!r}:{g!r}"]
+    return out
 
 
 def cmd_scenarios(a):
@@ -211,19 +232,31 @@ def parser():
     n.add_argument("--out", required=True, help="output file: .gif")
     n.set_defaults(func=cmd_animate)
 
-    w = sub.add_parser("sweep", help="Monte Carlo over initial conditions (batch C API, several threads)",
+    w = sub.add_parser("sweep", help="vary any scenario field, run on threads or Dask, resumable Parquet results",
                        formatter_class=fmt)
-    w.add_argument("--scenario", default="fig2a", help="built-in name or a TOML file")
+    w.add_argument("--scenario", default="fig2a", help="built-in name or a TOML file (its [sweep] table: vary, n, "
+                                                        "seed, chunk)")
     w.add_argument("--controller", help=controllers)
-    w.add_argument("--n", type=int, default=1000, help="number of runs")
-    w.add_argument("--seed", type=int, default=0, help="seed of the perturbations (>= 0)")
-    w.add_argument("--spread", type=float, default=0.5, help="± initial position perturbation (m)")
-    w.add_argument("--gamma-max", type=float, default=10.0, help="± initial swing angles (deg)")
+    w.add_argument("--vary", action="append", metavar="NAME=SPEC",
+                   help="a scenario field (params.m_p or m_p, gains.kc1, kc1[2], initial.g1, disturbance[0], wind.intensity, "
+                        "noise.seed, controller_model.l, ...) and uniform:a:b | normal:mu:sigma | choice:v1,v2 | "
+                        "grid:a:b:n (grids form a product; random specs are drawn --n times per grid point); "
+                        "repeatable. None: initial position ± --spread and swing ± --gamma-max")
+    w.add_argument("--n", type=int, help="random draws per grid point (default: 1000, or 1 with only grids)")
+    w.add_argument("--seed", type=int, help="seed of the draws (>= 0; default: 0): the same seed gives the same "
+                                            "runs on every engine, worker count and chunk size")
+    w.add_argument("--spread", type=float, default=0.5, help="± initial position without --vary (m)")
+    w.add_argument("--gamma-max", type=float, default=10.0, help="± initial swing angles without --vary (deg)")
     w.add_argument("--duration", type=float, help="simulated time per run (s; default: the scenario's)")
     w.add_argument("--dt", type=float, help="RK4 step (s; default: the scenario's)")
-    w.add_argument("--threads", type=int, default=2, help="threads running batch C calls (>= 1)")
+    w.add_argument("--engine", default="threads", help="threads (the batch C API in this process) or dask")
+    w.add_argument("--threads", type=int, default=2, help="threads running batch C calls (>= 1), engine threads")
+    w.add_argument("--workers", type=int, help="engine dask: a LocalCluster of this many worker processes")
+    w.add_argument("--scheduler", help="engine dask: the address of a running scheduler (tcp://host:8786)")
+    w.add_argument("--chunk", type=int, help="runs per batch C call and per Parquet file (default: 256)")
     w.add_argument("--param", action="append", metavar="NAME=VALUE", help=params)
-    w.add_argument("--out", required=True, help="output folder (sweep.csv, summary.json, sweep.png)")
+    w.add_argument("--out", required=True, help="output folder: runs/*.parquet, summary.json, sweep.png "
+                                                "(heatmap.png for 2-D grids); the same command resumes")
     w.set_defaults(func=cmd_sweep)
 
     c = sub.add_parser("scenarios", help="list the built-in scenarios, or print one as TOML to copy and edit")

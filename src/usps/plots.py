@@ -114,18 +114,49 @@ def attitude_thrust_tension(res, path, title):
     plt.close(fig)
 
 
-def sweep(table, path):
+def sweep_histograms(t, path):
+    """Histograms of a sweep's results (a pyarrow Table of usps.sweep): settling time, final error, max swing."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    ok = table["converged"]
-    axes[0].scatter(np.degrees(table["g1_0"][ok]), table["t_settle"][ok], s=8, label="converged")
-    axes[0].scatter(np.degrees(table["g1_0"][~ok]), table["t_settle"][~ok], s=8, color="C3", label="not converged")
-    axes[0].set(xlabel="gamma_1(0) [deg]", ylabel="settling time [s]", title="settling vs initial swing")
-    axes[1].hist(np.degrees(table["max_swing"]), bins=30)
-    axes[1].set(xlabel="max |gamma| [deg]", ylabel="runs", title="max swing")
+    conv = np.asarray(t.column("converged"))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4))
+    settle = np.asarray(t.column("settling_time"))[conv]
+    axes[0].hist(settle, bins=40)
+    axes[0].set(xlabel="settling time [s]", ylabel="runs", title=f"settling ({conv.sum()} of {len(conv)} converged)")
+    err = np.asarray(t.column("final_error"))
+    axes[1].hist(np.log10(np.maximum(err, 1e-16)), bins=40, color="C1")
+    axes[1].set(xlabel="log10 final error [m]", ylabel="runs", title="final |q - q_d|")
+    axes[2].hist(np.degrees(np.asarray(t.column("max_swing"))), bins=40, color="C2")
+    axes[2].set(xlabel="max |gamma| [deg]", ylabel="runs", title="max swing")
     for ax in axes:
         ax.grid(alpha=0.3)
-    axes[0].legend()
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def sweep_heatmap(t, x_name, y_name, path):
+    """For a 2-D grid: the mean settling time (converged runs) and the converged fraction over the grid."""
+    plt = _plt()
+    x, y = np.asarray(t.column(x_name)), np.asarray(t.column(y_name))
+    conv = np.asarray(t.column("converged"))
+    settle = np.asarray(t.column("settling_time"))
+    xs, ys = np.unique(x), np.unique(y)
+    ix, iy = np.searchsorted(xs, x), np.searchsorted(ys, y)
+    count = np.zeros((len(ys), len(xs)))
+    ok = np.zeros_like(count)
+    total = np.zeros_like(count)
+    np.add.at(count, (iy, ix), 1)
+    np.add.at(ok, (iy, ix), conv)
+    np.add.at(total, (iy, ix), np.where(conv, settle, 0.0))
+    mean = np.where(ok > 0, total / np.maximum(ok, 1), np.nan)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5))
+    dx = (xs[-1] - xs[0]) / max(len(xs) - 1, 1) or 1.0  # pixels centred on the grid values
+    dy = (ys[-1] - ys[0]) / max(len(ys) - 1, 1) or 1.0
+    extent = [xs[0] - dx / 2, xs[-1] + dx / 2, ys[0] - dy / 2, ys[-1] + dy / 2]
+    for ax, data, label in ((axes[0], mean, "mean settling time [s]"), (axes[1], ok / count, "converged fraction")):
+        im = ax.imshow(data, origin="lower", aspect="auto", extent=extent, interpolation="nearest")
+        fig.colorbar(im, ax=ax, label=label)
+        ax.set(xlabel=x_name, ylabel=y_name, title=label)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)

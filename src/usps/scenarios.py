@@ -18,7 +18,7 @@ BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = spec.FAMILIES
 FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators", "estimator", "commands")
 _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "dt", "disturbance", "thrust_max",
-             "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory", *FLIGHT_TABLES}
+             "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory", "sweep", *FLIGHT_TABLES}
 DISTURBANCE_KEYS = ("constant", "known")
 PARAM_NAMES = spec.PARAMS + spec.INERTIA
 GAIN_NAMES = spec.GAIN_VECTORS + spec.GAIN_SCALARS
@@ -67,6 +67,8 @@ class Scenario:
     disturbance_known: bool = True
     # the flight-like loop's tables as read (None: absent); validated by config()
     flight: dict = field(default_factory=dict)
+    # [sweep]: what `usps sweep` varies (usps.sweep.from_toml checks it)
+    sweep: dict = field(default_factory=dict)
 
     def config(self, controller: str | None = None, saturation: str | None = None, params: dict | None = None,
                gains: dict | None = None) -> SimConfig:
@@ -237,6 +239,10 @@ def from_dict(name: str, data: dict) -> Scenario:
                 raise UspsError(table, "must be a table")
             flight_tables[table] = {k: _flight_value(f"{table}.{k}", v) for k, v in data[table].items()}
     kw["flight"] = flight_tables
+    if "sweep" in data:
+        if not isinstance(data["sweep"], dict):
+            raise UspsError("sweep", "must be a table")
+        kw["sweep"] = dict(data["sweep"])
     for table in ("params", "gains", "initial", "trajectory"):
         value = data.get(table, {})
         if not isinstance(value, dict):

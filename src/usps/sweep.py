@@ -1,0 +1,473 @@
+"""Sweeps at scale: vary any scenario field on a grid or at random, run chunks of runs through the batch C API
+on threads or on a Dask cluster, one Parquet file per chunk; the same command with the same OUT resumes.
+
+Run i of a sweep is a pure function of (scenario, varies, seed, n, i): grid point i // n, random draws from
+Philox keyed by (seed, spec) at position i, noise/turbulence on stream i. So results are bit-identical across
+engines, worker counts, chunk sizes and resumptions, and a chunk lost with a worker is simply run again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import numbers
+import os
+import pathlib
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from usps import files, scenarios, sim, spec
+from usps.config import UspsError, short, suggest
+
+KINDS = ("uniform", "normal", "choice", "grid")
+MAX_RUNS = 10**9
+# integral fields: a drawn or listed value is taken as a whole number there
+_INTEGRAL = ("seed", "delay_periods")
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One varied field: `name` (exactly as given, also its result column) and its SPEC."""
+
+    name: str
+    kind: str
+    args: tuple
+
+    @property
+    def random(self) -> bool:
+        return self.kind != "grid"
+
+    def grid(self) -> np.ndarray:
+        a, b, n = self.args
+        return np.linspace(a, b, int(n))
+
+    def sample(self, u: np.ndarray) -> np.ndarray:
+        """Values at uniforms u in (0, 1)."""
+        if self.kind == "uniform":
+            a, b = self.args
+            return a + (b - a) * u
+        if self.kind == "normal":
+            from scipy.special import ndtri
+
+            mu, sigma = self.args
+            return mu + sigma * ndtri(u)
+        choices = np.array(self.args)
+        return choices[np.minimum((u * len(choices)).astype(np.int64), len(choices) - 1)]
+
+
+def _number(where, text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise UspsError(where, f"{short(text)} is not a number") from None
+    if not math.isfinite(v):
+        raise UspsError(where, f"{short(text)} is not finite")
+    return v
+
+
+def parse(text: str) -> Vary:
+    """NAME=SPEC with SPEC uniform:a:b | normal:mu:sigma | choice:v1,v2,... | grid:a:b:n."""
+    if not isinstance(text, str) or "=" not in text:
+        raise UspsError("--vary", f"must be NAME=SPEC, got {short(text)}")
+    name, spec_text = (s.strip() for s in text.split("=", 1))
+    where = f"--vary {name}"
+    kind, _, rest = spec_text.partition(":")
+    if kind not in KINDS:
+        raise UspsError(where, f"SPEC must start with one of {', '.join(KINDS)}, got {short(spec_text)}"
+                               f"{suggest(kind, KINDS)}")
+    if kind == "choice":
+        values = tuple(_number(where, v) for v in rest.split(",")) if rest else ()
+        if not values:
+            raise UspsError(where, "choice needs at least one value: choice:v1,v2,...")
+        return Vary(name, kind, values)
+    parts = rest.split(":") if rest else []
+    want = {"uniform": 2, "normal": 2, "grid": 3}[kind]
+    if len(parts) != want:
+        form = {"uniform": "uniform:a:b", "normal": "normal:mu:sigma", "grid": "grid:a:b:n"}[kind]
+        raise UspsError(where, f"must be {form}, got {short(spec_text)}")
+    args = tuple(_number(where, p) for p in parts)
+    if kind == "uniform" and not args[0] < args[1]:
+        raise UspsError(where, "uniform:a:b needs a < b")
+    if kind == "normal" and not args[1] > 0:
+        raise UspsError(where, "normal:mu:sigma needs sigma > 0")
+    if kind == "grid" and not (args[2] >= 1 and args[2] == int(args[2]) and args[2] <= 10**6):
+        raise UspsError(where, "grid:a:b:n needs a whole n in [1, 10^6]")
+    return Vary(name, kind, args)
+
+
+# --- where a NAME lands in a scenario ----------------------------------------------------------
+
+_INDEX = re.compile(r"^(.*)\[(\d)\]$")
+_TABLES = ("params", "gains", "initial", "trajectory") + scenarios.FLIGHT_TABLES
+
+
+def _target(name: str, sc: scenarios.Scenario):
+    """(table, key, axis or None) of a NAME: table.key[axis], a top-level key (disturbance, duration is not),
+    or a bare parameter / gain / initial-state name."""
+    m = _INDEX.match(name)
+    base, axis = (m.group(1), int(m.group(2))) if m else (name, None)
+    if axis is not None and axis > 2:
+        raise UspsError(f"--vary {name}", "an axis index is 0, 1 or 2")
+    if "." in base:
+        table, key = base.split(".", 1)
+        if table not in _TABLES:
+            raise UspsError(f"--vary {name}", f"{table} is not a scenario table{suggest(table, _TABLES)}; known: "
+                                              f"{', '.join(_TABLES)}")
+        return table, key, axis
+    if base in ("disturbance", "thrust_max", "torque_max"):
+        return None, base, axis
+    for table, names in (("params", scenarios.PARAM_NAMES), ("gains", scenarios.GAIN_NAMES)):
+        if base in names:
+            return table, base, axis
+    return "initial", base, axis
+
+
+def _set(value, axis, old):
+    if axis is None:
+        return value
+    vec = list(old) if isinstance(old, (tuple, list)) else [old if old is not None else 0.0] * 3
+    vec[axis] = value
+    return tuple(vec)
+
+
+def apply(sc: scenarios.Scenario, values: dict) -> scenarios.Scenario:
+    """The scenario with each NAME set to its value (validated later, by Scenario.config)."""
+    tables = {t: dict(getattr(sc, t)) for t in ("params", "gains", "initial", "trajectory")}
+    flight = {t: dict(v) for t, v in sc.flight.items()}
+    top = {}
+    for name, value in values.items():
+        table, key, axis = _target(name, sc)
+        if key.endswith(_INTEGRAL):
+            value = int(round(value))
+        else:
+            value = float(value)
+        if table is None:
+            top[key] = _set(value, axis, getattr(sc, key))
+        elif table in tables:
+            tables[table][key] = _set(value, axis, tables[table].get(key))
+        else:
+            flight.setdefault(table, {})[key] = _set(value, axis, flight.get(table, {}).get(key))
+    return dataclasses.replace(sc, **tables, flight=flight, **top)
+
+
+# --- the plan ---------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Plan:
+    """A sweep: n runs per grid point over the Cartesian product of the grid axes."""
+
+    scenario: scenarios.Scenario
+    varies: tuple
+    n: int
+    seed: int
+    duration: float
+    dt: float
+    settle_tol: float = 0.02
+    precision: str = "double"
+
+    @property
+    def grids(self):
+        return [v for v in self.varies if not v.random]
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(len(v.grid()) for v in self.grids)
+
+    @property
+    def total(self) -> int:
+        return int(np.prod(self.shape, dtype=np.int64)) * self.n
+
+    def values(self, start: int, stop: int) -> dict:
+        """{NAME: values of runs start..stop-1}."""
+        ids = np.arange(start, stop, dtype=np.int64)
+        out = {}
+        point = ids // self.n
+        for k, v in zip(reversed(range(len(self.grids))), reversed(self.grids)):
+            size = self.shape[k]
+            out[v.name] = v.grid()[point % size]
+            point = point // size
+        for j, v in enumerate(self.varies):
+            if v.random:
+                out[v.name] = v.sample(_uniforms(self.seed, j, start, stop))
+        return {v.name: out[v.name] for v in self.varies}
+
+    def signature(self) -> dict:
+        """What must match for a folder's chunks to belong to this sweep."""
+        sc = dataclasses.asdict(self.scenario)
+        text = json.dumps(sc, sort_keys=True, default=str)
+        return {"scenario": self.scenario.name, "scenario_sha256": hashlib.sha256(text.encode()).hexdigest(),
+                "vary": [f"{v.name}={v.kind}:{v.args}" for v in self.varies], "n": self.n, "seed": self.seed,
+                "duration": self.duration, "dt": self.dt, "settle_tol": self.settle_tol, "precision": self.precision,
+                "runs": self.total}
+
+
+def _uniforms(seed, j, start, stop):
+    """Uniforms in (0, 1) of runs start..stop-1 for random spec j: Philox keyed by (seed, j), output i for run i."""
+    g = np.random.Philox(key=int(seed) + (int(j) << 64))
+    g.advance(start // 4)  # numpy's Philox yields 4 outputs per counter step
+    raw = g.random_raw(stop - start + start % 4)[start % 4:]
+    return ((raw >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
+
+
+def run_chunk(plan: Plan, start: int, stop: int):
+    """Runs start..stop-1 as one batch C call; a pyarrow Table, one row per run."""
+    import pyarrow as pa
+
+    from usps import bindings
+
+    values = plan.values(start, stop)
+    lib = bindings.lib(plan.precision)
+    # a configuration per distinct combination of the fields that are not initial state (often one for all);
+    # the batch gives run k the stream start + k
+    config_fields = [v.name for v in plan.varies if _target(v.name, plan.scenario)[0] != "initial"]
+    cache, cfgs, x0 = {}, [], []
+    for k in range(stop - start):
+        run_values = {name: v[k] for name, v in values.items()}
+        key = tuple(float(run_values[name]) for name in config_fields)
+        if key not in cache:
+            sc = apply(plan.scenario, {name: run_values[name] for name in config_fields})
+            cache[key] = (sc, dataclasses.replace(sc.config(), stream=start))
+        sc, cfg = cache[key]
+        cfgs.append(cfg)
+        initial = {n: v for n, v in run_values.items() if n not in config_fields}
+        x0.append((apply(sc, initial) if initial else sc).initial_state(cfg))
+    n_steps = sim.steps(plan.duration, plan.dt)
+    out = lib.batch(cfgs[:1] if len(cache) == 1 else cfgs, np.array(x0), plan.dt, n_steps, plan.settle_tol)
+    blocks = spec.state_slices(cfgs[0].gains.has_payload)
+    finals = {id(c): lib.reference_at(c.trajectory, n_steps * plan.dt)[0][0] for _, c in cache.values()}
+    qd_final = np.array([finals[id(c)] for c in cfgs])
+    final_error = np.linalg.norm(out["x_final"][:, blocks["q"]] - qd_final, axis=1)
+    status = out["status"].astype(np.int32)
+    columns = {"run": np.arange(start, stop, dtype=np.int64), **{k: np.asarray(v, float) for k, v in values.items()},
+               "status": status, "status_name": [spec.STATUS[s][0] for s in status],
+               "stop_time": out["stop_step"] * plan.dt, "settling_time": out["t_settle"].astype(float),
+               "final_error": final_error, "max_swing": out["max_swing"].astype(float),
+               "min_tension": out["min_tension"].astype(float),
+               "converged": (status == 0) & (final_error < plan.settle_tol)}
+    return pa.table(columns)
+
+
+# --- running it -------------------------------------------------------------------------------
+
+CHUNK_RE = re.compile(r"^chunk-(\d+)-(\d+)\.parquet$")
+
+
+def done_ranges(runs_dir: pathlib.Path) -> list:
+    if not runs_dir.is_dir():
+        return []
+    return sorted((int(m.group(1)), int(m.group(2))) for p in runs_dir.iterdir()
+                  if (m := CHUNK_RE.match(p.name)))
+
+
+def todo(total: int, done: list, chunk: int) -> list:
+    """The chunks of the runs not yet in a file, in order."""
+    out, at = [], 0
+    for s, e in done + [(total, total)]:
+        for c in range(at, s, chunk):
+            out.append((c, min(c + chunk, s)))
+        at = max(at, e)
+    return out
+
+
+def _write(runs_dir, start, stop, table):
+    import pyarrow.parquet as pq
+
+    with files.atomic_path(runs_dir / f"chunk-{start:010d}-{stop:010d}.parquet") as tmp:
+        pq.write_table(table, tmp)
+
+
+def _check(name, v, low, high):
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not low <= v <= high:
+        raise UspsError(name, f"must be a whole number in [{low}, {high}], got {short(v)}")
+    return int(v)
+
+
+def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2, workers=None, scheduler=None,
+        chunk=256, duration=None, dt=None, settle_tol=0.02, precision="double", progress=None, controller=None,
+        client=None) -> dict:
+    """Run (or resume) a sweep into the folder `out`: Parquet chunks under out/runs, out/summary.json, plots.
+
+    varies: NAME=SPEC strings or Vary; n: random draws per grid point (default: 1 with only grid axes, else
+    1000). engine "threads" (the batch C API on `threads` threads) or "dask" (`scheduler` address, or a
+    LocalCluster of `workers` processes, or an existing `client`)."""
+    sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
+    if controller is not None:
+        sc = dataclasses.replace(sc, controller=controller)
+    varies = tuple(v if isinstance(v, Vary) else parse(v) for v in varies)
+    names = [v.name for v in varies]
+    if len(set(names)) != len(names):
+        raise UspsError("--vary", "names a field twice")
+    for name in names:
+        if name in ("run", "status", "status_name", "stop_time", "settling_time", "final_error", "max_swing",
+                    "min_tension", "converged"):
+            raise UspsError(f"--vary {name}", "is a result column's name")
+    if n is None:
+        n = 1 if varies and all(not v.random for v in varies) else 1000
+    n = _check("n", n, 1, MAX_RUNS)
+    seed = _check("seed", seed, 0, 2**63 - 1)
+    chunk = _check("chunk", chunk, 1, 10**6)
+    if engine not in ("threads", "dask"):
+        raise UspsError("--engine", f"must be threads or dask, got {short(engine)}{suggest(engine, ('threads', 'dask'))}")
+    threads = _check("threads", threads, 1, 1024)
+    if workers is not None:
+        workers = _check("workers", workers, 1, 1024)
+    duration = sc.duration if duration is None else duration
+    dt = sc.dt if dt is None else dt
+    sim.steps(duration, dt)
+    plan = Plan(sc, varies, n, seed, float(duration), float(dt), float(settle_tol), precision)
+    if plan.total > MAX_RUNS:
+        raise UspsError("n", f"times the grid makes {plan.total} runs: at most {MAX_RUNS}")
+    # every field and value is checked before any run: the first run of each grid corner builds its config
+    for k in sorted({0, plan.total - 1}):
+        probe = apply(sc, {name: v[0] for name, v in plan.values(k, k + 1).items()})
+        cfg = probe.config()
+        probe.initial_state(cfg)
+        cfg.loop.check_step(plan.dt)
+    out = pathlib.Path(out)
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    meta_path = out / "sweep.json"
+    signature = plan.signature()
+    if meta_path.exists():
+        if json.loads(meta_path.read_text()) != signature:
+            raise UspsError("--out", f"{out} holds another sweep (its sweep.json differs): use another folder")
+    else:
+        files.write_text(meta_path, json.dumps(signature, indent=1) + "\n")
+    chunks = todo(plan.total, done_ranges(runs_dir), chunk)
+    finished = plan.total - sum(e - s for s, e in chunks)
+    if progress:
+        progress(finished, plan.total)
+    try:
+        if chunks:
+            for s, e, table in _engine(engine, plan, chunks, threads, workers, scheduler, client):
+                _write(runs_dir, s, e, table)
+                finished += e - s
+                if progress:
+                    progress(finished, plan.total)
+    except KeyboardInterrupt:
+        summary = write_summary(out, plan, partial=True)
+        raise Interrupted(summary) from None
+    return write_summary(out, plan, partial=False)
+
+
+class Interrupted(Exception):
+    """Ctrl-C during a sweep: the finished chunks are on disk; `summary` describes them (partial)."""
+
+    def __init__(self, summary):
+        super().__init__(f"interrupted after {summary['runs']} runs")
+        self.summary = summary
+
+
+def _engine(engine, plan, chunks, threads, workers, scheduler, client):
+    if engine == "threads":
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(max_workers=threads)
+        try:
+            futures = [pool.submit(run_chunk, plan, s, e) for s, e in chunks]
+            for (s, e), f in zip(chunks, futures):
+                yield s, e, f.result()
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown()
+        return
+    yield from _dask(plan, chunks, workers, scheduler, client)
+
+
+def _dask(plan, chunks, workers, scheduler, client):
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise UspsError("--engine", "dask needs dask.distributed: pip install 'usps[dask]'") from None
+    cluster = None
+    own = client is None
+    if own:
+        if scheduler is not None:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as e:
+                raise UspsError("--scheduler", f"cannot reach {short(scheduler)}: {short(str(e), 80)}") from None
+        else:
+            cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+    try:
+        futures = {client.submit(run_chunk, plan, s, e, pure=False, retries=3): (s, e) for s, e in chunks}
+        for f in as_completed(futures):
+            s, e = futures[f]
+            yield s, e, f.result()
+    finally:
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
+
+# --- results ----------------------------------------------------------------------------------
+
+def read(out) -> "pyarrow.Table":  # noqa: F821
+    """Every finished run of the sweep in `out`, in run order."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    runs_dir = pathlib.Path(out) / "runs"
+    tables = [pq.read_table(runs_dir / f"chunk-{s:010d}-{e:010d}.parquet") for s, e in done_ranges(runs_dir)]
+    return pa.concat_tables(tables) if tables else None
+
+
+def _stats(x):
+    x = np.asarray(x, float)
+    if not len(x):
+        return None
+    return {"mean": float(x.mean()), "median": float(np.median(x)), "p05": float(np.percentile(x, 5)),
+            "p95": float(np.percentile(x, 95)), "min": float(x.min()), "max": float(x.max())}
+
+
+def write_summary(out, plan: Plan, partial: bool) -> dict:
+    """out/summary.json and the plots, from the chunks on disk."""
+    out = pathlib.Path(out)
+    t = read(out)
+    n = 0 if t is None else t.num_rows
+    summary = {"runs": n, "requested": plan.total, "partial": partial or n < plan.total,
+               "vary": [v.name for v in plan.varies], "grid_shape": list(plan.shape), "n_per_point": plan.n}
+    if t is not None:
+        conv = np.asarray(t.column("converged"))
+        summary.update({
+            "converged": int(conv.sum()),
+            "settling_time_s": _stats(np.asarray(t.column("settling_time"))[conv]),
+            "final_error_m": _stats(np.asarray(t.column("final_error"))),
+            "max_swing_deg": _stats(np.degrees(np.asarray(t.column("max_swing")))),
+            "min_tension_N": _stats(np.asarray(t.column("min_tension"))),
+        })
+        from usps import plots
+
+        plots.sweep_histograms(t, out / "sweep.png")
+        if len(plan.grids) == 2 and not summary["partial"]:
+            plots.sweep_heatmap(t, plan.grids[0].name, plan.grids[1].name, out / "heatmap.png")
+    files.write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    return summary
+
+
+def from_toml(table: dict) -> dict:
+    """The keyword arguments of `run` from a scenario's [sweep] table: vary = ["NAME=SPEC", ...], n, seed, chunk."""
+    known = ("vary", "n", "seed", "chunk")
+    for k in table:
+        if k not in known:
+            raise UspsError(f"sweep.{k}", f"is not a key of [sweep]{suggest(k, known)}; known: {', '.join(known)}")
+    vary = table.get("vary", [])
+    if not isinstance(vary, list) or not all(isinstance(v, str) for v in vary):
+        raise UspsError("sweep.vary", 'must be a list of "NAME=SPEC" strings')
+    kw = {"varies": vary}
+    for k in ("n", "seed", "chunk"):
+        if k in table:
+            kw[k] = table[k]
+    return kw
+
+
+def cpu_count():
+    return os.cpu_count() or 1
