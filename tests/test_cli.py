@@ -110,10 +110,13 @@ def test_slack_tether_stops_the_run_and_keeps_a_readable_csv(tmp_path, capsys):
 
 
 def test_sweep_and_scenarios(tmp_path, capsys):
+    from usps import sweep
+
     code, err = run(["sweep", "--scenario", "fig2a", "--n", "40", "--duration", "20", "--out", str(tmp_path)], capsys)
     assert code == 0, err
-    header, data = read_csv(tmp_path / "sweep.csv")
-    assert len(data) == 40 and data[:, header.index("converged")].sum() == 40
+    t = sweep.read(tmp_path)
+    assert t.num_rows == 40 and np.asarray(t.column("converged")).sum() == 40
+    assert list(np.asarray(t.column("run"))) == list(range(40))
     assert (tmp_path / "sweep.png").stat().st_size > 0
     code, err = run(["scenarios"], capsys)
     assert code == 0
@@ -170,8 +173,13 @@ BAD_RUNS = {
     "--out must end in .csv or .npz": ["simulate", "--out-name", "x.json"],
     "threads must be a whole number in [1,": ["sweep", "--threads", "0"],
     "seed must be a whole number in [0,": ["sweep", "--seed", "-1"],
-    "spread must be a number in [0, 1000]": ["sweep", "--spread", "1e308"],
-    "n must be a whole number in [1, 10000000]": ["sweep", "--n", "99999999999"],
+    "--spread must be a number in (0, 1000] (m)": ["sweep", "--spread", "1e308"],
+    "n must be a whole number in [1, 1000000000]": ["sweep", "--n", "99999999999"],
+    "--vary m_p SPEC must start with one of uniform, normal, choice, grid": ["sweep", "--vary", "m_p=unifrm:0:1"],
+    "--vary m_p must be uniform:a:b": ["sweep", "--vary", "m_p=uniform:0"],
+    "--vary params.mp (mp is not a parameter (did you mean m_p?)": ["sweep", "--vary", "params.mp=uniform:0.1:0.3"],
+    "--engine must be threads or dask": ["sweep", "--engine", "spark"],
+    "workers must be a whole number in [1,": ["sweep", "--engine", "dask", "--workers", "0"],
     "dt must be finite and > 0": ["sweep", "--dt", "inf"],
     "dt must not exceed the duration (1 s)": ["sweep", "--dt", "100", "--duration", "1"],
     "dt must not exceed the duration (1e-09 s)": ["sweep", "--duration", "1e-9"],
@@ -192,7 +200,7 @@ def test_inputs_that_used_to_crash_exit_2_with_one_line(message, tmp_path, capsy
         args += ["--scenario", "fig2a"]
     code, err = run(args + ["--out", str(out)], capsys)
     assert code == 2 and err.count("\n") == 1 and message.strip() in err and "Traceback" not in err, err
-    assert not out.exists() or args[0] == "sweep" and not (out / "sweep.csv").exists()
+    assert not out.exists() or args[0] == "sweep" and not any((out / "runs").glob("*.parquet"))
 
 
 def scenario_file(tmp_path, data):
@@ -284,14 +292,21 @@ def test_interrupted_sweep_keeps_the_finished_runs_marked_partial(tmp_path, caps
         return real_batch(self, *a, **k)
 
     monkeypatch.setattr(bindings.Lib, "batch", batch_then_interrupt)
-    code, err = run(["sweep", "--n", "200", "--duration", "2", "--threads", "1", "--out", str(tmp_path)], capsys)
-    assert code == 130 and "interrupted: 128 of 200 runs kept" in err
-    header, data = read_csv(tmp_path / "sweep.partial.csv")
-    assert len(data) == 128 and not (tmp_path / "sweep.csv").exists()
+    args = ["sweep", "--n", "200", "--duration", "2", "--threads", "1", "--chunk", "64", "--out", str(tmp_path)]
+    code, err = run(args, capsys)
+    assert code == 130 and "interrupted: 128 of 200 runs kept" in err and "the same command resumes" in err
     import json
 
-    summary = json.loads((tmp_path / "sweep.partial.json").read_text())
+    from usps import sweep
+
+    assert sweep.read(tmp_path).num_rows == 128
+    summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["partial"] is True and summary["runs"] == 128 and summary["requested"] == 200
+    # the same command resumes: the two finished chunks are not run again
+    monkeypatch.setattr(bindings.Lib, "batch", real_batch)
+    code, err = run(args, capsys)
+    assert code == 0 and json.loads((tmp_path / "summary.json").read_text())["runs"] == 200
+    assert list(np.asarray(sweep.read(tmp_path).column("run"))) == list(range(200))
 
 
 def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
@@ -302,7 +317,7 @@ def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another sweep holds the folder
         code, err = run(["sweep", "--n", "4", "--duration", "1", "--out", str(tmp_path)], capsys)
     assert code == 2 and "is being written by another usps process" in err
-    assert not (tmp_path / "sweep.csv").exists()
+    assert not (tmp_path / "runs").exists()
     code, err = run(["sweep", "--n", "4", "--duration", "1", "--out", str(tmp_path)], capsys)
     assert code == 0, err
 
@@ -327,8 +342,9 @@ def test_outputs_read_back_alone(tmp_path, capsys):
 def test_help_gives_units_and_defaults(capsys):
     for command, expected in (("simulate", ["(s; default: the scenario's)", "output sample period (s) (default: 0.01)",
                                             "(rad)", ".csv or .npz"]),
-                              ("sweep", ["number of runs (default: 1000)", "(>= 0) (default: 0)",
-                                         "(default: 2)", "(deg) (default: 10.0)"])):
+                              ("sweep", ["random draws per grid point (default: 1000, or 1 with only grids)",
+                                         "(>= 0; default: 0)", "(default: 2)", "(deg) (default: 10.0)",
+                                         "uniform:a:b", "(default: threads)"])):
         with pytest.raises(SystemExit):
             cli.main([command, "--help"])
         text = " ".join(capsys.readouterr().out.split())

@@ -67,10 +67,14 @@ def test_mutated_scenario_bytes_are_accepted_or_refused(tmp_path_factory, edits)
 
 
 ARG_VALUES = st.sampled_from(["0", "-1", "nan", "inf", "-inf", "1e308", "5e-324", "1e-300", "abc", "", "0.05",
-                              "0.01", "2", "1e400", "99999999999", "3,3,3", "x=1", "l=0", "g1=2", "kc1=2"])
+                              "0.01", "2", "1e400", "99999999999", "3,3,3", "x=1", "l=0", "g1=2", "kc1=2",
+                              "m_p=uniform:0.1:0.3", "kc1=grid:1:3:2", "g1=normal:0:0.01", "x=choice:",
+                              "wind.mean[0]=choice:0,1", "g1=grid:0:1:1e9"])
+_FOLDERS = __import__('itertools').count()
 OPTIONS = {
     "simulate": ["--duration", "--dt", "--sample-dt", "--param", "--init", "--controller", "--saturation"],
-    "sweep": ["--n", "--seed", "--spread", "--gamma-max", "--duration", "--dt", "--threads", "--param"],
+    "sweep": ["--n", "--seed", "--spread", "--gamma-max", "--duration", "--dt", "--threads", "--param", "--vary",
+              "--chunk"],
 }
 
 
@@ -86,7 +90,8 @@ def test_command_line_exits_0_2_or_3_with_one_line(tmp_path, capsys, command, da
     argv += ["--duration", "0.05"] if not any(o == "--duration" for o, _ in opts) else []
     if command == "sweep":
         argv += ["--n", "3"] if not any(o == "--n" for o, _ in opts) else []
-    argv += ["--out", str(tmp_path / ("r.csv" if command == "simulate" else "sweep"))]
+    # a fresh folder per example: a sweep folder belongs to one sweep
+    argv += ["--out", str(tmp_path / ("r.csv" if command == "simulate" else f"sweep{next(_FOLDERS)}"))]
     long_run = any(o == "--duration" and v in ("1e308", "99999999999", "1e400", "2") for o, v in opts)
     if long_run and any(o in ("--dt", "--sample-dt") and v in ("1e308", "2", "inf") for o, v in opts):
         return  # a legitimately long run: not what this fuzzes

@@ -321,7 +321,15 @@ def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2
     plan = Plan(sc, varies, n, seed, float(duration), float(dt), float(settle_tol), precision)
     if plan.total > MAX_RUNS:
         raise UspsError("n", f"times the grid makes {plan.total} runs: at most {MAX_RUNS}")
-    # every field and value is checked before any run: the first run of each grid corner builds its config
+    # every field and value is checked before any run: each NAME alone (an error names it), then the first and
+    # the last run
+    first = plan.values(0, 1)
+    for name in names:
+        try:
+            probe = apply(sc, {name: first[name][0]})
+            probe.initial_state(probe.config())
+        except UspsError as e:
+            raise UspsError(f"--vary {name}", f"({e.field} {e.rule})") from None
     for k in sorted({0, plan.total - 1}):
         probe = apply(sc, {name: v[0] for name, v in plan.values(k, k + 1).items()})
         cfg = probe.config()
