@@ -281,19 +281,60 @@ def controller_step():
 # --- 4. Monte Carlo ------------------------------------------------------------------------------
 
 def monte_carlo():
-    from usps import montecarlo
+    import shutil
 
-    t0 = time.perf_counter()
-    table = montecarlo.run("fig2a", "pd", n=10000, duration=30.0, dt=0.005, threads=2)
-    wall = time.perf_counter() - t0
-    # the batch call releases the GIL: two threads against one on the same 1000 runs
-    one = timed(lambda: montecarlo.run("fig2a", "pd", n=1000, duration=30.0, dt=0.005, threads=1), repeats=3)
-    two = timed(lambda: montecarlo.run("fig2a", "pd", n=1000, duration=30.0, dt=0.005, threads=2), repeats=3)
-    return {"runs": 10000, "wall_s": wall, "converged": int(table["converged"].sum()),
+    from usps import cli, scenarios, sweep
+
+    sc = scenarios.load("fig2a")
+    varies = cli.default_varies(sc, "pd", 0.5, 10.0)
+    tmp = pathlib.Path(tempfile.mkdtemp())
+    try:
+        t0 = time.perf_counter()
+        summary = sweep.run(sc, varies, n=10000, out=tmp / "mc", duration=30.0, dt=0.005, threads=2, controller="pd")
+        wall = time.perf_counter() - t0
+        one = timed(lambda: sweep.run(sc, varies, n=1000, out=pathlib.Path(tempfile.mkdtemp(dir=tmp)), duration=30.0,
+                                      dt=0.005, threads=1, controller="pd"), repeats=3)
+        two = timed(lambda: sweep.run(sc, varies, n=1000, out=pathlib.Path(tempfile.mkdtemp(dir=tmp)), duration=30.0,
+                                      dt=0.005, threads=2, controller="pd"), repeats=3)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {"runs": 10000, "wall_s": wall, "converged": summary["converged"],
             "thread_speedup": one["median"] / two["median"]}
 
 
-# --- 5. make derive -----------------------------------------------------------------------------
+# --- 6. sweeps on Dask against the in-process threads ------------------------------------------------
+
+SWEEP_RUNS = int(os.environ.get("USPS_BENCH_SWEEP_RUNS", "200000"))
+
+
+def sweep_engines():
+    """SWEEP_RUNS Fig. 2(a) runs (30 s at 5 ms) with --engine dask --workers 2 against --engine threads with 2
+    threads, one after the other in the same run, the same chunks; both results compared bit for bit."""
+    import shutil
+
+    from usps import cli, scenarios, sweep
+
+    sc = scenarios.load("fig2a")
+    varies = cli.default_varies(sc, "pd", 0.5, 10.0)
+    tmp = pathlib.Path(tempfile.mkdtemp())
+    out = {}
+    try:
+        for engine, kw in (("threads", dict(threads=2)), ("dask", dict(engine="dask", workers=2))):
+            t0 = time.perf_counter()
+            sweep.run(sc, varies, n=SWEEP_RUNS, out=tmp / engine, duration=30.0, dt=0.005, chunk=1024,
+                      controller="pd", **kw)
+            out[engine] = time.perf_counter() - t0
+        a, b = sweep.read(tmp / "threads"), sweep.read(tmp / "dask")
+        same = all(np.array_equal(np.asarray(a.column(c)), np.asarray(b.column(c)))
+                   for c in a.column_names if c != "status_name")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    cores = 2
+    return {"runs": SWEEP_RUNS, "threads_s": out["threads"], "dask_s": out["dask"],
+            "overhead": out["dask"] / out["threads"] - 1, "identical": same,
+            "runs_per_s_per_core": SWEEP_RUNS / out["threads"] / cores,
+            "estimate_1e7_on_100_cores_s": 1e7 / (SWEEP_RUNS / out["dask"] / cores) / 100}
+
 
 def derive_time():
     samples = []
@@ -333,6 +374,8 @@ def main():
     result["controller_step_s"] = controller_step()
     print("4. Monte Carlo, 10 000 runs ...", file=sys.stderr)
     result["monte_carlo"] = monte_carlo()
+    print(f"6. sweeps, {SWEEP_RUNS} runs: threads against Dask ...", file=sys.stderr)
+    result["sweep_engines"] = sweep_engines()
     print("5. make derive ...", file=sys.stderr)
     result["derive_s"] = derive_time()
     (OUT / "bench.json").write_text(json.dumps(result, indent=1) + "\n")
@@ -385,8 +428,18 @@ def report(r):
               f"30 s at dt = 5 ms, batch C API on 2 threads: **{m['wall_s']:.1f} s** wall, {m['converged']} converged. "
               f"Two threads against one on 1000 runs: {m['thread_speedup']:.2f}× (the C call releases the GIL).",
               f"\n## 5. make derive\n\n{d['median']:.1f} s [{d['min']:.1f}–{d['max']:.1f}] over {d['n']} runs.\n",
+              sweep_report(r["sweep_engines"]),
               "Reproduce: `make bench` (installs SymForce and Eigen for the comparison).\n"]
     return "\n".join(lines)
+
+
+def sweep_report(e):
+    return (f"## 6. Sweeps: Dask against threads\n\n{e['runs']} Fig. 2(a) runs (30 s at 5 ms, random initial "
+            f"position ± 0.5 m and swing ± 10°), chunks of 1024: `--engine threads` (2 threads) {e['threads_s']:.1f} s, "
+            f"`--engine dask --workers 2` (a LocalCluster) {e['dask_s']:.1f} s: overhead **{100 * e['overhead']:+.1f} %** "
+            f"(goal ≤ 10 %); results identical bit for bit: {e['identical']}. {e['runs_per_s_per_core']:.0f} runs per "
+            f"second per core; at that rate 10⁷ runs on 100 cores take ≈ {e['estimate_1e7_on_100_cores_s'] / 60:.0f} "
+            "min.\n")
 
 
 if __name__ == "__main__":
