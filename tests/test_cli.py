@@ -143,6 +143,15 @@ def test_animate_writes_a_gif(tmp_path, capsys):
     assert out.read_bytes()[:6] in (b"GIF89a", b"GIF87a")
 
 
+def test_animate_writes_an_mp4_with_the_video_extra(tmp_path, capsys):
+    import imageio_ffmpeg  # noqa: F401  (usps[test] installs the video extra: this always runs in `make test`)
+    out = tmp_path / "a.mp4"
+    code, err = run(["animate", "--scenario", "fig2a", "--controller", "pd", "--duration", "2", "--out", str(out)],
+                    capsys)
+    assert code == 0, err
+    assert out.read_bytes()[4:8] == b"ftyp"  # an ISO media file
+
+
 def test_report_reproduces_the_figures_with_verdicts(tmp_path, capsys):
     code, err = run(["report", "--out", str(tmp_path)], capsys)
     assert code == 0, err
@@ -183,7 +192,9 @@ BAD_RUNS = {
     "dt must be finite and > 0": ["sweep", "--dt", "inf"],
     "dt must not exceed the duration (1 s)": ["sweep", "--dt", "100", "--duration", "1"],
     "dt must not exceed the duration (1e-09 s)": ["sweep", "--duration", "1e-9"],
-    "--out must end in .gif": ["animate", "--out-name", "a.mp4"],
+    "--out must end in .gif or .mp4": ["animate", "--out-name", "a.avi"],
+    "--speed must be a number in [0.1, 100]": ["animate", "--speed", "0", "--out-name", "a.gif"],
+    "dt = 1 s is too large for the model's fastest mode (attitude loop (17)": ["simulate", "--dt", "1", "--duration", "10"],
     "is not a regular file": ["simulate", "--scenario", "/dev/zero"],
 }
 

@@ -105,10 +105,14 @@ def cmd_report(a):
 def cmd_animate(a):
     from usps import plots, sim
 
-    if pathlib.Path(a.out).suffix != ".gif":
-        raise UspsError("--out", f"must end in .gif (the only encoder usps ships), got {short(pathlib.Path(a.out).name)}")
-    res = sim.simulate(a.scenario, a.controller, duration=a.duration, sample_dt=0.05)
-    plots.animate(res, a.out, fps=20)
+    if pathlib.Path(a.out).suffix not in (".gif", ".mp4"):
+        raise UspsError("--out", f"must end in .gif or .mp4, got {short(pathlib.Path(a.out).name)}")
+    if a.speed is None or not 0.1 <= a.speed <= 100:
+        raise UspsError("--speed", "must be a number in [0.1, 100] (times real time)")
+    if pathlib.Path(a.out).suffix == ".mp4":
+        plots.video_writer(a.out, 15)  # refuses before simulating when there is no encoder
+    res = sim.simulate(a.scenario, a.controller, duration=a.duration, sample_dt=0.02)
+    plots.animate(res, a.out, fps=15, speed=a.speed, progress=progress_bar("animate", "frame"))
     print(f"animation written to {a.out}", file=sys.stderr)
     return 0 if res.ok else EXIT_STOPPED
 
@@ -225,11 +229,13 @@ def parser():
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(func=cmd_report)
 
-    n = sub.add_parser("animate", help="3D animation (GIF)", formatter_class=fmt)
+    n = sub.add_parser("animate", help="animation, side and top views (GIF, or MP4 with usps[video])",
+                       formatter_class=fmt)
     n.add_argument("--scenario", required=True, help="built-in name or a TOML file")
     n.add_argument("--controller", help=controllers)
     n.add_argument("--duration", type=float, help="simulated time (s; default: the scenario's)")
-    n.add_argument("--out", required=True, help="output file: .gif")
+    n.add_argument("--speed", type=float, default=2.0, help="playback speed (times real time)")
+    n.add_argument("--out", required=True, help="output file: .gif, or .mp4 (an ffmpeg: pip install 'usps[video]')")
     n.set_defaults(func=cmd_animate)
 
     w = sub.add_parser("sweep", help="vary any scenario field, run on threads or Dask, resumable Parquet results",

@@ -187,47 +187,101 @@ def reference(traj, path, t_end=None, n=600):
     plt.close(fig)
 
 
-def animate(res, path, fps=20, seconds=None):
-    """3D animation of UAV, tether and payload (GIF via Pillow)."""
-    plt = _plt()
-    from matplotlib.animation import FuncAnimation, PillowWriter
+def _rotation(phi, theta, psi):
+    """R = R_z(ψ) R_y(θ) R_x(φ) (paper eq. 3), for drawing the body."""
+    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
+    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+                     [-st, ct * sf, ct * cf]])
 
-    t = res.t
-    stride = max(1, int(round((t[1] - t[0]) ** -1 / fps))) if len(t) > 1 else 1
-    idx = np.arange(0, len(t), stride)
-    if seconds is not None:
-        idx = idx[t[idx] <= seconds]
-    q = res.position
+
+def video_writer(path, fps):
+    """MP4 through the ffmpeg of imageio-ffmpeg (pip install 'usps[video]') or on PATH; GIF through Pillow."""
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+
+    if str(path).endswith(".mp4"):
+        import matplotlib
+        import shutil
+
+        try:
+            import imageio_ffmpeg
+
+            matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+        except ImportError:
+            if shutil.which("ffmpeg") is None:
+                from usps.config import UspsError
+
+                raise UspsError("--out", "an .mp4 needs an ffmpeg: pip install 'usps[video]' (or write a .gif)")
+        return FFMpegWriter(fps=fps, bitrate=2400)
+    return PillowWriter(fps=fps)
+
+
+def animate(res, path, fps=15, speed=2.0, trail_s=5.0, arm_scale=2.0, progress=None):
+    """The flight seen from the side (x-z) and from above (x-y): UAV body with its arms at its attitude,
+    tether and payload, the target, the last trail_s seconds of trail and the time; `speed` times real time.
+    Blitted 2-D frames, so a 20 s flight renders in seconds. progress(done, total) is called per frame."""
+    plt = _plt()
+    from matplotlib.animation import FuncAnimation
+
+    t, q = res.t, res.position
+    if len(t) < 2:
+        raise ValueError("an animation needs at least two samples")
+    frame_dt = speed / fps
+    idx = np.unique(np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, frame_dt)).clip(0, len(t) - 1))
     has_payload = res.config.gains.has_payload
+    theta = res.x[:, spec.state_slices(has_payload)["Theta"]]
+    # arms drawn arm_scale times their length, so the attitude reads at the scale of the flight
+    arm = 0.2 * arm_scale
+    rotors = np.array([[r.x, r.y, 0.0] for r in spec.ROTORS]) * arm / np.sqrt(2)
     if has_payload:
         l = res.config.params.l
         g1, g2 = res.x[:, spec.PAYLOAD["gamma"]].T
         p = q + l * np.stack([np.sin(g1) * np.cos(g2), np.sin(g2), -np.cos(g1) * np.cos(g2)], axis=1)
         pts = np.vstack([q, p, res.qd])
     else:
+        p = None
         pts = np.vstack([q, res.qd])
-    fig = plt.figure(figsize=(6, 6))
-    ax = fig.add_subplot(projection="3d")
-    lo, hi = pts.min(axis=0) - 0.2, pts.max(axis=0) + 0.2
-    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]), xlabel="x", ylabel="y", zlabel="z")
-    ax.plot(*res.qd.T, "k--", lw=0.8)
-    trail, = ax.plot([], [], [], "C0", lw=1)
-    uav, = ax.plot([], [], [], "C0o", ms=8)
-    tether, = ax.plot([], [], [], "k-", lw=1)
-    payload, = ax.plot([], [], [], "C3o", ms=6)
-    label = ax.set_title("")
+    lo, hi = pts.min(axis=0) - arm - 0.2, pts.max(axis=0) + arm + 0.2
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.5))
+    views = ((0, 2, "side view (x-z)", "z [m]"), (0, 1, "top view (x-y)", "y [m]"))
+    artists = []
+    for ax, (i, j, title, ylabel) in zip(axes, views):
+        ax.set(xlim=(lo[i], hi[i]), ylim=(lo[j], hi[j]), xlabel="x [m]", ylabel=ylabel, title=title, aspect="equal")
+        ax.grid(alpha=0.3)
+        ax.plot(res.qd[:, i], res.qd[:, j], "k--", lw=0.8, label="q_d")
+        target, = ax.plot([], [], "kx", ms=10, mew=2, label="target q_d(t)")
+        trail, = ax.plot([], [], "C0-", lw=1, alpha=0.6, label=f"UAV, last {trail_s:g} s")
+        arms = [ax.plot([], [], "-", color="C0" if k < 2 else "C2", lw=2.5)[0] for k in range(2)]
+        hub, = ax.plot([], [], "C0o", ms=5)
+        tether, = ax.plot([], [], "k-", lw=1)
+        payload, = ax.plot([], [], "C3o", ms=8, label="payload" if has_payload else None)
+        ax.legend(loc="upper left", fontsize=9)
+        artists.append((i, j, target, trail, arms, hub, tether, payload))
+    clock = axes[0].text(0.98, 0.02, "", transform=axes[0].transAxes, ha="right", va="bottom", fontsize=11)
+    fig.suptitle(f"{res.scenario}: {spec.controller(res.config.gains.equation).label}, {speed:g}x real time")
+    fig.tight_layout()
+    n_trail = max(1, int(round(trail_s / max(t[1] - t[0], 1e-9))))
 
     def frame(k):
-        i = idx[k]
-        trail.set_data_3d(q[:i + 1, 0], q[:i + 1, 1], q[:i + 1, 2])
-        uav.set_data_3d([q[i, 0]], [q[i, 1]], [q[i, 2]])
-        if has_payload:
-            tether.set_data_3d([q[i, 0], p[i, 0]], [q[i, 1], p[i, 1]], [q[i, 2], p[i, 2]])
-            payload.set_data_3d([p[i, 0]], [p[i, 1]], [p[i, 2]])
-        label.set_text(f"{res.scenario}  t = {t[i]:.1f} s")
-        return trail, uav, tether, payload, label
+        s = idx[k]
+        R = _rotation(*theta[s])
+        ends = q[s] + rotors @ R.T  # rotor positions in the inertial frame: arms 1-2 and 3-4 cross at the hub
+        out = []
+        for i, j, target, trail, arms, hub, tether, payload in artists:
+            target.set_data([res.qd[s, i]], [res.qd[s, j]])
+            trail.set_data(q[max(0, s - n_trail):s + 1, i], q[max(0, s - n_trail):s + 1, j])
+            for a, (r1, r2) in zip(arms, ((0, 1), (2, 3))):
+                a.set_data([ends[r1, i], ends[r2, i]], [ends[r1, j], ends[r2, j]])
+            hub.set_data([q[s, i]], [q[s, j]])
+            if p is not None:
+                tether.set_data([q[s, i], p[s, i]], [q[s, j], p[s, j]])
+                payload.set_data([p[s, i]], [p[s, j]])
+            out += [target, trail, *arms, hub, tether, payload]
+        clock.set_text(f"t = {t[s]:5.1f} s")
+        return out + [clock]
 
-    anim = FuncAnimation(fig, frame, frames=len(idx), blit=False)
+    anim = FuncAnimation(fig, frame, frames=len(idx), blit=True)
+    callback = (lambda i, n: progress(i + 1, n)) if progress else None
     with files.atomic_path(path) as tmp:
-        anim.save(tmp, writer=PillowWriter(fps=fps))
+        anim.save(tmp, writer=video_writer(path, fps), progress_callback=callback)
     plt.close(fig)

@@ -176,6 +176,37 @@ def steps(duration, dt) -> int:
     return n_steps
 
 
+# RK4 on a linear mode λ is accurate while |λ| dt stays well inside its stability bound (2.8)
+STEP_LIMIT = 0.5
+
+
+def fastest_modes(cfg: SimConfig) -> dict:
+    """|λ| (rad/s) of the model's fastest known modes: the attitude loop (17) and the position loop taken with
+    α = 1, the tether pendulum, and the flight-like loop's motor lag and command filter."""
+
+    def pd(k1, k2):  # s² + k2 s + k1
+        return max(abs(r) for r in np.roots([1.0, k2, k1]))
+
+    k, p = cfg.gains, cfg.params
+    m = p.m_q + p.m_p if k.has_payload else p.m_q
+    modes = {"attitude loop (17)": max(pd(a, b) for a, b in zip(k.ktau1, k.ktau2)),
+             "position loop": max(pd(a / m, b / m) for a, b in zip(k.kc1, k.kc2))}
+    if k.has_payload:
+        modes["tether pendulum"] = math.sqrt(p.g * (p.m_q + p.m_p) / (p.m_q * p.l))
+    if cfg.actuators is not None and cfg.actuators.motor_time_constant > 0:
+        modes["motor lag"] = 1.0 / cfg.actuators.motor_time_constant
+    return modes
+
+
+def check_step_size(cfg: SimConfig, dt: float) -> None:
+    """Refuses a step too large for the model's fastest mode, naming dt."""
+    modes = fastest_modes(cfg)
+    name = max(modes, key=modes.get)
+    if dt * modes[name] > STEP_LIMIT:
+        raise UspsError("dt", f"= {dt:g} s is too large for the model's fastest mode ({name}, {modes[name]:.3g} "
+                              f"rad/s): at most {STEP_LIMIT / modes[name]:.3g} s")
+
+
 def plan(duration, dt, sample_dt, n_x) -> tuple:
     """(n_steps, every) of a sampled run, with the memory of its samples bounded before allocation."""
     n_steps = steps(duration, dt)
@@ -222,6 +253,7 @@ def simulate(scenario, controller: str | None = None, *, x0=None, saturation: st
         duration, dt = (sc.duration if duration is None else duration), (sc.dt if dt is None else dt)
     n_steps, every = plan(duration, dt, sample_dt, len(cfg.state_names))
     dt = float(dt)
+    check_step_size(cfg, dt)
     cfg.loop.check_step(dt)
     status, stop, X, A = bindings.lib(precision).run(cfg, x0, dt, n_steps, every)
     t = np.arange(len(X)) * every * dt

@@ -334,6 +334,7 @@ def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2
         probe = apply(sc, {name: v[0] for name, v in plan.values(k, k + 1).items()})
         cfg = probe.config()
         probe.initial_state(cfg)
+        sim.check_step_size(cfg, plan.dt)
         cfg.loop.check_step(plan.dt)
     out = pathlib.Path(out)
     runs_dir = out / "runs"
