@@ -179,7 +179,7 @@ BAD_RUNS = {
     "sample_dt must not exceed": ["simulate", "--sample-dt", "1e308"],
     "duration / dt = 2e+300 steps": ["simulate", "--duration", "2", "--dt", "1e-300"],
     "GiB of samples": ["simulate", "--duration", "1e6"],
-    "--out must end in .csv or .npz": ["simulate", "--out-name", "x.json"],
+    "--out must end in .csv or .npz or .parquet": ["simulate", "--out-name", "x.json"],
     "threads must be a whole number in [1,": ["sweep", "--threads", "0"],
     "seed must be a whole number in [0,": ["sweep", "--seed", "-1"],
     "--spread must be a number in (0, 1000] (m)": ["sweep", "--spread", "1e308"],
@@ -333,6 +333,21 @@ def test_a_second_sweep_into_the_same_folder_is_refused(tmp_path, capsys):
     assert code == 0, err
 
 
+def test_parquet_output_carries_units_and_metadata(tmp_path, capsys):
+    import json
+
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "run.parquet"
+    code, err = run(["simulate", "--scenario", "fig2a", "--duration", "2", "--out", str(out)], capsys)
+    assert code == 0, err
+    t = pq.read_table(out)
+    assert t.schema.field("qx").metadata[b"unit"] == b"m" and t.schema.field("tau_x").metadata[b"unit"] == b"N m"
+    meta = json.loads(t.schema.metadata[b"usps"])
+    assert meta["scenario"] == "fig2a" and meta["columns"]["t"] == "s"
+    assert t.num_rows == 201 and abs(t.column("t")[-1].as_py() - 2.0) < 1e-12
+
+
 def test_outputs_read_back_alone(tmp_path, capsys):
     import json
 
@@ -352,7 +367,7 @@ def test_outputs_read_back_alone(tmp_path, capsys):
 
 def test_help_gives_units_and_defaults(capsys):
     for command, expected in (("simulate", ["(s; default: the scenario's)", "output sample period (s) (default: 0.01)",
-                                            "(rad)", ".csv or .npz"]),
+                                            "(rad)", ".csv, .npz or .parquet"]),
                               ("sweep", ["random draws per grid point (default: 1000, or 1 with only grids)",
                                          "(>= 0; default: 0)", "(default: 2)", "(deg) (default: 10.0)",
                                          "uniform:a:b", "(default: threads)"])):

@@ -13,7 +13,7 @@ EXIT_USAGE = 2   # bad input: one line naming the field and the rule
 EXIT_STOPPED = 3  # the run left the model's domain: samples so far written, the event reported
 EXIT_INTERRUPTED = 130  # Ctrl-C: what finished is kept (and marked partial), nothing half-written replaces a file
 
-RUN_FORMATS = (".csv", ".npz")
+RUN_FORMATS = (".csv", ".npz", ".parquet")
 
 
 def _run_output(path):
@@ -82,10 +82,7 @@ def cmd_simulate(a):
     params, gains = _split_params(_pairs(a.param, "--param"))
     res = sim.simulate(a.scenario, a.controller, saturation=a.saturation, duration=a.duration, dt=a.dt,
                        sample_dt=a.sample_dt, params=params, gains=gains, init=_pairs(a.init, "--init"))
-    if out.suffix == ".npz":
-        res.to_npz(out)
-    else:
-        res.to_csv(out)
+    {".npz": res.to_npz, ".parquet": res.to_parquet}.get(out.suffix, res.to_csv)(out)
     if not res.ok:
         print(f"usps: run stopped at t = {res.stop_time:.4f} s: {res.status_name}: {res.message}; "
               f"{len(res.t)} valid samples written to {out}", file=sys.stderr)
@@ -222,7 +219,7 @@ def parser():
     s.add_argument("--init", action="append", metavar="NAME=VALUE",
                    help="initial state: qx qy qz (m), g1 g2 phi theta psi (rad), vqx.. (m/s), dg1 dg2 wx wy wz "
                         "dphi dtheta dpsi (rad/s); repeatable")
-    s.add_argument("--out", required=True, help="output file: .csv or .npz")
+    s.add_argument("--out", required=True, help="output file: .csv, .npz or .parquet (units and metadata beside or inside)")
     s.set_defaults(func=cmd_simulate)
 
     r = sub.add_parser("report", help="reproduce Fig. 2 and 3, fly Fig. 4 flight-like, with metrics.md", formatter_class=fmt)

@@ -20,6 +20,11 @@ def _plt():
     return plt
 
 
+def label(res):
+    """A run's legend: its equation number and name, "(18) PD"."""
+    return spec.controller(res.config.gains.equation).label
+
+
 def fig2(runs, path):
     """Positions and swing angles vs time; runs: {(case, controller): Result}."""
     plt = _plt()
@@ -31,18 +36,33 @@ def fig2(runs, path):
         for j, ctrl in enumerate(ctrls):
             r = runs[(case, ctrl)]
             for i, axis in enumerate("xyz"):
-                axes[row, 0].plot(r.t, r.position[:, i], styles[j % 4], color=f"C{i}", label=f"q_{axis} {ctrl}")
+                axes[row, 0].plot(r.t, r.position[:, i], styles[j % 4], color=f"C{i}", label=f"q_{axis} {label(r)}")
             for i in range(2):
                 axes[row, 1].plot(r.t, np.degrees(r.x[:, 3 + i]), styles[j % 4], color=f"C{i + 3}",
-                                  label=f"gamma_{i + 1} {ctrl}")
+                                  label=f"gamma_{i + 1} {label(r)}")
         r = runs[(case, ctrls[0])]
         for i in range(3):
             axes[row, 0].axhline(r.qd[-1, i], color="grey", lw=0.5)
         axes[row, 0].set(title=f"{case}: UAV position", xlabel="t [s]", ylabel="m")
         axes[row, 1].set(title=f"{case}: swing angles", xlabel="t [s]", ylabel="deg")
         for ax in axes[row]:
-            ax.legend(fontsize=7, ncol=2)
+            ax.legend(fontsize=9, ncol=2)
             ax.grid(alpha=0.3)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
+def error_norms(runs, path, title):
+    """|q − q_d| of each run on a log scale; runs: {name: Result}."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for name, r in runs.items():
+        e = np.linalg.norm(r.position - r.qd, axis=1)
+        ax.semilogy(r.t, np.maximum(e, 1e-12), lw=1.2, label=f"{name}: {label(r)}")
+    ax.set(xlabel="t [s]", ylabel="|q - q_d| [m]", title=title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=9, ncol=2)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
@@ -61,9 +81,9 @@ def fig3(runs, path):
             if first:
                 ax.plot(*r.qd.T, "k--", lw=1, label="reference q_d")
                 first = False
-            ax.plot(*r.position.T, lw=1.2, label=ctrl)
+            ax.plot(*r.position.T, lw=1.2, label=label(r))
         ax.set(title=case, xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=10)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
@@ -91,24 +111,27 @@ def fig4(runs, path):
 
 
 def attitude_thrust_tension(res, path, title):
+    """Attitude against its command, thrust, torque (its own axis) and, with a payload, the tether tension."""
     plt = _plt()
     has_payload = res.config.gains.has_payload
-    fig, axes = plt.subplots(1, 3 if has_payload else 2, figsize=(15 if has_payload else 10, 4))
+    n = 4 if has_payload else 3
+    fig, axes = plt.subplots(1, n, figsize=(5 * n, 4))
     i0 = res.state_names.index("phi")
     for i, name in enumerate(("phi", "theta", "psi")):
         axes[0].plot(res.t, np.degrees(res.x[:, i0 + i]), color=f"C{i}", label=name)
         axes[0].plot(res.t, np.degrees(res.log("theta_c")[:, i]), "--", color=f"C{i}", label=f"{name}_c")
     axes[0].set(title=f"{title}: attitude vs command", xlabel="t [s]", ylabel="deg")
     axes[1].plot(res.t, res.log("F")[:, 0], label="F")
+    axes[1].set(title="thrust", xlabel="t [s]", ylabel="N")
     for i, axis in enumerate("xyz"):
-        axes[1].plot(res.t, 100 * res.log("tau")[:, i], label=f"100 tau_{axis}")
-    axes[1].set(title="thrust [N] and torque [cN m]", xlabel="t [s]")
+        axes[2].plot(res.t, res.log("tau")[:, i], label=f"tau_{axis}")
+    axes[2].set(title="torque", xlabel="t [s]", ylabel="N m")
     if has_payload:
-        axes[2].plot(res.t, res.tension, label="T")
-        axes[2].set(title="tether tension [N]", xlabel="t [s]")
+        axes[3].plot(res.t, res.tension, label="T")
+        axes[3].set(title="tether tension", xlabel="t [s]", ylabel="N")
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=9)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)

@@ -40,7 +40,12 @@ def write(out, progress=None):
     m = {key: metrics.summary(r) for key, r in runs.items()}
 
     plots.fig2({k: runs[k] for k in runs if k[0].startswith("fig2") and k[1] in ("pd", "nested-sat")}, out / "fig2.png")
-    plots.fig3({k: runs[k] for k in runs if k[0].startswith("fig3") and k[1] in ("pd", "pid")}, out / "fig3.png")
+    # as the paper: Fig. 3(a) compares (28) with (29), Fig. 3(b) (28) with (31)
+    fig3_pairs = {"fig3a": ("pd", "sat-pd"), "fig3b": ("pd", "pid")}
+    plots.fig3({k: runs[k] for k in runs if k[0] in fig3_pairs and k[1] in fig3_pairs[k[0]]}, out / "fig3.png")
+    for fig, keys in (("fig2", FIG2), ("fig3", FIG3)):
+        plots.error_norms({f"{sc} {c}": runs[(sc, c)] for sc, c in keys}, out / f"{fig}_error_norms.png",
+                          f"Fig. {fig[-1]}: tracking error |q - q_d|, log scale")
     plots.fig2({k: runs[k] for k in runs if k[0].startswith("fig2") and k[1] in ("sat-pd", "nested-sat2")},
                out / "fig2_other_controllers.png")
     plots.attitude_thrust_tension(runs[("fig2a", "pd")], out / "fig2a_pd_attitude_thrust_tension.png", "fig2a (18)")
@@ -57,6 +62,7 @@ def write(out, progress=None):
              "initial error. MAE, swing RMS: after the slowest axis settled. Steady error: mean |q - q_d| over "
              "the last 10 % of the run. Effort: RMS of F about its final value, RMS of |tau|.\n",
              "## Fig. 2: slung payload to a set point\n", "![Fig. 2](fig2.png)\n",
+             "![Fig. 2, tracking error](fig2_error_norms.png)\n",
              "![Fig. 2, (19) and (21)](fig2_other_controllers.png)\n",
              "![attitude, thrust, tension](fig2a_pd_attitude_thrust_tension.png)\n",
              _table([(f"{sc} {EQ[c]} {c}", m[(sc, c)]) for sc, c in FIG2], fig2_keys)]
@@ -74,6 +80,7 @@ def write(out, progress=None):
               f"- *swing angles suppressed to zero*: largest |gamma| over the last 10 % of any run "
               f"{swing_gone:.3f} deg: {_verdict(swing_gone < 0.1)} (0.1 deg taken as zero).\n",
               "## Fig. 3: UAV tracking, with and without disturbance d = 0.1 m/s^2\n", "![Fig. 3](fig3.png)\n",
+              "![Fig. 3, tracking error](fig3_error_norms.png)\n",
               "![attitude, thrust](fig3b_pid_attitude_thrust.png)\n",
               _table([(f"{sc} {EQ_UAV[c]} {c}", m[(sc, c)]) for sc, c in FIG3], fig3_keys)]
     pd_d, pid_d = m[("fig3b", "pd")]["steady_error_m"], m[("fig3b", "pid")]["steady_error_m"]

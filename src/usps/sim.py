@@ -136,6 +136,20 @@ class Result:
         # after the CSV: a failed CSV write leaves both the previous CSV and its description
         files.write_text(str(path) + ".json", json.dumps(self.metadata(), indent=1) + "\n")
 
+    def to_parquet(self, path):
+        """Write the CSV's columns as Parquet, with every column's unit as field metadata and the run's metadata
+        (scenario, controller, status, version) in the schema; the file appears only when complete."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        units = self.units()
+        cols = self.columns()
+        fields = [pa.field(name, pa.array(v).type, metadata={"unit": units[name]}) for name, v in cols.items()]
+        schema = pa.schema(fields, metadata={"usps": json.dumps(self.metadata())})
+        table = pa.table({name: pa.array(v) for name, v in cols.items()}, schema=schema)
+        with files.atomic_path(path) as tmp:
+            pq.write_table(table, tmp)
+
     def to_npz(self, path):
         """Write the arrays as .npz; the file appears only when complete."""
         with files.atomic_open(path, "wb") as f:
