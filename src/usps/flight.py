@@ -10,20 +10,13 @@ import numbers
 from dataclasses import MISSING, dataclass, fields
 
 from usps import spec
-from usps.config import UspsError, _finite, _triple, short, suggest
+from usps.config import UspsError, _finite, _positive, _triple, short, suggest
 
 
 def _nonneg(name, v):
     v = _finite(name, v)
     if v < 0:
         raise UspsError(name, "must be >= 0")
-    return v
-
-
-def _positive(name, v):
-    v = _finite(name, v)
-    if not v > 0:
-        raise UspsError(name, "must be > 0")
     return v
 
 

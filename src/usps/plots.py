@@ -11,6 +11,12 @@ def _save(fig, path):
         fig.savefig(tmp, dpi=110)
 
 
+def _finish(plt, fig, path):
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+
+
 def _plt():
     import matplotlib
 
@@ -48,9 +54,7 @@ def fig2(runs, path):
         for ax in axes[row]:
             ax.legend(fontsize=9, ncol=2)
             ax.grid(alpha=0.3)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def error_norms(runs, path, title):
@@ -63,9 +67,7 @@ def error_norms(runs, path, title):
     ax.set(xlabel="t [s]", ylabel="|q - q_d| [m]", title=title)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=9, ncol=2)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def fig3(runs, path):
@@ -84,30 +86,26 @@ def fig3(runs, path):
             ax.plot(*r.position.T, lw=1.2, label=label(r))
         ax.set(title=case, xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
         ax.legend(fontsize=10)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def fig4(runs, path):
     """As the paper's Fig. 4: position errors and swing angles of each run; runs: {label: Result}."""
     plt = _plt()
     fig, axes = plt.subplots(len(runs), 2, figsize=(12, 3.6 * len(runs)), squeeze=False)
-    for row, (label, r) in enumerate(runs.items()):
+    for row, (name, r) in enumerate(runs.items()):
         e = r.position - r.qd
         for i, axis in enumerate("xyz"):
             axes[row, 0].plot(r.t, e[:, i], color=f"C{i}", lw=1, label=f"q_{axis} - q_d{axis}")
         for i in range(2):
             axes[row, 1].plot(r.t, np.degrees(r.x[:, spec.PAYLOAD["gamma"]][:, i]), color=f"C{i + 3}", lw=1,
                               label=f"gamma_{i + 1}")
-        axes[row, 0].set(title=f"{label}: position errors", xlabel="t [s]", ylabel="m")
-        axes[row, 1].set(title=f"{label}: swing angles", xlabel="t [s]", ylabel="deg")
+        axes[row, 0].set(title=f"{name}: position errors", xlabel="t [s]", ylabel="m")
+        axes[row, 1].set(title=f"{name}: swing angles", xlabel="t [s]", ylabel="deg")
         for ax in axes[row]:
             ax.legend(fontsize=9)
             ax.grid(alpha=0.3)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def attitude_thrust_tension(res, path, title):
@@ -132,9 +130,7 @@ def attitude_thrust_tension(res, path, title):
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=9)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def sweep_histograms(t, path):
@@ -152,9 +148,7 @@ def sweep_histograms(t, path):
     axes[2].set(xlabel="max |gamma| [deg]", ylabel="runs", title="max swing")
     for ax in axes:
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def sweep_heatmap(t, x_name, y_name, path):
@@ -180,9 +174,7 @@ def sweep_heatmap(t, x_name, y_name, path):
         im = ax.imshow(data, origin="lower", aspect="auto", extent=extent, interpolation="nearest")
         fig.colorbar(im, ax=ax, label=label)
         ax.set(xlabel=x_name, ylabel=y_name, title=label)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def reference(traj, path, t_end=None, n=600):
@@ -205,9 +197,7 @@ def reference(traj, path, t_end=None, n=600):
                 ax.axvline(tk, color="k", lw=0.5, alpha=0.3)
     axes[0].legend(ncol=3)
     axes[-1].set_xlabel("t (s)")
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def _rotation(phi, theta, psi):
