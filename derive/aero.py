@@ -75,33 +75,34 @@ def drag_force():
                               ["xi1", "xi2", "wind", "aero", "p"], [Q], ["Q"])
 
 
+def _plant(name, x, blocks, rates, acc):
+    """ẋ = (rates, acc, Π ω, ω̇) at the plant state x, with the inputs of the plants of dynamics.py plus the air."""
+    Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
+    xdot = ca.vertcat(rates, acc, dynamics.attitude_sx(Theta)["Pi"] @ w,
+                      dynamics.eq.body_acceleration(dynamics.b, w, dynamics.tau, dynamics.Jd))
+    return dynamics._function(
+        name, [x, dynamics.thrust, dynamics.tau, dynamics.dist, w_sx, aero_sx, dynamics.p, dynamics.Jd],
+        ["x", "F", "tau", "d", "wind", "aero", "p", "J"], [xdot], ["xdot"])
+
+
+def _thrust(x, blocks):
+    return dynamics.thrust * dynamics.attitude_sx(x[blocks["Theta"]])["R"][:, 2]
+
+
 def payload_plant():
     """ẋ of the 16-state plant of dynamics.payload_plant with the drag's M⁻¹ Q added to ξ̇₂."""
-    x, blocks, p = dynamics.x_payload, spec.PAYLOAD, dynamics.p
-    Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
-    att = dynamics.attitude_sx(Theta)
-    acc, _ = _payload_terms(x[blocks["xi1"]], x[blocks["xi2"]], dynamics.thrust * att["R"][:, 2], p)
+    x, blocks = dynamics.x_payload, spec.PAYLOAD
+    acc, _ = _payload_terms(x[blocks["xi1"]], x[blocks["xi2"]], _thrust(x, blocks), dynamics.p)
     acc[0:3] = acc[0:3] + dynamics.dist
-    xdot = ca.vertcat(x[blocks["xi2"]], acc, att["Pi"] @ w, dynamics.eq.body_acceleration(
-        dynamics.b, w, dynamics.tau, dynamics.Jd))
-    return dynamics._function(
-        "usps_plant_payload_aero", [x, dynamics.thrust, dynamics.tau, dynamics.dist, w_sx, aero_sx, p, dynamics.Jd],
-        ["x", "F", "tau", "d", "wind", "aero", "p", "J"], [xdot], ["xdot"])
+    return _plant("usps_plant_payload_aero", x, blocks, x[blocks["xi2"]], acc)
 
 
 def uav_plant():
     """ẋ of the 12-state UAV with its drag f_q / m_q added to q̈ (no payload: c_p unused)."""
     x, blocks, p = dynamics.x_uav, spec.UAV, dynamics.p
-    Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
-    att = dynamics.attitude_sx(Theta)
     f_q = ca.substitute(_converter()(forces()[0]), dynamics.xi2, ca.vertcat(x[blocks["v"]], 0, 0))
-    acc = dynamics.eq.uav_acceleration(dynamics.b, dynamics.thrust * att["R"][:, 2], p[0], p[3], dynamics.dist)
-    acc = acc + f_q / p[0]
-    xdot = ca.vertcat(x[blocks["v"]], acc, att["Pi"] @ w, dynamics.eq.body_acceleration(
-        dynamics.b, w, dynamics.tau, dynamics.Jd))
-    return dynamics._function(
-        "usps_plant_uav_aero", [x, dynamics.thrust, dynamics.tau, dynamics.dist, w_sx, aero_sx, p, dynamics.Jd],
-        ["x", "F", "tau", "d", "wind", "aero", "p", "J"], [xdot], ["xdot"])
+    acc = dynamics.eq.uav_acceleration(dynamics.b, _thrust(x, blocks), p[0], p[3], dynamics.dist) + f_q / p[0]
+    return _plant("usps_plant_uav_aero", x, blocks, x[blocks["v"]], acc)
 
 
 def tether_tension():
