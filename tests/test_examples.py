@@ -26,7 +26,8 @@ def test_own_trajectory():
     from usps.examples import own_trajectory
 
     r, worst, final = own_trajectory.fly()
-    assert r.ok and final < 0.01 and worst < 0.5
+    # it trails the moving reference (a regulator), then arrives
+    assert r.ok and final < 1e-4 and worst > 100 * final
     assert "largest tracking error" in run_module("own_trajectory")
 
 

@@ -1,7 +1,9 @@
 """Fly your own trajectory: `python -m usps.examples.own_trajectory`.
 
 Waypoints (minimum-crackle, C⁴ so that the cascade's exact command derivatives exist) through three
-points, flown by the nested-saturation controller (20) with the slung payload.
+points, flown by (18) with the slung payload. The paper's payload controllers are set-point regulators (they
+damp q̇, not q̇ − q̇_d), so they trail a moving reference (here by up to 0.86 m) and then arrive at the last
+waypoint (within 0.1 mm).
 """
 
 import numpy as np
@@ -9,12 +11,12 @@ import numpy as np
 from usps import sim
 from usps.trajectory import Waypoints
 
-ROUTE = Waypoints([[-0.5, 0.0, 1.5], [0.5, 1.0, 2.0], [1.5, 0.5, 2.5]], speed=0.4)
+ROUTE = Waypoints([[-0.5, 0.0, 1.5], [0.5, 1.0, 2.0], [1.5, 0.5, 2.5]], speed=0.25)
 
 
 def fly():
     """The run, and its largest and final tracking error (m)."""
-    r = sim.simulate("fig2a", "nested-sat", trajectory=ROUTE, duration=float(ROUTE.knots[-1]) + 15.0)
+    r = sim.simulate("fig2a", "pd", trajectory=ROUTE, duration=float(ROUTE.knots[-1]) + 30.0)
     e = np.linalg.norm(r.position - r.qd, axis=1)
     return r, float(e.max()), float(e[-1])
 
