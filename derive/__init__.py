@@ -8,5 +8,8 @@ import pathlib
 import sys
 
 _SRC = str(pathlib.Path(__file__).resolve().parents[1] / "src")
-if _SRC not in sys.path:
+# a process that already imported usps keeps it (the tests import the installed one, compiled extensions
+# included, on purpose); the path is left alone then, so that processes it spawns (Dask workers) import the
+# same package
+if _SRC not in sys.path and "usps" not in sys.modules:
     sys.path.insert(0, _SRC)

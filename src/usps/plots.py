@@ -264,7 +264,7 @@ def animate(res, path, fps=15, speed=2.0, trail_s=5.0, arm_scale=2.0, progress=N
         ax.plot(res.qd[:, i], res.qd[:, j], "k--", lw=0.8, label="q_d")
         target, = ax.plot([], [], "kx", ms=10, mew=2, label="target q_d(t)")
         trail, = ax.plot([], [], "C0-", lw=1, alpha=0.6, label=f"UAV, last {trail_s:g} s")
-        arms = [ax.plot([], [], "-", color="C0" if k < 2 else "C2", lw=2.5)[0] for k in range(2)]
+        arms = [ax.plot([], [], "-", color="C0" if k == 0 else "C2", lw=2.5)[0] for k in range(2)]  # CCW pair, CW pair
         hub, = ax.plot([], [], "C0o", ms=5)
         tether, = ax.plot([], [], "k-", lw=1)
         payload, = ax.plot([], [], "C3o", ms=8, label="payload" if has_payload else None)
