@@ -106,8 +106,7 @@ def cmd_animate(a):
         raise UspsError("--out", f"must end in .gif or .mp4, got {short(pathlib.Path(a.out).name)}")
     if a.speed is None or not 0.1 <= a.speed <= 100:
         raise UspsError("--speed", "must be a number in [0.1, 100] (times real time)")
-    if pathlib.Path(a.out).suffix == ".mp4":
-        plots.video_writer(a.out, 15)  # refuses before simulating when there is no encoder
+    plots.check_video(a.out)  # an .mp4 without an encoder is refused before simulating
     res = sim.simulate(a.scenario, a.controller, duration=a.duration, sample_dt=0.02)
     plots.animate(res, a.out, fps=15, speed=a.speed, progress=progress_bar("animate", "frame"))
     print(f"animation written to {a.out}", file=sys.stderr)

@@ -208,34 +208,23 @@ def _rotation(phi, theta, psi):
                      [-st, ct * sf, ct * cf]])
 
 
-def video_writer(path, fps):
-    """MP4 through the ffmpeg of imageio-ffmpeg (pip install 'usps[video]') or on PATH; GIF through Pillow."""
-    from matplotlib.animation import FFMpegWriter, PillowWriter
-
+def check_video(path):
+    """Refuses an .mp4 before any work when there is no encoder."""
     if str(path).endswith(".mp4"):
-        import matplotlib
-        import shutil
-
         try:
-            import imageio_ffmpeg
-
-            matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+            import imageio_ffmpeg  # noqa: F401
         except ImportError:
-            if shutil.which("ffmpeg") is None:
-                from usps.config import UspsError
+            from usps.config import UspsError
 
-                raise UspsError("--out", "an .mp4 needs an ffmpeg: pip install 'usps[video]' (or write a .gif)")
-        return FFMpegWriter(fps=fps, bitrate=2400)
-    return PillowWriter(fps=fps)
+            raise UspsError("--out", "an .mp4 needs an ffmpeg: pip install 'usps[video]' (or write a .gif)") from None
 
 
 def animate(res, path, fps=15, speed=2.0, trail_s=5.0, arm_scale=2.0, progress=None):
     """The flight seen from the side (x-z) and from above (x-y): UAV body with its arms at its attitude,
     tether and payload, the target, the last trail_s seconds of trail and the time; `speed` times real time.
-    Blitted 2-D frames, so a 20 s flight renders in seconds. progress(done, total) is called per frame."""
+    Blitted 2-D frames written straight to the encoder: a 20 s flight renders in about 2 s. progress(done, total)
+    is called per frame."""
     plt = _plt()
-    from matplotlib.animation import FuncAnimation
-
     t, q = res.t, res.position
     if len(t) < 2:
         raise ValueError("an animation needs at least two samples")
@@ -293,8 +282,42 @@ def animate(res, path, fps=15, speed=2.0, trail_s=5.0, arm_scale=2.0, progress=N
         clock.set_text(f"t = {t[s]:5.1f} s")
         return out + [clock]
 
-    anim = FuncAnimation(fig, frame, frames=len(idx), blit=True)
-    callback = (lambda i, n: progress(i + 1, n)) if progress else None
+    # blitting while writing: the static figure is drawn once, each frame redraws only its moving artists
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+
+    def frames():
+        for k in range(len(idx)):
+            moving = frame(k)
+            fig.canvas.restore_region(background)
+            for a in moving:
+                a.axes.draw_artist(a)
+            yield np.asarray(fig.canvas.buffer_rgba())[..., :3]
+            if progress:
+                progress(k + 1, len(idx))
+
     with files.atomic_path(path) as tmp:
-        anim.save(tmp, writer=video_writer(path, fps), progress_callback=callback)
+        write_video(tmp, frames(), fps, fig.canvas.get_width_height())
     plt.close(fig)
+
+
+def write_video(path, frames, fps, size):
+    """RGB frames to an MP4 (the ffmpeg of imageio-ffmpeg, usps[video]) or an animated GIF (Pillow)."""
+    if str(path).endswith(".mp4"):
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            from usps.config import UspsError
+
+            raise UspsError("--out", "an .mp4 needs an ffmpeg: pip install 'usps[video]' (or write a .gif)") from None
+        writer = imageio_ffmpeg.write_frames(str(path), size, fps=fps, quality=7, macro_block_size=1)
+        writer.send(None)
+        for f in frames:
+            writer.send(np.ascontiguousarray(f).tobytes())
+        writer.close()
+        return
+    from PIL import Image
+
+    images = [Image.fromarray(f).quantize(colors=64, method=Image.Quantize.FASTOCTREE) for f in frames]
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=int(round(1000 / fps)),
+                   loop=0)
