@@ -147,7 +147,7 @@ def default_varies(sc, controller, spread, gamma_max):
     """--spread and --gamma-max as varies around the scenario's initial state (the sweep of earlier releases)."""
     import dataclasses
 
-    from usps.flight import _finite
+    from usps.config import _finite
 
     spread = _finite("--spread", spread)
     gamma_max = _finite("--gamma-max", gamma_max)

@@ -419,7 +419,7 @@ def control(params, gains, x, qd, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0), d
     out.ddtheta_c = np.array([t.accel for t in theta2]) if "accel" in feedforward else np.zeros(3)
     e = np.asarray(Theta) - out.theta_c
     # headings are angles modulo 2π: the yaw error the short way round, in (−π, π]
-    e[2] = -((-e[2] + math.pi) % (2 * math.pi) - math.pi)
+    e[2] = wrap(e[2])
     out.tau_hat = homogeneous_pd(e, Thetadot - out.dtheta_c, K)
     out.tau = input_transformation(np.asarray(Theta), Thetadot, out.ddtheta_c, out.tau_hat, J)
     out.dchibar = np.array(chi1) if eq == 31 else np.zeros(3)

@@ -13,7 +13,6 @@ import hashlib
 import json
 import math
 import numbers
-import os
 import pathlib
 import re
 from dataclasses import dataclass
@@ -106,8 +105,8 @@ _TABLES = ("params", "gains", "initial", "trajectory") + scenarios.FLIGHT_TABLES
 
 
 def _target(name: str, sc: scenarios.Scenario):
-    """(table, key, axis or None) of a NAME: table.key[axis], a top-level key (disturbance, duration is not),
-    or a bare parameter / gain / initial-state name."""
+    """(table, key, axis or None) of a NAME: table.key[axis], a top-level vector or limit
+    (disturbance, thrust_max, torque_max), or a bare parameter / gain / initial-state name."""
     m = _INDEX.match(name)
     base, axis = (m.group(1), int(m.group(2))) if m else (name, None)
     if axis is not None and axis > 2:
@@ -476,7 +475,3 @@ def from_toml(table: dict) -> dict:
         if k in table:
             kw[k] = table[k]
     return kw
-
-
-def cpu_count():
-    return os.cpu_count() or 1
