@@ -188,6 +188,61 @@ def nonneg_pow(code):
     return "\n".join(out) + "\n"
 
 
+_TRIG_RE = re.compile(r"^(\s*)(a\d+)=usps_(sin|cos|tan)\((a\d+)\);$")
+_ASSIGN_RE = re.compile(r"^\s*(a\d+)=")
+_FUNCTION_RE = re.compile(r"^static int casadi_f\d+\(.*\) \{$")
+
+
+def _trig_groups(lines):
+    """[(first, second, tans)]: line indices of sin(v) and cos(v) (either order) with v unchanged from the
+    first to the second, and of the tan(v) after them while v is still unchanged."""
+    groups, open_, done = [], {}, {}
+    for i, line in enumerate(lines):
+        if _FUNCTION_RE.match(line):
+            open_, done = {}, {}
+        m = _TRIG_RE.match(line)
+        if m:
+            _, target, fn, v = m.groups()
+            if fn == "tan":
+                if v in done:
+                    done[v][2].append(i)
+            elif v in open_ and open_[v][1] != fn:
+                groups.append((open_.pop(v)[0], i, []))
+                done[v] = groups[-1]
+            elif target != v:
+                open_[v] = (i, fn)
+        a = _ASSIGN_RE.match(line)
+        if a:  # v changes: what follows is trigonometry of a new value
+            open_.pop(a.group(1), None)
+            done.pop(a.group(1), None)
+    return sorted(groups)
+
+
+def fused_sincos(code):
+    """sin(v) and cos(v) of one CasADi variable → one usps_sincos(v, &s, &c) where the first stood, and
+    tan(v) after them → usps_tan_sc(v, s, c).
+
+    In double precision usps_sincos and usps_tan_sc are the separate libm calls (bit for bit the same
+    results); in single precision one argument reduction serves both, and tan is s/c (usps_real.h)."""
+    lines = code.splitlines()
+    names = {}
+    for k, (first, second, tans) in enumerate(_trig_groups(lines)):
+        s, c = f"usps_s{k}", f"usps_c{k}"
+        for i in (first, second):
+            indent, target, fn, v = _TRIG_RE.match(lines[i]).groups()
+            fused = f"{indent}{target}={s if fn == 'sin' else c};"
+            lines[i] = f"{indent}usps_sincos({v}, &{s}, &{c});\n{fused}" if i == first else fused
+        for i in tans:
+            indent, target, _, v = _TRIG_RE.match(lines[i]).groups()
+            lines[i] = f"{indent}{target}=usps_tan_sc({v}, {s}, {c});"
+        # declared at the top of the function that holds them
+        top = max(j for j in range(first) if _FUNCTION_RE.match(lines[j]))
+        names.setdefault(top, []).extend((s, c))
+    for top, declared in names.items():
+        lines[top] += "\n  casadi_real " + ", ".join(declared) + ";"
+    return "\n".join(lines) + "\n"
+
+
 def generate(functions, basename, prefix, source, doc=""):
     """Emit ``basename``.c/.h for CasADi functions; returns {filename: text}.
 
@@ -218,5 +273,5 @@ def generate(functions, basename, prefix, source, doc=""):
     h = (banner + f"#ifndef {guard}\n#define {guard}\n\n#include \"usps_real.h\"\n\n" + doc
          + "/* Operation counts per call:\n" + ops + " */\n\n" + portable_c(h_text)
          + f"\n#endif /* {guard} */\n")
-    c = banner + f"#include \"{basename}.h\"\n" + portable_c(c_text)
+    c = banner + f"#include \"{basename}.h\"\n" + fused_sincos(portable_c(c_text))
     return {basename + ".c": c, basename + ".h": h}
