@@ -5,6 +5,7 @@ CasADi's C into code that is exact double *or* true single precision
 depending on ``USPS_SINGLE_PRECISION`` (see ``templates/usps_real.h.j2``).
 """
 
+import collections
 import re
 
 import casadi as ca
@@ -243,6 +244,66 @@ def fused_sincos(code):
     return "\n".join(lines) + "\n"
 
 
+_MUL_RE = re.compile(r"^(\s*)(a\d+)=(?:\((a\d+)\*(a\d+)\)|casadi_sq\((a\d+)\));$")
+_ADD_RE = re.compile(r"^(\s*)(a\d+)=\((a\d+)([+-])(a\d+)\);$")
+
+
+def fused_multiply_add(code):
+    """t=(x*y); … u=(t±v) → u=usps_fma(±x, y, ∓v) where that add is t's only use (and x, y are unchanged
+    in between): one rounding fewer in single precision (a Cortex-M4F vfma), and in double the same
+    multiply then add, bit for bit (usps_real.h). What -ffp-contract=fast would do, without the flag."""
+    lines = code.splitlines()
+    tokens = [set(re.findall(r"\ba\d+\b", line)) for line in lines]
+    assigned = [(_ASSIGN_RE.match(line) or [None, None])[1] for line in lines]
+    dead = set()
+    for i, line in enumerate(lines):
+        m = _MUL_RE.match(line)
+        if not m:
+            continue
+        indent, t, x, y, sq = m.groups()
+        x, y = (sq, sq) if sq else (x, y)
+        # t may be x or y (CasADi reuses its variables): with line i gone t keeps x's old value, which is
+        # what the fma needs, and nothing reads t before line j or after it
+        # the next line that mentions t must be an add or subtract using it once
+        j = next((k for k in range(i + 1, len(lines)) if t in tokens[k] or _FUNCTION_RE.match(lines[k])), None)
+        add = _ADD_RE.match(lines[j]) if j is not None else None
+        if not add or [add.group(3), add.group(5)].count(t) != 1:
+            continue
+        if any(assigned[k] in (x, y) for k in range(i + 1, j)):
+            continue
+        # … and t dead after it: assigned there, or next mentioned by an assignment that does not read it
+        if assigned[j] != t:
+            k = next((k for k in range(j + 1, len(lines)) if t in tokens[k] or _FUNCTION_RE.match(lines[k])
+                      or lines[k].startswith("}")), None)
+            if k is not None and t in tokens[k] and not (assigned[k] == t and
+                                                          t not in re.findall(r"\ba\d+\b", lines[k].split("=", 1)[1])):
+                continue
+        _, u, p, op, q = add.groups()
+        if p == t:  # t + q, t - q
+            other = q if op == "+" else f"-{q}"
+            lines[j] = f"{indent}{u}=usps_fma({x},{y},{other});"
+        else:  # p + t, p - t
+            lines[j] = f"{indent}{u}=usps_fma({x if op == '+' else '-' + x},{y},{p});"
+        tokens[j] = set(re.findall(r"\ba\d+\b", lines[j]))
+        dead.add(i)
+    return _declared_only_used("\n".join(line for i, line in enumerate(lines) if i not in dead) + "\n")
+
+
+def _declared_only_used(code):
+    """Drop work variables no statement mentions any more from CasADi's declarations (-Wunused clean)."""
+    used = collections.Counter(re.findall(r"\ba\d+\b", code))
+    out = []
+    for line in code.splitlines():
+        m = re.match(r"^(\s*)casadi_real ((?:a\d+, )*a\d+);$", line)
+        if m:
+            names = [v for v in m.group(2).split(", ") if used[v] > 1]
+            if not names:
+                continue
+            line = f"{m.group(1)}casadi_real {', '.join(names)};"
+        out.append(line)
+    return "\n".join(out) + "\n"
+
+
 def generate(functions, basename, prefix, source, doc=""):
     """Emit ``basename``.c/.h for CasADi functions; returns {filename: text}.
 
@@ -273,5 +334,5 @@ def generate(functions, basename, prefix, source, doc=""):
     h = (banner + f"#ifndef {guard}\n#define {guard}\n\n#include \"usps_real.h\"\n\n" + doc
          + "/* Operation counts per call:\n" + ops + " */\n\n" + portable_c(h_text)
          + f"\n#endif /* {guard} */\n")
-    c = banner + f"#include \"{basename}.h\"\n" + fused_sincos(portable_c(c_text))
+    c = banner + f"#include \"{basename}.h\"\n" + fused_multiply_add(fused_sincos(portable_c(c_text)))
     return {basename + ".c": c, basename + ".h": h}
