@@ -27,8 +27,9 @@ int main(void) {
     }
     ++n;
   }
-  printf("%ld %.3g %.3g %g %g\n", n, worst, worst_sub, (double)usps_pow_nonneg(0.0f, 0.8f),
-         (double)usps_pow_nonneg(1.0f, 0.37f));
+  printf("%ld %.3g %.3g %g %g %g %g\n", n, worst, worst_sub, (double)usps_pow_nonneg(0.0f, 0.8f),
+         (double)usps_pow_nonneg(1.0f, 0.37f), (double)usps_pow_nonneg(NAN, 0.8f),
+         (double)usps_pow_nonneg(INFINITY, 0.8f));
   return 0;
 }
 """
@@ -40,11 +41,12 @@ def test_fast_power_meets_its_stated_bound(tmp_path):
     exe = tmp_path / "pow"
     subprocess.run(["gcc", *[f for f in STRICT if f != "-Wmissing-prototypes"], "-O2", "-DUSPS_SINGLE_PRECISION",
                     f"-I{GENERATED}", str(src), str(GENERATED / "usps_math.c"), "-o", str(exe), "-lm"], check=True)
-    n, worst, worst_sub, at_zero, at_one = subprocess.run([str(exe)], capture_output=True, text=True,
+    n, worst, worst_sub, at_zero, at_one, at_nan, at_inf = subprocess.run([str(exe)], capture_output=True, text=True,
                                                           check=True).stdout.split()
     assert int(n) > 1_900_000
     assert float(worst) <= 1.4e-7 and float(worst_sub) <= 1.4e-7, (worst, worst_sub)
     assert float(at_zero) == 0.0 and float(at_one) == 1.0
+    assert at_nan.lstrip("-") == "nan" and at_inf == "inf"  # NaN stays NaN, inf stays inf
 
 
 # Each function over random floats of every binade up to 2^20, dense on [-8, 8] and [-1, 1], the floats on
