@@ -43,7 +43,7 @@ COST_TARGETS = {
 }
 # regression ceilings on the single-precision step (instructions), a little above what is measured now;
 # the goal is 2000 for (18) and 2300 for (20)
-COST_CEILING = {18: 2750, 20: 2900}
+COST_CEILING = {18: 2450, 20: 2600}
 # budgets stated in the README (single precision, USPS_ONLY_CONTROLLER=18)
 BUDGET = {"control_flash": 8 * 1024, "control_stack": 1024}
 FORBIDDEN = re.compile(r"^(malloc|calloc|realloc|free|_malloc_r|_free_r|printf|puts|putchar|fopen|fwrite|fprintf|"

@@ -308,8 +308,11 @@ SWEEP_RUNS = int(os.environ.get("USPS_BENCH_SWEEP_RUNS", "200000"))
 
 
 def sweep_engines():
-    """SWEEP_RUNS Fig. 2(a) runs (30 s at 5 ms) with --engine dask --workers 2 against --engine threads with 2
-    threads, one after the other in the same run, the same chunks; both results compared bit for bit."""
+    """SWEEP_RUNS Fig. 2(a) runs (30 s at 5 ms) per engine, --engine dask --workers 2 against --engine threads
+    with 2 threads, in interleaved halves (threads, Dask, Dask, threads: drifts of this shared machine fall on
+    both), the same chunks; each half's results compared bit for bit across engines. Wall time and CPU time
+    (this process, and the LocalCluster's worker processes once they exit) per engine."""
+    import resource
     import shutil
 
     from usps import cli, scenarios, sweep
@@ -317,23 +320,37 @@ def sweep_engines():
     sc = scenarios.load("fig2a")
     varies = cli.default_varies(sc, "pd", 0.5, 10.0)
     tmp = pathlib.Path(tempfile.mkdtemp())
-    out = {}
+    wall = {"threads": 0.0, "dask": 0.0}
+    cpu = {"threads": 0.0, "dask": 0.0}
+    legs, same = [], True
+
+    def cpu_now():
+        own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
     try:
-        for engine, kw in (("threads", dict(threads=2)), ("dask", dict(engine="dask", workers=2))):
-            t0 = time.perf_counter()
-            sweep.run(sc, varies, n=SWEEP_RUNS, out=tmp / engine, duration=30.0, dt=0.005, chunk=1024,
-                      controller="pd", **kw)
-            out[engine] = time.perf_counter() - t0
-        a, b = sweep.read(tmp / "threads"), sweep.read(tmp / "dask")
-        same = all(np.array_equal(np.asarray(a.column(c)), np.asarray(b.column(c)))
-                   for c in a.column_names if c != "status_name")
+        for half, engine in ((0, "threads"), (0, "dask"), (1, "dask"), (1, "threads")):
+            kw = dict(threads=2) if engine == "threads" else dict(engine="dask", workers=2)
+            c0, t0 = cpu_now(), time.perf_counter()
+            sweep.run(sc, varies, n=SWEEP_RUNS // 2, seed=half, out=tmp / f"{engine}{half}", duration=30.0,
+                      dt=0.005, chunk=1024, controller="pd", **kw)
+            legs.append({"engine": engine, "half": half, "wall_s": time.perf_counter() - t0,
+                         "cpu_s": cpu_now() - c0})
+            wall[engine] += legs[-1]["wall_s"]
+            cpu[engine] += legs[-1]["cpu_s"]
+        for half in (0, 1):
+            a, b = sweep.read(tmp / f"threads{half}"), sweep.read(tmp / f"dask{half}")
+            same &= all(np.array_equal(np.asarray(a.column(c)), np.asarray(b.column(c)))
+                        for c in a.column_names if c != "status_name")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     cores = 2
-    return {"runs": SWEEP_RUNS, "threads_s": out["threads"], "dask_s": out["dask"],
-            "overhead": out["dask"] / out["threads"] - 1, "identical": same,
-            "runs_per_s_per_core": SWEEP_RUNS / out["threads"] / cores,
-            "estimate_1e7_on_100_cores_s": 1e7 / (SWEEP_RUNS / out["dask"] / cores) / 100}
+    runs = 2 * (SWEEP_RUNS // 2)
+    return {"runs": runs, "threads_s": wall["threads"], "dask_s": wall["dask"], "legs": legs,
+            "overhead": wall["dask"] / wall["threads"] - 1, "cpu_threads_s": cpu["threads"],
+            "cpu_dask_s": cpu["dask"], "cpu_overhead": cpu["dask"] / cpu["threads"] - 1, "identical": same,
+            "runs_per_s_per_core": runs / wall["threads"] / cores,
+            "estimate_1e7_on_100_cores_s": 1e7 / (runs / wall["dask"] / cores) / 100}
 
 
 def derive_time():
@@ -434,12 +451,14 @@ def report(r):
 
 
 def sweep_report(e):
-    return (f"## 6. Sweeps: Dask against threads\n\n{e['runs']} Fig. 2(a) runs (30 s at 5 ms, random initial "
-            f"position ± 0.5 m and swing ± 10°), chunks of 1024: `--engine threads` (2 threads) {e['threads_s']:.1f} s, "
-            f"`--engine dask --workers 2` (a LocalCluster) {e['dask_s']:.1f} s: overhead **{100 * e['overhead']:+.1f} %** "
-            f"(goal ≤ 10 %); results identical bit for bit: {e['identical']}. {e['runs_per_s_per_core']:.0f} runs per "
-            f"second per core; at that rate 10⁷ runs on 100 cores take ≈ {e['estimate_1e7_on_100_cores_s'] / 60:.0f} "
-            "min.\n")
+    legs = ", ".join(f"{leg['engine']} {leg['wall_s']:.1f} s" for leg in e["legs"])
+    return (f"## 6. Sweeps: Dask against threads\n\n{e['runs']} Fig. 2(a) runs per engine (30 s at 5 ms, random "
+            f"initial position ± 0.5 m and swing ± 10°), chunks of 1024, in interleaved halves ({legs}): "
+            f"`--engine threads` (2 threads) {e['threads_s']:.1f} s, `--engine dask --workers 2` (a LocalCluster) "
+            f"{e['dask_s']:.1f} s: wall-time overhead **{100 * e['overhead']:+.1f} %** (goal ≤ 10 %); CPU time "
+            f"{e['cpu_threads_s']:.1f} s against {e['cpu_dask_s']:.1f} s ({100 * e['cpu_overhead']:+.1f} %); results "
+            f"identical bit for bit: {e['identical']}. {e['runs_per_s_per_core']:.0f} runs per second per core; at "
+            f"the Dask rate 10⁷ runs on 100 cores take ≈ {e['estimate_1e7_on_100_cores_s'] / 60:.0f} min.\n")
 
 
 if __name__ == "__main__":
