@@ -248,13 +248,30 @@ _MUL_RE = re.compile(r"^(\s*)(a\d+)=(?:\((a\d+)\*(a\d+)\)|casadi_sq\((a\d+)\));$
 _ADD_RE = re.compile(r"^(\s*)(a\d+)=\((a\d+)([+-])(a\d+)\);$")
 
 
+def _reads(line, v):
+    """Whether a statement reads v (an assignment's own target is not a read)."""
+    rhs = line.split("=", 1)[1] if _ASSIGN_RE.match(line) else line
+    return v in re.findall(r"\ba\d+\b", rhs)
+
+
 def fused_multiply_add(code):
     """t=(x*y); … u=(t±v) → u=usps_fma(±x, y, ∓v) where that add is t's only use (and x, y are unchanged
     in between): one rounding fewer in single precision (a Cortex-M4F vfma), and in double the same
-    multiply then add, bit for bit (usps_real.h). What -ffp-contract=fast would do, without the flag."""
+    multiply then add, bit for bit (usps_real.h). What -ffp-contract=fast would do, without the flag.
+
+    t may be x or y (CasADi reuses its variables): with the multiply gone t keeps x's old value, which is
+    what the fma reads, and nothing reads t between the two lines or after the add."""
     lines = code.splitlines()
-    tokens = [set(re.findall(r"\ba\d+\b", line)) for line in lines]
     assigned = [(_ASSIGN_RE.match(line) or [None, None])[1] for line in lines]
+
+    def next_mention(v, start):  # within the function
+        for k in range(start, len(lines)):
+            if _FUNCTION_RE.match(lines[k]) or lines[k].startswith("}"):
+                return None
+            if re.search(rf"\b{v}\b", lines[k]):
+                return k
+        return None
+
     dead = set()
     for i, line in enumerate(lines):
         m = _MUL_RE.match(line)
@@ -262,29 +279,22 @@ def fused_multiply_add(code):
             continue
         indent, t, x, y, sq = m.groups()
         x, y = (sq, sq) if sq else (x, y)
-        # t may be x or y (CasADi reuses its variables): with line i gone t keeps x's old value, which is
-        # what the fma needs, and nothing reads t before line j or after it
-        # the next line that mentions t must be an add or subtract using it once
-        j = next((k for k in range(i + 1, len(lines)) if t in tokens[k] or _FUNCTION_RE.match(lines[k])), None)
+        j = next_mention(t, i + 1)
         add = _ADD_RE.match(lines[j]) if j is not None else None
         if not add or [add.group(3), add.group(5)].count(t) != 1:
             continue
         if any(assigned[k] in (x, y) for k in range(i + 1, j)):
             continue
-        # … and t dead after it: assigned there, or next mentioned by an assignment that does not read it
-        if assigned[j] != t:
-            k = next((k for k in range(j + 1, len(lines)) if t in tokens[k] or _FUNCTION_RE.match(lines[k])
-                      or lines[k].startswith("}")), None)
-            if k is not None and t in tokens[k] and not (assigned[k] == t and
-                                                          t not in re.findall(r"\ba\d+\b", lines[k].split("=", 1)[1])):
+        if assigned[j] != t:  # t must be dead after the add: next mentioned (if at all) by an overwrite
+            k = next_mention(t, j + 1)
+            if k is not None and (assigned[k] != t or _reads(lines[k], t)):
                 continue
         _, u, p, op, q = add.groups()
         if p == t:  # t + q, t - q
-            other = q if op == "+" else f"-{q}"
-            lines[j] = f"{indent}{u}=usps_fma({x},{y},{other});"
+            lines[j] = f"{indent}{u}=usps_fma({x},{y},{q if op == '+' else '-' + q});"
         else:  # p + t, p - t
             lines[j] = f"{indent}{u}=usps_fma({x if op == '+' else '-' + x},{y},{p});"
-        tokens[j] = set(re.findall(r"\ba\d+\b", lines[j]))
+        lines[i] = ""  # mentions nothing now
         dead.add(i)
     return _declared_only_used("\n".join(line for i, line in enumerate(lines) if i not in dead) + "\n")
 
