@@ -35,14 +35,18 @@ int main(void) {
 """
 
 
-def test_fast_power_meets_its_stated_bound(tmp_path):
-    src = tmp_path / "pow.c"
-    src.write_text(PROGRAM)
-    exe = tmp_path / "pow"
+def single_precision_output(tmp_path, name, program):
+    """What `program`, built strict in single precision against usps_math.c, prints, split into fields."""
+    src = tmp_path / f"{name}.c"
+    src.write_text(program)
+    exe = tmp_path / name
     subprocess.run(["gcc", *[f for f in STRICT if f != "-Wmissing-prototypes"], "-O2", "-DUSPS_SINGLE_PRECISION",
                     f"-I{GENERATED}", str(src), str(GENERATED / "usps_math.c"), "-o", str(exe), "-lm"], check=True)
-    n, worst, worst_sub, at_zero, at_one, at_nan, at_inf = subprocess.run([str(exe)], capture_output=True, text=True,
-                                                          check=True).stdout.split()
+    return subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+
+
+def test_fast_power_meets_its_stated_bound(tmp_path):
+    n, worst, worst_sub, at_zero, at_one, at_nan, at_inf = single_precision_output(tmp_path, "pow", PROGRAM)
     assert int(n) > 1_900_000
     assert float(worst) <= 1.4e-7 and float(worst_sub) <= 1.4e-7, (worst, worst_sub)
     assert float(at_zero) == 0.0 and float(at_one) == 1.0
@@ -123,12 +127,7 @@ int main(void) {
 
 
 def test_fast_functions_meet_their_stated_bounds(tmp_path):
-    src = tmp_path / "functions.c"
-    src.write_text(FUNCTIONS)
-    exe = tmp_path / "functions"
-    subprocess.run(["gcc", *[f for f in STRICT if f != "-Wmissing-prototypes"], "-O2", "-DUSPS_SINGLE_PRECISION",
-                    f"-I{GENERATED}", str(src), str(GENERATED / "usps_math.c"), "-o", str(exe), "-lm"], check=True)
-    fields = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    fields = single_precision_output(tmp_path, "functions", FUNCTIONS)
     n, fused_differs, ceil_differs = int(fields[0]), int(fields[7]), int(fields[8])
     worst = dict(zip(("sin", "cos", "tan", "asin", "atan", "tanh"), map(float, fields[1:7])))
     print("worst error in ulps:", worst)
