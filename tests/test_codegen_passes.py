@@ -1,0 +1,49 @@
+"""The text passes derive/codegen.py runs over CasADi's C: what they fuse, and where they must not."""
+
+from derive.codegen import fused_multiply_add, fused_sincos
+
+HEAD = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {"
+
+
+def body(*lines):
+    return "\n".join(f"  {line}" for line in lines) + "\n"
+
+
+def test_a_product_fuses_into_the_one_add_that_consumes_it():
+    assert fused_multiply_add(body("a1=(a2*a3);", "a4=(a4+a1);")) == body("a4=usps_fma(a2,a3,a4);")
+    assert fused_multiply_add(body("a1=(a2*a3);", "a4=(a5-a1);")) == body("a4=usps_fma(-a2,a3,a5);")
+    assert fused_multiply_add(body("a1=(a2*a3);", "a4=(a1-a5);")) == body("a4=usps_fma(a2,a3,-a5);")
+    assert fused_multiply_add(body("a1=casadi_sq(a2);", "a4=(a1+a5);")) == body("a4=usps_fma(a2,a2,a5);")
+
+
+def test_casadi_reusing_the_factor_as_the_product_still_fuses():
+    # a2 is overwritten by the product; without the multiply it keeps the factor the fma needs, and the
+    # next line overwrites it anyway
+    src = body("a2=(a2*a3);", "a4=(a4-a2);", "a2=(a5+a6);")
+    assert fused_multiply_add(src) == body("a4=usps_fma(-a2,a3,a4);", "a2=(a5+a6);")
+
+
+def test_no_fusion_where_the_product_or_its_factors_are_needed_elsewhere():
+    read_again = body("a1=(a2*a3);", "a4=(a4+a1);", "a6=(a1*a7);")
+    factor_changes = body("a1=(a2*a3);", "a2=(a8+a9);", "a4=(a4+a1);")
+    not_an_add = body("a1=(a2*a3);", "a4=(a1/a5);")
+    read_by_overwrite = body("a1=(a2*a3);", "a4=(a4+a1);", "a1=(a1+a7);")
+    squared = body("a1=(a2*a3);", "a4=(a1+a1);")
+    for src in (read_again, factor_changes, not_an_add, read_by_overwrite, squared):
+        assert fused_multiply_add(src) == src
+
+
+def test_sin_and_cos_of_one_value_share_one_call_and_tan_follows():
+    src = HEAD + "\n" + body("a1=usps_sin(a0);", "a5=(a1*a1);", "a2=usps_cos(a0);", "a3=usps_tan(a0);") + "}\n"
+    out = fused_sincos(src)
+    assert out == (HEAD + "\n  casadi_real usps_s0, usps_c0;\n"
+                   + body("usps_sincos(a0, &usps_s0, &usps_c0);", "a1=usps_s0;", "a5=(a1*a1);", "a2=usps_c0;",
+                          "a3=usps_tan_sc(a0, usps_s0, usps_c0);") + "}\n")
+
+
+def test_no_pair_across_a_new_value():
+    changed = HEAD + "\n" + body("a1=usps_sin(a0);", "a0=(a0+a4);", "a2=usps_cos(a0);") + "}\n"
+    overwritten_by_the_first = HEAD + "\n" + body("a0=usps_sin(a0);", "a2=usps_cos(a0);") + "}\n"
+    tan_of_a_new_value = HEAD + "\n" + body("a0=usps_tan(a0);") + "}\n"
+    for src in (changed, overwritten_by_the_first, tan_of_a_new_value):
+        assert fused_sincos(src) == src
