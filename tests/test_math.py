@@ -2,6 +2,8 @@
 
 import subprocess
 
+import pytest
+
 from tests.cbuild import GENERATED, STRICT
 
 PROGRAM = r"""
@@ -35,18 +37,23 @@ int main(void) {
 """
 
 
-def single_precision_output(tmp_path, name, program):
-    """What `program`, built strict in single precision against usps_math.c, prints, split into fields."""
+def single_precision_output(tmp_path, name, program, fma=True):
+    """What `program`, built strict in single precision against usps_math.c, prints, split into fields.
+
+    fma: the build of a target with a hardware fma (Cortex-M4F): the host's fmaf rounds the same way, in
+    software if need be; without it, the build of a soft-float target."""
     src = tmp_path / f"{name}.c"
     src.write_text(program)
     exe = tmp_path / name
     subprocess.run(["gcc", *[f for f in STRICT if f != "-Wmissing-prototypes"], "-O2", "-DUSPS_SINGLE_PRECISION",
-                    f"-I{GENERATED}", str(src), str(GENERATED / "usps_math.c"), "-o", str(exe), "-lm"], check=True)
+                    *(["-DUSPS_USE_FMA"] if fma else []), f"-I{GENERATED}", str(src),
+                    str(GENERATED / "usps_math.c"), "-o", str(exe), "-lm"], check=True)
     return subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
 
 
-def test_fast_power_meets_its_stated_bound(tmp_path):
-    n, worst, worst_sub, at_zero, at_one, at_nan, at_inf = single_precision_output(tmp_path, "pow", PROGRAM)
+@pytest.mark.parametrize("fma", [True, False], ids=["hardware-fma", "no-fma"])
+def test_fast_power_meets_its_stated_bound(tmp_path, fma):
+    n, worst, worst_sub, at_zero, at_one, at_nan, at_inf = single_precision_output(tmp_path, "pow", PROGRAM, fma)
     assert int(n) > 1_900_000
     assert float(worst) <= 1.4e-7 and float(worst_sub) <= 1.4e-7, (worst, worst_sub)
     assert float(at_zero) == 0.0 and float(at_one) == 1.0
