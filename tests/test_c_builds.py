@@ -66,7 +66,9 @@ def test_readme_per_tick_example_compiles(tmp_path, lang):
 
 # what the compiler and the platform define; everything else with a reserved spelling would be ours
 PLATFORM = {"__cplusplus", "__FAST_MATH__", "__FINITE_MATH_ONLY__", "__GNUC__", "__STDC_VERSION__", "__WIN32__",
-            "__CYGWIN__", "_WIN32", "__attribute__", "__declspec"}
+            "__CYGWIN__", "_WIN32", "__attribute__", "__declspec",
+            # how GCC and Clang say that the FPU has a single-precision fma (usps_real.h)
+            "__FP_FAST_FMAF", "__ARM_FEATURE_FMA", "__ARM_FP"}
 
 
 def test_generated_code_uses_no_reserved_identifiers():
