@@ -170,23 +170,70 @@ def unguarded(code):
     return re.sub(r"if \(res\[(\d+)\]!=0\) (res\[\1\]\[\d+\]=)", r"\2", code)
 
 
-def nonneg_pow(code):
-    """usps_pow(b, a) → usps_pow_nonneg(b, a) where b was just assigned fabs(...), as sig^a(x) = sign(x)|x|^a is.
+_SIGN_RE = re.compile(r"^\s*(a\d+)=casadi_sign\((a\d+)\);$")
 
-    Refuses (AssertionError) a power whose base is not such an absolute value: the cheap power is only
-    defined for b >= 0."""
-    last = {}
-    out = []
-    for line in code.splitlines():
-        m = re.match(r"\s*(\w+)=(.*);$", line)
-        call = re.match(r"\s*\w+=usps_pow\((\w+),", line)
-        if call:
-            assert last.get(call.group(1), "").startswith("casadi_fabs("), f"pow of a signed base: {line}"
-            line = line.replace("usps_pow(", "usps_pow_nonneg(")
-        if m:
-            last[m.group(1)] = m.group(2)
-        out.append(line)
-    return "\n".join(out) + "\n"
+
+def signed_power(code):
+    """sig^a(v) = sign(v)|v|^a (17) as CasADi prints it,
+        s=casadi_sign(v); v=casadi_fabs(v); …; v=usps_pow(v,e); s=(s*v);
+    → s=usps_sig_pow(v,e) where the power stood. In double usps_sig_pow is those operations (usps_real.h,
+    bit for bit); in single one call keeps the sign in a bit instead of a compare, a branch and a multiply.
+
+    Refuses (AssertionError) any other power: the kernels' only powers are those of sig^a, and the fast
+    power is defined for them alone."""
+    lines = code.splitlines()
+    drop = set()
+    for i, line in enumerate(lines):
+        m = _SIGN_RE.match(line)
+        if not m:
+            continue
+        s, v = m.groups()
+        assert lines[i + 1].strip() == f"{v}=casadi_fabs({v});", f"sign without |v|: {line}"
+        j = next(k for k in range(i + 2, len(lines)) if "usps_pow(" in lines[k])
+        power = re.match(rf"^(\s*){v}=usps_pow\({v},(a\d+)\);$", lines[j])
+        assert power and lines[j + 1].strip() in (f"{s}=({s}*{v});", f"{s}=({v}*{s});"), f"not sig^a: {lines[j]}"
+        # v keeps its signed value now: nothing in between may read or write it or s, nor read v after
+        assert not any(re.search(rf"\b({s}|{v})\b", lines[k]) for k in range(i + 2, j)), f"v or s in use: {line}"
+        assert _dead_after(lines, v, j + 2), f"|v|^a read again: {line}"
+        lines[j] = f"{power.group(1)}{s}=usps_sig_pow({v},{power.group(2)});"
+        drop.update((i, i + 1, j + 1))
+    out = [line for k, line in enumerate(lines) if k not in drop]
+    assert not any("usps_pow(" in line for line in out), "a power that is not sig^a"
+    return _unused_helpers_dropped("\n".join(out) + "\n")
+
+
+def _unused_helpers_dropped(code):
+    """Drop CasADi's static helper functions (casadi_sign, casadi_fabs, …) nothing calls any more
+    (-Wunused-function clean)."""
+    lines = code.splitlines()
+    for name in re.findall(r"^static casadi_real (casadi_\w+)\(", code, re.M):
+        if len(re.findall(rf"\b{name}\(", code)) > 1:
+            continue
+        first = next(k for k, line in enumerate(lines) if line.startswith(f"static casadi_real {name}("))
+        last = first if lines[first].endswith("}") else next(k for k in range(first, len(lines)) if lines[k] == "}")
+        del lines[first:last + 2 if last + 1 < len(lines) and not lines[last + 1] else last + 1]
+    return "\n".join(lines) + "\n"
+
+
+_POINTER_RE = re.compile(r"\b(arg|res)\[(\d+)\]\[")
+
+
+def hoisted_pointers(code):
+    """arg[i][k] and res[i][k] → usps_argi[k], usps_resi[k], the pointers read once at the top of the
+    function: for all the compiler knows a math call could change arg[] and res[], so the kernel reloaded
+    each pointer after every call; locals stay in registers. The same loads and stores of values."""
+    lines = code.splitlines()
+    for i, line in enumerate(lines):
+        if not _FUNCTION_RE.match(line):
+            continue
+        end = next(k for k in range(i + 1, len(lines)) if lines[k].startswith("}"))
+        used = sorted({(m.group(1), int(m.group(2))) for k in range(i + 1, end)
+                       for m in _POINTER_RE.finditer(lines[k])}, key=lambda u: (u[0] != "arg", u[1]))
+        for k in range(i + 1, end):
+            lines[k] = _POINTER_RE.sub(r"usps_\1\2[", lines[k])
+        lines[i] += "".join(f"\n  {'const casadi_real' if kind == 'arg' else 'casadi_real'}* usps_{kind}{n} = {kind}[{n}];"
+                            for kind, n in used)
+    return "\n".join(lines) + "\n"
 
 
 _TRIG_RE = re.compile(r"^(\s*)(a\d+)=usps_(sin|cos|tan)\((a\d+)\);$")
@@ -254,6 +301,22 @@ def _reads(line, v):
     return v in re.findall(r"\ba\d+\b", rhs)
 
 
+def _next_mention(lines, v, start):
+    """The first line from start on, within the function, that mentions v (None if none does)."""
+    for k in range(start, len(lines)):
+        if _FUNCTION_RE.match(lines[k]) or lines[k].startswith("}"):
+            return None
+        if re.search(rf"\b{v}\b", lines[k]):
+            return k
+    return None
+
+
+def _dead_after(lines, v, start):
+    """Whether v's value is never read from start on: next mentioned (if at all) by an overwrite."""
+    k = _next_mention(lines, v, start)
+    return k is None or ((_ASSIGN_RE.match(lines[k]) or [None, None])[1] == v and not _reads(lines[k], v))
+
+
 def fused_multiply_add(code):
     """t=(x*y); … u=(t±v) → u=usps_fma(±x, y, ∓v) where that add is t's only use (and x, y are unchanged
     in between): one rounding fewer in single precision (a Cortex-M4F vfma), and in double the same
@@ -264,14 +327,6 @@ def fused_multiply_add(code):
     lines = code.splitlines()
     assigned = [(_ASSIGN_RE.match(line) or [None, None])[1] for line in lines]
 
-    def next_mention(v, start):  # within the function
-        for k in range(start, len(lines)):
-            if _FUNCTION_RE.match(lines[k]) or lines[k].startswith("}"):
-                return None
-            if re.search(rf"\b{v}\b", lines[k]):
-                return k
-        return None
-
     dead = set()
     for i, line in enumerate(lines):
         m = _MUL_RE.match(line)
@@ -279,16 +334,14 @@ def fused_multiply_add(code):
             continue
         indent, t, x, y, sq = m.groups()
         x, y = (sq, sq) if sq else (x, y)
-        j = next_mention(t, i + 1)
+        j = _next_mention(lines, t, i + 1)
         add = _ADD_RE.match(lines[j]) if j is not None else None
         if not add or [add.group(3), add.group(5)].count(t) != 1:
             continue
         if any(assigned[k] in (x, y) for k in range(i + 1, j)):
             continue
-        if assigned[j] != t:  # t must be dead after the add: next mentioned (if at all) by an overwrite
-            k = next_mention(t, j + 1)
-            if k is not None and (assigned[k] != t or _reads(lines[k], t)):
-                continue
+        if assigned[j] != t and not _dead_after(lines, t, j + 1):
+            continue
         _, u, p, op, q = add.groups()
         if p == t:  # t + q, t - q
             lines[j] = f"{indent}{u}=usps_fma({x},{y},{q if op == '+' else '-' + q});"

@@ -1,6 +1,8 @@
 """The text passes derive/codegen.py runs over CasADi's C: what they fuse, and where they must not."""
 
-from derive.codegen import fused_multiply_add, fused_sincos
+import pytest
+
+from derive.codegen import fused_multiply_add, fused_sincos, hoisted_pointers, signed_power
 
 HEAD = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {"
 
@@ -47,3 +49,34 @@ def test_no_pair_across_a_new_value():
     tan_of_a_new_value = HEAD + "\n" + body("a0=usps_tan(a0);") + "}\n"
     for src in (changed, overwritten_by_the_first, tan_of_a_new_value):
         assert fused_sincos(src) == src
+
+
+SIGN_HELPERS = ("static casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}\n\n"
+                "static casadi_real casadi_fabs(casadi_real x) {\n  return usps_fabs(x);\n}\n\n")
+
+
+def test_sign_times_power_of_the_absolute_value_is_one_signed_power():
+    src = SIGN_HELPERS + HEAD + "\n" + body("a2=casadi_sign(a1);", "a1=casadi_fabs(a1);", "a3=arg[6][18];",
+                                            "a1=usps_pow(a1,a3);", "a2=(a2*a1);", "a4=(a4*a2);", "a1=(a5+a6);") + "}\n"
+    # the helpers nothing calls any more go too (-Wunused-function)
+    assert signed_power(src) == HEAD + "\n" + body("a3=arg[6][18];", "a2=usps_sig_pow(a1,a3);", "a4=(a4*a2);",
+                                                   "a1=(a5+a6);") + "}\n"
+
+
+def test_a_power_that_is_not_sig_a_is_refused():
+    signed_base = HEAD + "\n" + body("a1=usps_pow(a1,a3);") + "}\n"
+    base_read_between = HEAD + "\n" + body("a2=casadi_sign(a1);", "a1=casadi_fabs(a1);", "a7=(a1+a3);",
+                                           "a1=usps_pow(a1,a3);", "a2=(a2*a1);") + "}\n"
+    power_read_after = HEAD + "\n" + body("a2=casadi_sign(a1);", "a1=casadi_fabs(a1);", "a1=usps_pow(a1,a3);",
+                                          "a2=(a2*a1);", "a7=(a1+a2);") + "}\n"
+    for src in (signed_base, base_read_between, power_read_after):
+        with pytest.raises(AssertionError):
+            signed_power(src)
+
+
+def test_argument_and_result_pointers_are_read_once():
+    src = HEAD + "\n" + body("a1=arg[6][2];", "a2=usps_sin(a1);", "res[1][0]=(a2+arg[0][1]);") + "}\n"
+    assert hoisted_pointers(src) == (HEAD + "\n  const casadi_real* usps_arg0 = arg[0];"
+                                     "\n  const casadi_real* usps_arg6 = arg[6];\n  casadi_real* usps_res1 = res[1];\n"
+                                     + body("a1=usps_arg6[2];", "a2=usps_sin(a1);", "res1[0]=(a2+usps_arg0[1]);"
+                                            .replace("res1", "usps_res1")) + "}\n")

@@ -13,15 +13,18 @@ PROGRAM = r"""
 #include "usps_real.h"
 int main(void) {
   double worst = 0, worst_sub = 0;
-  long n = 0;
+  long n = 0, sign_wrong = 0;
   srand(7);
   for (int i = 0; i < 2000000; ++i) {
-    /* every binade of float, normal and subnormal inputs, a in (0, 1] and the other exponent 2a/(1+a) */
+    /* every binade of float, normal and subnormal inputs, both signs, a in (0, 1] and the other exponent 2a/(1+a) */
     float x = (float)ldexp((double)rand() / RAND_MAX + 0.5, (rand() % 280) - 149);
     float a = (float)((rand() % 1000 + 1) / 1000.0);
     if (i % 2) a = 2 * a / (1 + a);
-    double want = pow((double)x, (double)a), got = usps_pow_nonneg(x, a);
+    if (i % 3 == 0) x = -x;
+    double want = pow(fabs((double)x), (double)a), got = usps_sig_pow(x, a);
     if (want > 3.4028234e38) continue;
+    if ((got < 0) != (x < 0)) ++sign_wrong;
+    got = fabs(got);
     if (want < 1.17549435e-38) {
       if (fabs(got - want) / 1.17549435e-38 > worst_sub) worst_sub = fabs(got - want) / 1.17549435e-38;
     } else if (fabs(got - want) / want > worst) {
@@ -29,9 +32,11 @@ int main(void) {
     }
     ++n;
   }
-  printf("%ld %.3g %.3g %g %g %g %g\n", n, worst, worst_sub, (double)usps_pow_nonneg(0.0f, 0.8f),
-         (double)usps_pow_nonneg(1.0f, 0.37f), (double)usps_pow_nonneg(NAN, 0.8f),
-         (double)usps_pow_nonneg(INFINITY, 0.8f));
+  printf("%ld %ld %.3g %.3g", n, sign_wrong, worst, worst_sub);
+  /* the values sign(x) |x|^a keeps: +-0 (with its sign), +-1, NaN, +-inf */
+  printf(" %g %d %g %g %g %g %g\n", (double)usps_sig_pow(0.0f, 0.8f), signbit(usps_sig_pow(-0.0f, 0.8f)) != 0,
+         (double)usps_sig_pow(1.0f, 0.37f), (double)usps_sig_pow(-1.0f, 0.37f), (double)usps_sig_pow(NAN, 0.8f),
+         (double)usps_sig_pow(INFINITY, 0.8f), (double)usps_sig_pow(-INFINITY, 0.8f));
   return 0;
 }
 """
@@ -53,11 +58,13 @@ def single_precision_output(tmp_path, name, program, fma=True):
 
 @pytest.mark.parametrize("fma", [True, False], ids=["hardware-fma", "no-fma"])
 def test_fast_power_meets_its_stated_bound(tmp_path, fma):
-    n, worst, worst_sub, at_zero, at_one, at_nan, at_inf = single_precision_output(tmp_path, "pow", PROGRAM, fma)
-    assert int(n) > 1_900_000
+    (n, sign_wrong, worst, worst_sub, at_zero, negative_zero_kept, at_one, at_minus_one, at_nan, at_inf,
+     at_minus_inf) = single_precision_output(tmp_path, "pow", PROGRAM, fma)
+    assert int(n) > 1_900_000 and int(sign_wrong) == 0
     assert float(worst) <= 1.4e-7 and float(worst_sub) <= 1.4e-7, (worst, worst_sub)
-    assert float(at_zero) == 0.0 and float(at_one) == 1.0
-    assert at_nan.lstrip("-") == "nan" and at_inf == "inf"  # NaN stays NaN, inf stays inf
+    assert float(at_zero) == 0.0 and negative_zero_kept == "1"
+    assert float(at_one) == 1.0 and float(at_minus_one) == -1.0
+    assert at_nan.lstrip("-") == "nan" and at_inf == "inf" and at_minus_inf == "-inf"
 
 
 # Each function over random floats of every binade up to 2^20, dense on [-8, 8] and [-1, 1], the floats on
