@@ -117,8 +117,9 @@ def controller_outputs():
                                       doc=controllers.kernel_doc(position, equation, saturation, False, False)))
     for f in kernels:
         # only usps_controller.c calls the kernels, always with every pointer valid; their only powers are
-        # those of sig^a (17)
-        files[f.name() + ".c"] = codegen.hoisted_pointers(codegen.signed_power(codegen.unguarded(files[f.name() + ".c"])))
+        # those of sig^a (17); they return 0 iff every output is finite
+        code = codegen.signed_power(codegen.unguarded(files[f.name() + ".c"]))
+        files[f.name() + ".c"] = codegen.hoisted_pointers(codegen.finite_outputs(code))
     # CasADi reports VM work sizes (sz_w), but its SX C code keeps every temporary in locals: size the
     # caller's work arrays by what the emitted code actually indexes, so firmware stacks stay small
     uses_work = any(re.search(r"\bw\[|\biw\[", files[f.name() + ".c"]) for f in kernels)

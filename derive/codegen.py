@@ -215,6 +215,29 @@ def _unused_helpers_dropped(code):
     return "\n".join(lines) + "\n"
 
 
+_OUTPUT_RE = re.compile(r"^(\s*)res\[\d+\]\[\d+\]=(a\d+);$")
+
+
+def finite_outputs(code):
+    """The kernel's return value: 0 iff every output it wrote is finite, from the zero sum z += v * 0 taken as
+    each value is stored (NaN and inf make it NaN), while the value is still in a register; the caller then
+    reads none of them back to check. The outputs themselves are unchanged."""
+    lines = code.splitlines()
+    for i, line in enumerate(lines):
+        if _FUNCTION_RE.match(line):
+            lines[i] += "\n  casadi_real usps_z=USPS_R(0.);"
+            end = next(k for k in range(i + 1, len(lines)) if lines[k].startswith("}"))
+            assert lines[end - 1] == "  return 0;", lines[end - 1]
+            lines[end - 1] = "  return usps_z <= USPS_R(0.) ? 0 : 1;"
+            continue
+        out = _OUTPUT_RE.match(line)
+        if out:
+            lines[i] += f"\n{out.group(1)}usps_z=usps_fma({out.group(2)},USPS_R(0.),usps_z);"
+        else:
+            assert not re.match(r"^\s*res\[", line), f"an output not stored from a variable: {line}"
+    return "\n".join(lines) + "\n"
+
+
 _POINTER_RE = re.compile(r"\b(arg|res)\[(\d+)\]\[")
 
 

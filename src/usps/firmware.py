@@ -41,9 +41,9 @@ COST_TARGETS = {
     "Cortex-M7, double": (["-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard"], [],
                           ["-M", "mps2-an500", "-cpu", "cortex-m7"]),
 }
-# regression ceilings on the single-precision step (instructions), a little above what is measured now;
-# the goal is 2000 for (18) and 2300 for (20)
-COST_CEILING = {18: 2450, 20: 2600}
+# ceilings on the single-precision step (instructions, the full-checked usps_control_*): the cycle goal,
+# (18) <= 2000 and (20) <= 2300, held as a regression test
+COST_CEILING = {18: 2000, 20: 2300}
 # budgets stated in the README (single precision, USPS_ONLY_CONTROLLER=18)
 BUDGET = {"control_flash": 8 * 1024, "control_stack": 1024}
 FORBIDDEN = re.compile(r"^(malloc|calloc|realloc|free|_malloc_r|_free_r|printf|puts|putchar|fopen|fwrite|fprintf|"
