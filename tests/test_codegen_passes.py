@@ -2,7 +2,7 @@
 
 import pytest
 
-from derive.codegen import fused_multiply_add, fused_sincos, hoisted_pointers, signed_power
+from derive.codegen import finite_outputs, fused_multiply_add, fused_sincos, hoisted_pointers, signed_power
 
 HEAD = "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {"
 
@@ -80,3 +80,14 @@ def test_argument_and_result_pointers_are_read_once():
                                      "\n  const casadi_real* usps_arg6 = arg[6];\n  casadi_real* usps_res1 = res[1];\n"
                                      + body("a1=usps_arg6[2];", "a2=usps_sin(a1);", "res1[0]=(a2+usps_arg0[1]);"
                                             .replace("res1", "usps_res1")) + "}\n")
+
+
+def test_each_output_enters_the_zero_sum_the_kernel_returns():
+    src = HEAD + "\n" + body("a1=(a2*a3);", "res[0][0]=a1;", "a4=usps_sin(a1);", "res[1][2]=a4;", "return 0;") + "}\n"
+    assert finite_outputs(src) == (HEAD + "\n  casadi_real usps_z=USPS_R(0.);\n"
+                                   + body("a1=(a2*a3);", "res[0][0]=a1;", "usps_z=usps_fma(a1,USPS_R(0.),usps_z);",
+                                          "a4=usps_sin(a1);", "res[1][2]=a4;",
+                                          "usps_z=usps_fma(a4,USPS_R(0.),usps_z);",
+                                          "return usps_z <= USPS_R(0.) ? 0 : 1;") + "}\n")
+    with pytest.raises(AssertionError):  # an output stored from an expression would escape the sum
+        finite_outputs(HEAD + "\n" + body("res[0][0]=(a1+a2);", "return 0;") + "}\n")

@@ -204,6 +204,10 @@ BAD_INPUTS = {
     "pitch at pi/2": (dict(x=state(theta=math.pi / 2)), "USPS_E_PITCH"),
     "commanded force pointing down": (dict(x=state(qz=20.0)), "USPS_E_THRUST_DIR"),
     "reference NaN": (dict(r=L.reference(np.full((5, 3), math.nan))), "USPS_E_NONFINITE"),
+    # every input finite, the outputs not: F = |F_c| overflows (the kernel reports it, nothing reads them back)
+    "outputs overflow": (dict(r=L.reference(np.array([[1e300, 0, 0]] + [[0, 0, 0]] * 4))), "USPS_E_NONFINITE"),
+    "UAV outputs overflow": (dict(r=L.reference(np.array([[1e300, 0, 0]] + [[0, 0, 0]] * 4)), kind="uav"),
+                             "USPS_E_NONFINITE"),
 }
 
 
@@ -232,6 +236,13 @@ def test_run_stops_with_status_and_keeps_samples():
     status, stop, X, A = L.run(cfg, x0, 0.001, 20000, 1)
     assert status == S["USPS_E_THRUST_DIR"] and 0 < stop < 20000
     assert len(X) == stop + 1 and np.all(np.isfinite(X)) and np.all(np.isfinite(A))
+
+
+def test_single_precision_outputs_that_overflow_are_refused():
+    qd = np.zeros((5, 3))
+    qd[0, 0] = 1e30  # finite in float; (1e30 k)^2 in |F_c| is not
+    assert bindings.lib("single").control(P, Gains(), np.zeros(16), qd)[0] == S["USPS_E_NONFINITE"]
+    assert bindings.lib("single").control(P, Gains(), np.zeros(16), qd / 1e29)[0] == S["USPS_OK"]
 
 
 def test_single_precision_build_runs_the_same_closed_loop():

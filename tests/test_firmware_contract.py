@@ -163,6 +163,10 @@ def test_attitude_loop_alone_checks_its_inputs():
     assert lib.usps_attitude(p, k, ok, ok, cmd, tq) == S["USPS_OK"]
     assert lib.usps_attitude(p, k, ffi.new("usps_real[3]", [0, 1.5, 0]), ok, cmd, tq) == S["USPS_E_PITCH"]
     assert lib.usps_attitude(p, k, ffi.new("usps_real[3]", [0, math.nan, 0]), ok, cmd, tq) == S["USPS_E_NONFINITE"]
+    # finite inputs whose torque overflows (the omega x J omega and W-dot terms): refused, the output untouched
+    tq.tau[0] = SENTINEL
+    assert lib.usps_attitude(p, k, ok, ffi.new("usps_real[3]", [1e200] * 3), cmd, tq) == S["USPS_E_NONFINITE"]
+    assert tq.tau[0] == SENTINEL
     cmd.ddtheta_c[1] = math.inf
     assert lib.usps_attitude(p, k, ok, ok, cmd, tq) == S["USPS_E_NONFINITE"]
     assert lib.usps_attitude(p, k, ok, ok, ffi.NULL, tq) == S["USPS_E_NULL"]
