@@ -70,6 +70,9 @@ def test_instruction_counts_are_calibrated_and_within_their_ceilings(report):
     single = {(c["what"], c["equation"], c["saturation"]): c["instructions"] for c in costs["Cortex-M4F, single"]["costs"]}
     for equation, ceiling in firmware.COST_CEILING.items():
         assert single[("step", equation, "tanh")] <= ceiling, (equation, single[("step", equation, "tanh")])
+    for equation, ceiling in firmware.LARGE_ANGLE_CEILING.items():
+        large = single[("step_large_angles", equation, "tanh")]
+        assert single[("step", equation, "tanh")] < large <= ceiling, (equation, large)
     for c in spec.CONTROLLERS:
         assert single[("step", c.equation, "tanh")] > 0 and single[("position_loop", c.equation, "tanh")] > 0
         # the estimators' ticks: each call returned USPS_OK (cycles.c prints a status line otherwise)

@@ -56,6 +56,21 @@ static void state_of(int controller, usps_real* x) {
   }
 }
 
+/* The same state at large angles, the step's worst case: swing and roll/pitch 0.9 rad, heading 2 rad (and the
+ * heading command 2.1 rad), where every sine and cosine takes the full reduction by pi/2 instead of the
+ * small-angle polynomials (usps_real.h). */
+static void large_angles(int controller, usps_real* x, usps_reference* r) {
+  int payload = usps_controller_has_payload(controller);
+  if (payload) {
+    x[USPS_P_G1] = USPS_R(0.9);
+    x[USPS_P_G2] = USPS_R(-0.9);
+  }
+  x[payload ? USPS_P_PHI : USPS_U_PHI] = USPS_R(0.9);
+  x[payload ? USPS_P_THETA : USPS_U_THETA] = USPS_R(-0.9);
+  x[payload ? USPS_P_PSI : USPS_U_PSI] = USPS_R(2.0);
+  r->psi_c = USPS_R(2.1);
+}
+
 static void measure(int controller, int saturation) {
   usps_sim_config c;
   usps_reference r;
@@ -87,6 +102,14 @@ static void measure(int controller, int saturation) {
   } while (0)
   MEASURE("step", payload ? usps_control_payload(&c.params, &c.gains, &r, x, c.d, &out)
                           : usps_control_uav(&c.params, &c.gains, &r, x, chibar, c.d, &out));
+  {
+    usps_real xl[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR];
+    usps_reference rl = r;
+    for (k = 0; k < USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR; ++k) xl[k] = x[k];
+    large_angles(controller, xl, &rl);
+    MEASURE("step_large_angles", payload ? usps_control_payload(&c.params, &c.gains, &rl, xl, c.d, &out)
+                                         : usps_control_uav(&c.params, &c.gains, &rl, xl, chibar, c.d, &out));
+  }
   /* the same step for parameters and gains checked once, at configuration time */
   MEASURE("step_prechecked", payload ? usps_control_payload_prechecked(&c.params, &c.gains, &r, x, c.d, &out)
                                      : usps_control_uav_prechecked(&c.params, &c.gains, &r, x, chibar, c.d, &out));
