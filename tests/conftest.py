@@ -11,3 +11,5 @@ import usps  # noqa: E402,F401
 def pytest_addoption(parser):
     parser.addoption("--update-generated", action="store_true",
                      help="write the regenerated files into generated/ instead of comparing")
+    parser.addoption("--update-goldens", action="store_true",
+                     help="rewrite tests/goldens/ from the current code and print what changed")
