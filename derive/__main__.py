@@ -2,7 +2,8 @@
 
 1. derive the model and judge the paper (generated/paper_check.json, PAPER_CHECK.md);
 2. emit the CasADi dynamics (generated/usps_dynamics.{c,h}) and the precision header;
-3. emit the controller kernels (CasADi) and the controller and simulator API (Jinja templates).
+3. emit the controller kernels (CasADi) and the controller and simulator API (Jinja templates);
+4. copy the hand-written runtime (csrc/runtime/: simulator loop, actuators, estimators) beside them.
 
 `--stale` only compares the input hash stamped in generated/ with the current one.
 """
@@ -126,16 +127,21 @@ def controller_outputs():
     ctx["sz_w"] = max(int(f.sz_w()) for f in kernels) if uses_work else 0
     ctx["sz_iw"] = max(int(f.sz_iw()) for f in kernels) if uses_work else 0
     ctx["kernel_headers"] = [f.name() + ".h" for f in kernels]
-    for name in ("usps_types.h", "usps_controller.h", "usps_controller.c", "usps_sim.h", "usps_sim.c",
-                 "usps_paper_config.h", "usps_actuators.h", "usps_actuators.c", "usps_estimators.h",
-                 "usps_estimators.c"):
+    for name in ("usps_types.h", "usps_layout.h", "usps_controller.h", "usps_controller.c", "usps_sim.h",
+                 "usps_paper_config.h", "usps_actuators.h", "usps_estimators.h"):
         files[name] = render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), **ctx)
     return files
 
 
+def runtime_outputs():
+    """The hand-written runtime (csrc/runtime/), copied in so that generated/ alone builds the firmware."""
+    return {p.name: provenance.c_banner(f"{p.relative_to(provenance.ROOT).as_posix()}, copied") + p.read_text()
+            for p in provenance.runtime_files()}
+
+
 def build_all():
     files = {}
-    for step in (paper_outputs, precision_header, dynamics_outputs, controller_outputs):
+    for step in (paper_outputs, precision_header, dynamics_outputs, controller_outputs, runtime_outputs):
         t0 = time.perf_counter()
         files.update(step())
         print(f"  {step.__name__}: {time.perf_counter() - t0:.1f} s", file=sys.stderr)

@@ -1,7 +1,7 @@
 """Pinned tool versions and the input hash stamped into every generated file.
 
-The hash covers the derivation sources, the templates, the spec module and
-the tool versions, so a stale file in ``generated/`` is detectable by hashing
+The hash covers the derivation sources, the templates, the hand-written C
+runtime that derive copies (csrc/runtime/), the spec module and the tool versions, so a stale file in ``generated/`` is detectable by hashing
 alone (``python -m derive --stale``), without running SymPy. The pins themselves
 are the ``derive`` extra of pyproject.toml, their one place.
 """
@@ -13,6 +13,7 @@ from importlib import metadata
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DERIVE = ROOT / "derive"
+RUNTIME = ROOT / "csrc" / "runtime"
 
 def pins():
     """{tool: version} of the ``derive`` extra in pyproject.toml: the tools whose versions shape generated/."""
@@ -36,10 +37,15 @@ def check_pins():
                          + "; run `make derive`")
 
 
+def runtime_files():
+    """The hand-written C runtime that derive copies into generated/."""
+    return sorted(p for p in RUNTIME.iterdir() if p.is_file() and p.suffix in {".c", ".h"})
+
+
 def input_files():
     files = sorted(p for p in DERIVE.rglob("*") if p.is_file() and p.suffix in {".py", ".j2"}
                    and "__pycache__" not in p.parts)
-    return files + [ROOT / "src" / "usps" / "spec.py"]
+    return files + runtime_files() + [ROOT / "src" / "usps" / "spec.py"]
 
 
 def input_hash():

@@ -5,7 +5,7 @@ import subprocess
 
 import pytest
 
-from tests.cbuild import GENERATED, STRICT
+from tests.cbuild import CSRC, GENERATED, ROOT, STRICT
 
 SOURCES = sorted(p.name for p in GENERATED.glob("*.c"))
 # clang comes with `make test`'s Debian tools; gcc is always there
@@ -80,3 +80,22 @@ def test_generated_code_uses_no_reserved_identifiers():
         if path.suffix in (".c", ".h"):
             found |= set(re.findall(r"\b(\w*__\w*|_[A-Z]\w*)\b", path.read_text()))
     assert found <= PLATFORM, sorted(found - PLATFORM)
+
+
+@pytest.mark.parametrize("single", [False, True], ids=["double", "single"])
+def test_runtime_compiles_from_csrc_against_the_generated_layout(tmp_path, single):
+    """The hand-written runtime is plain C: it builds from csrc/runtime/ itself, before derive copies it."""
+    runtime = CSRC / "runtime"
+    sources = sorted(runtime.glob("*.c"))
+    assert {p.name for p in sources} <= set(SOURCES)  # and derive ships each of them in generated/
+    flags = STRICT + ["-O2", "-c", f"-I{runtime}", f"-I{GENERATED}"] + (["-DUSPS_SINGLE_PRECISION"] if single else [])
+    for src in sources:
+        r = subprocess.run(["gcc", *flags, str(src), "-o", str(tmp_path / (src.name + ".o"))], capture_output=True,
+                           text=True)
+        assert r.returncode == 0 and not r.stderr.strip(), f"{src.name}:\n{r.stderr}"
+
+
+def test_templates_keep_only_generated_glue():
+    """Hand-written C lives in csrc/runtime/; the C templates hold the spec-driven glue (at most 700 lines)."""
+    lines = sum(len(p.read_text().splitlines()) for p in (ROOT / "derive" / "templates").glob("*.c.j2"))
+    assert lines <= 700, lines

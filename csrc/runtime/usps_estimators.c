@@ -1,15 +1,11 @@
-{{ banner }}#include "usps_estimators.h"
+/* The estimators the flight-like loop runs once per tick: the disturbance observer and the command filter,
+ * around their generated kernels (derive/estimators.py). Hand-written runtime: derive copies it into generated/. */
+#include "usps_estimators.h"
 #include "usps_controller.h"
 #include "usps_dynamics.h"
+#include "usps_runtime.h"
 
 #include <stddef.h>
-
-static void call(int (*f)(const usps_real**, usps_real**, int*, usps_real*, int), const usps_real** arg,
-                 usps_real** res) {
-  usps_real w[1];
-  int iw[1];
-  f(arg, res, iw, w, 0);
-}
 
 static int finite_n(const usps_real* v, int n) {
   int i;
@@ -53,14 +49,14 @@ int usps_observer_update(usps_observer* o, const usps_real* v, usps_real h, usps
   arg[4] = &h;
   arg[5] = &bandwidth;
   res[0] = next;
-  call(usps_dob_update, arg, res);
+  usps_call(usps_dob_update, arg, res);
   if (!finite_n(next, 3)) return USPS_E_NONFINITE;
   for (i = 0; i < 3; ++i) o->dhat[i] = next[i];
   return USPS_OK;
 }
 
 int usps_observer_predict(usps_observer* o, const usps_params* p, int with_payload, const usps_real* x, usps_real F) {
-  usps_real pv[{{ params|length }}], a[3];
+  usps_real pv[USPS_N_PARAMS], a[3];
   const usps_real* arg[3];
   usps_real* res[1];
   int i, n = with_payload ? USPS_N_PAYLOAD_STATE : USPS_N_UAV_STATE, v = with_payload ? USPS_P_VQX : USPS_U_VQX;
@@ -68,14 +64,12 @@ int usps_observer_predict(usps_observer* o, const usps_params* p, int with_paylo
   if (o == NULL || x == NULL) return USPS_E_NULL;
   if (status != USPS_OK) return status;
   if (!finite_n(x, n) || !isfinite(F)) return USPS_E_NONFINITE;
-{%- for name in params %}
-  pv[{{ loop.index0 }}] = p->{{ name }};
-{%- endfor %}
+  USPS_PARAMS_PACK(pv, p);
   arg[0] = x;
   arg[1] = &F;
   arg[2] = pv;
   res[0] = a;
-  call(with_payload ? usps_model_accel_payload : usps_model_accel_uav, arg, res);
+  usps_call(with_payload ? usps_model_accel_payload : usps_model_accel_uav, arg, res);
   if (!finite_n(a, 3)) return USPS_E_NONFINITE;
   for (i = 0; i < 3; ++i) {
     o->v_prev[i] = x[v + i];
@@ -122,7 +116,7 @@ int usps_command_filter_step(usps_command_filter* f, usps_command* cmd, usps_rea
     res[0] = theta;
     res[1] = rate;
     res[2] = accel;
-    call(usps_cmdfilter_step, arg, res);
+    usps_call(usps_cmdfilter_step, arg, res);
     if (!finite_n(theta, 3) || !finite_n(rate, 3) || !finite_n(accel, 3)) return USPS_E_NONFINITE;
   }
   for (i = 0; i < 3; ++i) {

@@ -1,5 +1,9 @@
-{{ banner }}#include "usps_actuators.h"
+/* The quad-X actuator layer: allocation of (F, tau) to rotor thrusts with per-rotor saturation, and the wrench
+ * of given thrusts, around the generated mixer (derive/actuators.py). Hand-written runtime: derive copies it
+ * into generated/. */
+#include "usps_actuators.h"
 #include "usps_dynamics.h"
+#include "usps_runtime.h"
 
 #include <stddef.h>
 
@@ -8,16 +12,13 @@
 
 int usps_quad_check(const usps_quad* q) {
   if (q == NULL) return USPS_E_NULL;
-  if ({% for name in quad %}{{ " || " if not loop.first }}!isfinite(q->{{ name }}){% endfor %}) return USPS_E_NONFINITE;
-  if ({% for name in quad %}{{ " || " if not loop.first }}!(q->{{ name }} > 0){% endfor %}) return USPS_E_PARAM;
+#define NONFINITE(name) || !isfinite(q->name)
+#define NONPOSITIVE(name) || !(q->name > 0)
+  if (0 USPS_QUAD_FIELDS(NONFINITE)) return USPS_E_NONFINITE;
+  if (0 USPS_QUAD_FIELDS(NONPOSITIVE)) return USPS_E_PARAM;
+#undef NONFINITE
+#undef NONPOSITIVE
   return USPS_OK;
-}
-
-static void call(int (*f)(const usps_real**, usps_real**, int*, usps_real*, int), const usps_real** arg,
-                 usps_real** res) {
-  usps_real w[1];
-  int iw[1];
-  f(arg, res, iw, w, 0);
 }
 
 /* min and max of finite values (every input is checked): a compare, not fminf's libcall on a Cortex-M4F */
@@ -53,7 +54,7 @@ int usps_wrench_of(const usps_quad* q, const usps_real* thrust, usps_real* F, us
   arg[0] = thrust;
   arg[1] = g;
   res[0] = wrench;
-  call(usps_unmix, arg, res);
+  usps_call(usps_unmix, arg, res);
   *F = wrench[0];
   for (i = 0; i < 3; ++i) tau[i] = wrench[1 + i];
   return USPS_OK;
@@ -79,7 +80,7 @@ int usps_allocate(const usps_quad* q, usps_real F, const usps_real* tau, usps_ro
   res[0] = coll;
   res[1] = rp;
   res[2] = yaw;
-  call(usps_mix, arg, res);
+  usps_call(usps_mix, arg, res);
   r.saturated = 0;
   /* 1. roll/pitch: scaled down only if it alone spans more than one rotor's range (the collective part is
    *    the same on every rotor, so nothing else can make it fit) */

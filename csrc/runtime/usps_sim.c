@@ -1,12 +1,13 @@
-{{ banner }}#include "usps_sim.h"
+/* The simulator: the reference evaluators, the one RK4 loop (the paper's ideal loop is this loop with every part
+ * of the flight-like loop off), the flight-like loop's parts (control rate, delay, noise, Dryden gusts, drag,
+ * actuators, estimators) and the batch driver. Hand-written runtime: derive copies it into generated/. */
+#include "usps_sim.h"
 #include "usps_dynamics.h"
+#include "usps_runtime.h"
 
 #include <stddef.h>
 
 #define USPS_MAX_STATE (USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR)
-{%- for name, offset, n in log_fields %}
-#define USPS_LOG_{{ name|upper }} {{ offset }}
-{%- endfor %}
 
 typedef struct {
   usps_real max_swing;
@@ -49,14 +50,16 @@ static int waypoints_eval(const usps_waypoints* w, usps_real t, usps_reference* 
   for (axis = 0; axis < 3; ++axis) {
     poly_derivatives(w->coef[i][axis], USPS_WAYPOINT_DEGREE, tau, T, 5, d);
     for (k = 1; k < 5; ++k) d[k] = inside ? d[k] : USPS_R(0.0); /* at rest outside the waypoints */
-{%- for name in reference %}
-    r->{{ name }}[axis] = d[{{ loop.index0 }}];
-{%- endfor %}
+    r->qd[axis] = d[0];
+    r->dqd[axis] = d[1];
+    r->ddqd[axis] = d[2];
+    r->d3qd[axis] = d[3];
+    r->d4qd[axis] = d[4];
   }
   poly_derivatives(w->yaw[i], USPS_YAW_DEGREE, tau, T, 3, y);
-{%- for name in reference_yaw %}
-  r->{{ name }} = {{ "y[0]" if loop.first else "inside ? y[%d] : USPS_R(0.0)" % loop.index0 }};
-{%- endfor %}
+  r->psi_c = y[0];
+  r->dpsi_c = inside ? y[1] : USPS_R(0.0);
+  r->ddpsi_c = inside ? y[2] : USPS_R(0.0);
   return USPS_OK;
 }
 
@@ -175,19 +178,20 @@ int usps_sim_check(const usps_sim_config* cfg) {
   has_payload = usps_controller_has_payload(cfg->gains.controller);
   status = usps_params_check(&cfg->params, has_payload);
   if (status != USPS_OK) return status;
-  if (!isfinite(cfg->thrust_max){% for name in trajectory_scalars %} || !isfinite(cfg->traj.{{ name }}){% endfor %}) {
-    return USPS_E_NONFINITE;
-  }
+#define NONFINITE_SCALAR(name) || !isfinite(cfg->traj.name)
+  if (!isfinite(cfg->thrust_max) USPS_TRAJECTORY_SCALARS(NONFINITE_SCALAR)) return USPS_E_NONFINITE;
+#undef NONFINITE_SCALAR
   if (cfg->thrust_max < 0) return USPS_E_CONFIG;
   if (cfg->traj.waypoints != NULL) {
     status = waypoints_check(cfg->traj.waypoints);
     if (status != USPS_OK) return status;
   }
   for (i = 0; i < 3; ++i) {
-    if (!isfinite(cfg->d[i]) || !isfinite(cfg->torque_max[i]){% for name in trajectory_vectors %} ||
-        !isfinite(cfg->traj.{{ name }}[i]){% endfor %}) {
+#define NONFINITE_ENTRY(name) || !isfinite(cfg->traj.name[i])
+    if (!isfinite(cfg->d[i]) || !isfinite(cfg->torque_max[i]) USPS_TRAJECTORY_VECTORS(NONFINITE_ENTRY)) {
       return USPS_E_NONFINITE;
     }
+#undef NONFINITE_ENTRY
     if (cfg->torque_max[i] < 0) return USPS_E_CONFIG;
   }
   return flight_check(&cfg->flight, has_payload);
@@ -199,13 +203,6 @@ static usps_real clip(usps_real v, usps_real limit) {
     if (v < -limit) return -limit;
   }
   return v;
-}
-
-static void call(int (*f)(const usps_real**, usps_real**, int*, usps_real*, int), const usps_real** arg,
-                 usps_real** res) {
-  usps_real w[1];
-  int iw[1];
-  f(arg, res, iw, w, 0);
 }
 
 static void axpy(usps_real* out, const usps_real* x, usps_real a, const usps_real* k, int n) {
@@ -236,9 +233,6 @@ static int observe(const usps_sim_config* cfg, int has_payload, usps_real t, con
 /* --- the flight-like loop ------------------------------------------------------------------------------ */
 
 #define USPS_MAX_EXT (USPS_MAX_STATE + USPS_N_ROTORS)
-{%- for name in random_channels %}
-#define CHANNEL_{{ name|upper }} {{ loop.index0 }}
-{%- endfor %}
 
 /* Philox4x64-10 (Salmon, Moraes, Dror, Shaw, "Parallel random numbers: as easy as 1, 2, 3", SC 2011; the
  * generator of Random123 and numpy.random.Philox): a keyed bijection of a 256-bit counter, so every draw is
@@ -317,7 +311,7 @@ static void gust_filters(usps_real h, usps_real T, usps_real* phi1, usps_real* s
   res[3] = Q;
   res[4] = P;
   res[5] = c;
-  call(usps_dryden, arg, res);
+  usps_call(usps_dryden, arg, res);
   cholesky2(Q, Lq);
   cholesky2(P, Lp);
 }
@@ -325,12 +319,12 @@ static void gust_filters(usps_real h, usps_real T, usps_real* phi1, usps_real* s
 static void gust_init(gust* g, const usps_flight* f, usps_real h, const uint64_t* key) {
   /* MIL-HDBK-1797 low altitude, h in ft within [10, 1000]: L_w = h, L_u = L_v = h / (0.177 + 0.000823 h)^1.2,
    * sigma_w = sigma_u (0.177 + 0.000823 h)^0.4 */
-  usps_real ft = usps_fmin(usps_fmax(f->altitude, USPS_R({{ dryden_min_altitude }})), USPS_R(304.8)) / USPS_R(0.3048);
+  usps_real ft = usps_fmin(usps_fmax(f->altitude, USPS_DRYDEN_MIN_ALTITUDE), USPS_R(304.8)) / USPS_R(0.3048);
   usps_real base = USPS_R(0.177) + USPS_R(0.000823) * ft;
   usps_real L_w = USPS_R(0.3048) * ft, L_u = L_w / usps_pow(base, USPS_R(1.2));
   usps_real mean_h = usps_sqrt(f->wind_mean[0] * f->wind_mean[0] + f->wind_mean[1] * f->wind_mean[1]);
   usps_real V = usps_fmax(usps_sqrt(mean_h * mean_h + f->wind_mean[2] * f->wind_mean[2]),
-                          USPS_R({{ dryden_min_airspeed }}));
+                          USPS_DRYDEN_MIN_AIRSPEED);
   usps_real unused[4], Lp[2][3], z[8], y[2];
   int axis;
   g->sigma[0] = f->turbulence;
@@ -342,8 +336,8 @@ static void gust_init(gust* g, const usps_flight* f, usps_real h, const uint64_t
   gust_filters(h, L_u / V, &y[0], &y[1], g->Phi[0], g->L[0], Lp[0], g->c[0]);
   gust_filters(h, L_w / V, &y[0], &y[1], g->Phi[1], g->L[1], Lp[1], g->c[1]);
   /* start from the stationary distribution: the gusts are stationary from t = 0 */
-  gaussians(key, CHANNEL_GUST_INITIAL, 0, 0, z);
-  gaussians(key, CHANNEL_GUST_INITIAL, 0, 1, z + 4);
+  gaussians(key, USPS_CHANNEL_GUST_INITIAL, 0, 0, z);
+  gaussians(key, USPS_CHANNEL_GUST_INITIAL, 0, 1, z + 4);
   g->xu = z[0];
   for (axis = 0; axis < 2; ++axis) {
     g->x[axis][0] = Lp[axis][0] * z[1 + 2 * axis];
@@ -354,8 +348,8 @@ static void gust_init(gust* g, const usps_flight* f, usps_real h, const uint64_t
 static void gust_advance(gust* g, const uint64_t* key, int step) {
   usps_real z[8], a, b;
   int axis;
-  gaussians(key, CHANNEL_GUST, (uint64_t)step, 0, z);
-  gaussians(key, CHANNEL_GUST, (uint64_t)step, 1, z + 4);
+  gaussians(key, USPS_CHANNEL_GUST, (uint64_t)step, 0, z);
+  gaussians(key, USPS_CHANNEL_GUST, (uint64_t)step, 1, z + 4);
   g->xu = g->a1 * g->xu + g->s1 * z[0];
   for (axis = 0; axis < 2; ++axis) {
     const usps_real* P = g->Phi[axis];
@@ -387,7 +381,7 @@ typedef struct {
 typedef struct {
   const usps_sim_config* cfg;
   const usps_params* believed;  /* the controller's model */
-  usps_real d_told[3], pv[{{ params|length }}], wind[3];
+  usps_real d_told[3], pv[USPS_N_PARAMS], wind[3];
   uint64_t noise_key[2], wind_key[2];
   int has_payload, n_plant, n_x, n_ext, ticks, lag, noisy, turbulent, dragged;
   command queue[USPS_MAX_DELAY + 1]; /* ring of the commands in flight */
@@ -409,9 +403,7 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
   lp->n_ext = lp->n_x + (lp->lag ? USPS_N_ROTORS : 0);
   lp->believed = f->controller_model ? &f->controller_params : &cfg->params;
   for (i = 0; i < 3; ++i) lp->d_told[i] = f->disturbance_unknown ? USPS_R(0.0) : cfg->d[i];
-{%- for name in params %}
-  lp->pv[{{ loop.index0 }}] = cfg->params.{{ name }};
-{%- endfor %}
+  USPS_PARAMS_PACK(lp->pv, &cfg->params);
   lp->noise_key[0] = f->noise_seed;
   lp->noise_key[1] = stream;
   lp->wind_key[0] = f->wind_seed;
@@ -500,7 +492,7 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   command* cmd = &lp->queue[k % depth];
   usps_real z[4];
   for (i = 0; i < lp->n_plant; ++i) {
-    if (lp->noisy && i % 4 == 0) gaussians(lp->noise_key, CHANNEL_NOISE, (uint64_t)k, i / 4, z);
+    if (lp->noisy && i % 4 == 0) gaussians(lp->noise_key, USPS_CHANNEL_NOISE, (uint64_t)k, i / 4, z);
     lp->measured[i] = lp->noisy ? x[i] + f->noise[i] * z[i % 4] : x[i];
   }
   if (f->observer) {
@@ -575,11 +567,11 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     arg[5] = f->drag;
     arg[6] = lp->pv;
     arg[7] = cfg->params.J;
-    call(lp->has_payload ? usps_plant_payload_aero : usps_plant_uav_aero, arg, res);
+    usps_call(lp->has_payload ? usps_plant_payload_aero : usps_plant_uav_aero, arg, res);
   } else {
     arg[4] = lp->pv;
     arg[5] = cfg->params.J;
-    call(lp->has_payload ? usps_plant_payload : usps_plant_uav, arg, res);
+    usps_call(lp->has_payload ? usps_plant_payload : usps_plant_uav, arg, res);
   }
   for (i = 0; i < 3; ++i) xdot[lp->n_plant + i] = dchibar[i];
   for (i = 0; i < lp->n_ext; ++i) {
@@ -611,7 +603,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
       usps_real T;
       arg[0] = x + USPS_P_PHI;
       res[0] = force;
-      call(usps_thrust_vector, arg, res);
+      usps_call(usps_thrust_vector, arg, res);
       for (i = 0; i < 3; ++i) force[i] *= F;
       targ[0] = x;
       targ[1] = x + USPS_P_VQX;
@@ -621,10 +613,10 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
         targ[3] = lp->wind;
         targ[4] = f->drag;
         targ[5] = lp->pv;
-        call(usps_tension_aero, targ, res);
+        usps_call(usps_tension_aero, targ, res);
       } else {
         targ[3] = lp->pv;
-        call(usps_tension, targ, res);
+        usps_call(usps_tension, targ, res);
       }
       log[USPS_LOG_TENSION] = T;
     }
