@@ -1,7 +1,8 @@
 """`python -m derive [--out DIR]`: the whole pipeline behind `make derive`.
 
 1. derive the model and judge the paper (generated/paper_check.json, PAPER_CHECK.md);
-2. emit the CasADi dynamics (generated/usps_dynamics.{c,h}) and the precision header;
+2. emit the CasADi dynamics (one generated/usps_<function>.{c,h} each, usps_dynamics.h includes them all)
+   and the precision header;
 3. emit the controller kernels (CasADi) and the controller and simulator API (Jinja templates);
 4. copy the hand-written runtime (csrc/runtime/: simulator loop, actuators, estimators) beside them.
 
@@ -52,13 +53,22 @@ def paper_outputs():
     return {"paper_check.json": json.dumps(data, indent=1, ensure_ascii=False) + "\n", "PAPER_CHECK.md": md}
 
 
+DYNAMICS_SOURCE = ("derive/dynamics.py, derive/actuators.py, derive/aero.py, derive/wind.py, derive/estimators.py, "
+                   "derive/model.py")
+
+
 def dynamics_outputs():
+    """One file per dynamics function (usps_<name>.c/.h, documented), and usps_dynamics.h including every header."""
     from derive import actuators, aero, codegen, dynamics, estimators, wind
 
-    return codegen.generate(dynamics.functions() + actuators.functions() + aero.functions() + wind.functions()
-                            + estimators.functions(), "usps_dynamics", "usps_dyn",
-                            "derive/dynamics.py, derive/actuators.py, derive/aero.py, derive/wind.py, "
-                            "derive/estimators.py, derive/model.py")
+    files, headers = {}, []
+    for f, doc in dynamics.functions() + actuators.functions() + aero.functions() + wind.functions() + \
+            estimators.functions():
+        files.update(codegen.generate([f], f.name(), f.name(), DYNAMICS_SOURCE, doc=codegen.function_doc(f, doc)))
+        headers.append(f.name() + ".h")
+    files["usps_dynamics.h"] = render("usps_dynamics.h.j2", banner=provenance.c_banner(DYNAMICS_SOURCE),
+                                      headers=headers)
+    return files
 
 
 def precision_header():

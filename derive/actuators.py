@@ -11,7 +11,7 @@ from functools import cache
 import casadi as ca
 import sympy as sp
 
-from derive.codegen import SympyToCasadi
+from derive.codegen import SympyToCasadi, documented
 from usps import spec
 
 arm, k_yaw = sp.symbols("arm_length yaw_coefficient", positive=True)
@@ -40,6 +40,11 @@ def allocation():
 
 
 def functions():
+    """[(function, doc)] of every generated entry point of this module."""
+    return documented(mixer_functions)
+
+
+def mixer_functions():
     """usps_mix: (F, τ) → the rotor thrusts of the collective, roll/pitch and yaw parts; usps_unmix: T → (F, τ)."""
     w, g, t = ca.SX.sym("wrench", 4), ca.SX.sym("geometry", 2), ca.SX.sym("T", spec.N_ROTORS)
     conv = SympyToCasadi({**dict(zip(wrench, ca.vertsplit(w))), arm: g[0], k_yaw: g[1],

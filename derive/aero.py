@@ -15,7 +15,7 @@ import casadi as ca
 import sympy as sp
 
 from derive import dynamics, model
-from derive.codegen import SympyToCasadi
+from derive.codegen import SympyToCasadi, documented
 from usps import spec
 
 wind = sp.Matrix(sp.symbols("w_x w_y w_z", real=True))
@@ -119,4 +119,5 @@ def tether_tension():
 
 
 def functions():
-    return [drag_force(), payload_plant(), uav_plant(), tether_tension()]
+    """[(function, doc)] of every generated entry point of this module."""
+    return documented(drag_force, payload_plant, uav_plant, tether_tension)

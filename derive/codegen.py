@@ -390,6 +390,41 @@ def _declared_only_used(code):
     return "\n".join(out) + "\n"
 
 
+def documented(*builders):
+    """[(function, doc)] of zero-argument builders: each generated function's documentation is the docstring of
+    the Python function that builds it (one source for both)."""
+    import inspect
+
+    out = []
+    for build in builders:
+        made = build()
+        for f in made if isinstance(made, (list, tuple)) else [made]:
+            out.append((f, inspect.getdoc(build)))
+    return out
+
+
+def function_doc(f, doc):
+    """A generated dynamics function's header docstring: what it computes, then its inputs and outputs with their
+    sizes (column-major, as CasADi stores them)."""
+    from usps import spec
+
+    layouts = {("x", 16): spec.PAYLOAD_STATE, ("x", 12): spec.UAV_STATE, ("xi1", 5): spec.XI1, ("xi2", 5): spec.XI2,
+               ("p", 4): spec.PARAMS, ("Theta", 3): spec.THETA, ("J", 3): ("Jxx", "Jyy", "Jzz")}
+    layouts.update({("xdot", n): tuple(f"d{name}/dt" for name in names) for (key, n), names in layouts.items()
+                    if key == "x"})
+
+    def line(name, r, c):
+        entries = layouts.get((name, r)) if c == 1 else None
+        size = f"{name}[{r}]" if c == 1 else f"{name}[{r}x{c}]"
+        return f"  {size:<12} {', '.join(entries)}" if entries else f"  {size}"
+
+    io = ["", "Inputs:", *(line(f.name_in(i), f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())),
+          "Outputs (matrices column-major):",
+          *(line(f.name_out(i), f.size1_out(i), f.size2_out(i)) for i in range(f.n_out()))]
+    lines = [f"{f.name()}: {doc.splitlines()[0]}", *doc.splitlines()[1:]] + io
+    return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines) + " */\n"
+
+
 def generate(functions, basename, prefix, source, doc=""):
     """Emit ``basename``.c/.h for CasADi functions; returns {filename: text}.
 

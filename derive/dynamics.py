@@ -7,7 +7,7 @@ import casadi as ca
 
 from derive import equations as eq
 from derive import model
-from derive.codegen import SympyToCasadi
+from derive.codegen import SympyToCasadi, documented
 from derive.equations import CASADI as b
 from usps import spec
 
@@ -85,8 +85,9 @@ def hover_linearisation():
 
 
 def functions():
-    return [mass_matrix(), mass_matrix_inverse(), coriolis_matrix(), gravity_vector(), forward_dynamics(),
-            tether_tension(), energy(), hover_linearisation(), payload_plant(), uav_plant(), thrust_vector()]
+    """[(function, doc)] of every generated entry point of this module."""
+    return documented(mass_matrix, mass_matrix_inverse, coriolis_matrix, gravity_vector, forward_dynamics,
+                      tether_tension, energy, hover_linearisation, payload_plant, uav_plant, thrust_vector)
 
 
 # --- attitude kinematics (3) and the plants the simulator integrates ---------------------

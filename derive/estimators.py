@@ -43,7 +43,7 @@ import sympy as sp
 
 from derive import dynamics
 from derive import equations as eq
-from derive.codegen import SympyToCasadi
+from derive.codegen import SympyToCasadi, documented
 from derive.equations import CASADI as b
 from usps import spec
 
@@ -137,4 +137,5 @@ def filter_function():
 
 
 def functions():
-    return observer_functions() + [filter_function()]
+    """[(function, doc)] of every generated entry point of this module."""
+    return documented(observer_functions, filter_function)

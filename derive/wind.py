@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from derive.codegen import SympyToCasadi
+from derive.codegen import SympyToCasadi, documented
 
 h, T, tau = sp.symbols("h T tau", positive=True)
 N_QUADRATURE = 8
@@ -59,6 +59,11 @@ def output_variance():
 
 
 def functions():
+    """[(function, doc)] of every generated entry point of this module."""
+    return documented(dryden_function)
+
+
+def dryden_function():
     """usps_dryden(h, T) → (phi1, sd1, Phi[2×2], Q[2×2], P[2×2], c[2])."""
     h_sx, T_sx = ca.SX.sym("h"), ca.SX.sym("T")
     conv = SympyToCasadi({h: h_sx, T: T_sx})

@@ -31,7 +31,9 @@ def cdef_blocks():
 
 
 def casadi_functions():
-    return _CASADI_DECL.findall((GENERATED / "usps_dynamics.h").read_text())
+    """The dynamics functions: one header each, all of them included by usps_dynamics.h."""
+    headers = re.findall(r'^#include "(usps_\w+\.h)"$', (GENERATED / "usps_dynamics.h").read_text(), re.M)
+    return [f for h in headers for f in _CASADI_DECL.findall((GENERATED / h).read_text())]
 
 
 def casadi_cdef():

@@ -99,9 +99,9 @@ def c_fdyn(tmp):
     sf_dir = symforce_fdyn(tmp)
     cs_dir, cs_ops = casadi_generic_fdyn(tmp)
     variants = {
-        "usps_fdyn (double)": (["gcc", *CFLAGS, "-DIMPL_USPS", f"-I{GENERATED}", src, GENERATED / "usps_dynamics.c"], []),
+        "usps_fdyn (double)": (["gcc", *CFLAGS, "-DIMPL_USPS", f"-I{GENERATED}", src, GENERATED / "usps_fdyn.c"], []),
         "usps_fdyn (single)": (["gcc", *CFLAGS, "-DIMPL_USPS", "-DUSPS_SINGLE_PRECISION", f"-I{GENERATED}", src,
-                                GENERATED / "usps_dynamics.c"], []),
+                                GENERATED / "usps_fdyn.c"], []),
         "SymForce C++ (closed form)": (["g++", "-O2", "-x", "c++", "-DIMPL_SYMFORCE", "-I/usr/include/eigen3",
                                         f"-I{sf_dir}", f"-I{GENERATED}", "-include", "Eigen/Dense", "-include", "cstdlib", src], []),
         "CasADi C, generic solve": (["gcc", *CFLAGS, "-DIMPL_CASADI", f"-I{cs_dir}", f"-I{GENERATED}", src,
