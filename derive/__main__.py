@@ -118,19 +118,15 @@ def controller_outputs():
     by_key, inner, ctx = c_api_context()
     kernels = [f for group in by_key.values() for f in group] + [inner]
     source = "derive/controllers.py, derive/equations.py"
-    files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner))
+    files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner),
+                             kernel=True)
     for (equation, saturation), (step, command, position) in by_key.items():
-        files.update(codegen.generate([step], step.name(), step.name(), source,
+        files.update(codegen.generate([step], step.name(), step.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(step, equation, saturation, True)))
-        files.update(codegen.generate([command], command.name(), command.name(), source,
+        files.update(codegen.generate([command], command.name(), command.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(command, equation, saturation, False)))
-        files.update(codegen.generate([position], position.name(), position.name(), source,
+        files.update(codegen.generate([position], position.name(), position.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(position, equation, saturation, False, False)))
-    for f in kernels:
-        # only usps_controller.c calls the kernels, always with every pointer valid; their only powers are
-        # those of sig^a (17); they return 0 iff every output is finite
-        code = codegen.signed_power(codegen.unguarded(files[f.name() + ".c"]))
-        files[f.name() + ".c"] = codegen.hoisted_pointers(codegen.finite_outputs(code))
     # CasADi reports VM work sizes (sz_w), but its SX C code keeps every temporary in locals: size the
     # caller's work arrays by what the emitted code actually indexes, so firmware stacks stay small
     uses_work = any(re.search(r"\bw\[|\biw\[", files[f.name() + ".c"]) for f in kernels)

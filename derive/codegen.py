@@ -7,6 +7,8 @@ depending on ``USPS_SINGLE_PRECISION`` (see ``templates/usps_real.h.j2``).
 
 import collections
 import re
+from dataclasses import dataclass
+from typing import Callable
 
 import casadi as ca
 import sympy as sp
@@ -390,6 +392,45 @@ def _declared_only_used(code):
     return "\n".join(out) + "\n"
 
 
+# --- the passes over CasADi's printed C, in the order they run ------------------------------------------
+
+@dataclass(frozen=True)
+class Pass:
+    """One rewrite of CasADi's printed C: a function of the text, what it rewrites and what it refuses."""
+
+    name: str
+    rewrite: Callable[[str], str]
+    rewrites: str
+    refuses: str
+    kernels_only: bool  # the controller kernels alone (only usps_controller.c calls them, every pointer valid)
+
+
+PASSES = (
+    Pass("portable_c", portable_c, "literals to USPS_R(x), libm calls to usps_*, unused arguments cast to void, "
+         "CasADi's helpers static", "nothing: text it does not recognise is left as printed", False),
+    Pass("fused_sincos", fused_sincos, "sin(v) and cos(v) of one unchanged variable to one usps_sincos, and tan(v) "
+         "after them to usps_tan_sc", "pairs across a new value of v", False),
+    Pass("fused_multiply_add", fused_multiply_add, "a product whose only use is one add to usps_fma",
+         "products read again, or whose factors change before the add", False),
+    Pass("unguarded", unguarded, "CasADi's NULL tests of argument and result pointers dropped",
+         "nothing: pointers are the caller's contract", True),
+    Pass("signed_power", signed_power, "sign(v)|v|^a (sig^a of (17)) to one usps_sig_pow",
+         "any other power (AssertionError): the fast power is defined for sig^a alone", True),
+    Pass("finite_outputs", finite_outputs, "each stored output enters a zero sum; the kernel returns 0 iff all "
+         "are finite", "an output not stored from a variable (AssertionError)", True),
+    Pass("hoisted_pointers", hoisted_pointers, "arg[i]/res[i] read once at the top of the function",
+         "nothing", True),
+)
+
+
+def apply_passes(code: str, kernel: bool) -> str:
+    """CasADi's printed C through every pass of PASSES in order (the kernel-only ones when kernel)."""
+    for p in PASSES:
+        if kernel or not p.kernels_only:
+            code = p.rewrite(code)
+    return code
+
+
 def documented(*builders):
     """[(function, doc)] of zero-argument builders: each generated function's documentation is the docstring of
     the Python function that builds it (one source for both)."""
@@ -425,12 +466,8 @@ def function_doc(f, doc):
     return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines) + " */\n"
 
 
-def generate(functions, basename, prefix, source, doc=""):
-    """Emit ``basename``.c/.h for CasADi functions; returns {filename: text}.
-
-    doc: the header's docstring (what the functions compute, their inputs and outputs); the header
-    always states each function's operation count.
-    """
+def casadi_c(functions, basename, prefix):
+    """(C, header) exactly as CasADi prints them, before any pass."""
     import os
     import tempfile
 
@@ -445,15 +482,24 @@ def generate(functions, basename, prefix, source, doc=""):
         os.chdir(tmp)
         try:
             cg.generate()
-            c_text = open(basename + ".c").read()
-            h_text = open(basename + ".h").read()
+            with open(basename + ".c") as c, open(basename + ".h") as h:
+                return c.read(), h.read()
         finally:
             os.chdir(cwd)
+
+
+def generate(functions, basename, prefix, source, doc="", kernel=False):
+    """Emit ``basename``.c/.h for CasADi functions, through PASSES; returns {filename: text}.
+
+    doc: the header's docstring (what the functions compute, their inputs and outputs); the header
+    always states each function's operation count.
+    """
+    c_text, h_text = casadi_c(functions, basename, prefix)
     banner = provenance.c_banner(source)
     guard = basename.upper() + "_H"
     ops = "".join(f" * {f.name()}: {describe_ops(op_counts(f))}\n" for f in functions)
     h = (banner + f"#ifndef {guard}\n#define {guard}\n\n#include \"usps_real.h\"\n\n" + doc
          + "/* Operation counts per call:\n" + ops + " */\n\n" + portable_c(h_text)
          + f"\n#endif /* {guard} */\n")
-    c = banner + f"#include \"{basename}.h\"\n" + fused_multiply_add(fused_sincos(portable_c(c_text)))
+    c = banner + f"#include \"{basename}.h\"\n" + apply_passes(c_text, kernel)
     return {basename + ".c": c, basename + ".h": h}

@@ -91,3 +91,18 @@ def test_each_output_enters_the_zero_sum_the_kernel_returns():
                                           "return usps_z <= USPS_R(0.) ? 0 : 1;") + "}\n")
     with pytest.raises(AssertionError):  # an output stored from an expression would escape the sum
         finite_outputs(HEAD + "\n" + body("res[0][0]=(a1+a2);", "return 0;") + "}\n")
+
+
+def test_every_pass_still_finds_what_it_rewrites_in_casadis_printed_form():
+    """The passes read CasADi's printed C: if a CasADi release prints it otherwise, the pass that no longer
+    recognises it fails here by name (a pass that silently stops matching would leave slower, or unchecked, C)."""
+    from derive import codegen, controllers
+
+    assert [p.name for p in codegen.PASSES][:3] == ["portable_c", "fused_sincos", "fused_multiply_add"]
+    step = controllers.kernels()[(18, "tanh")][0]  # sin/cos, products, sig^a, guarded pointers, outputs
+    code, _ = codegen.casadi_c([step], step.name(), step.name())
+    for p in codegen.PASSES:
+        out = p.rewrite(code)
+        assert out != code, f"pass {p.name} ({p.rewrites}) found nothing to rewrite in CasADi's printed C"
+        code = out
+    assert code == codegen.apply_passes(codegen.casadi_c([step], step.name(), step.name())[0], kernel=True)
