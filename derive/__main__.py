@@ -112,6 +112,51 @@ def c_api_context():
     )
 
 
+_C_TYPES = {"real": "usps_real", "int": "int", "seed": "uint64_t", "bool": "int", "vector": "usps_real[3]",
+            "choice": "int"}
+
+
+def flight_fields():
+    """usps_flight's fields (C type, name, doc) from spec.SETTINGS (the ones C takes as they are) and
+    spec.FLIGHT_DERIVED, in spec.FLIGHT_ORDER."""
+    from usps import spec
+
+    out = []
+    for table in spec.FLIGHT_ORDER:
+        out += [(ctype, name, doc) for t, name, ctype, doc in spec.FLIGHT_DERIVED if t == table]
+        for s in spec.settings_of(table):
+            if s.c is not None and "." not in s.c:
+                what = f"index in ({', '.join(s.choices)})" if s.kind == "choice" else s.unit
+                out.append((_C_TYPES[s.kind], s.c, f"{s.name}: " + (f"{what}, " if what else "") + s.doc))
+    return [(ctype.split("[")[0], name + ("[" + ctype.split("[")[1] if "[" in ctype else ""), doc)
+            for ctype, name, doc in out]
+
+
+def flight_checks():
+    """What C can check of each field a setting fills as it is, whatever the table: finite, and its range where
+    a zero field (the table off) is inside it; the rules of an on table stay with the C that implements it."""
+    from usps import spec
+
+    finite, ranges = [], []
+    for s in spec.SETTINGS:
+        if s.c is None or "." in s.c:
+            continue
+        field = f"f->{s.c}"
+        if s.kind == "real":
+            finite.append(f"!isfinite({field})")
+            if s.minimum is not None and not s.strict:
+                ranges.append(f"{field} < USPS_R({float(s.minimum)!r})")
+            if s.maximum is not None:
+                ranges.append(f"{field} > USPS_R({float(s.maximum)!r})")
+        elif s.kind == "vector":
+            finite += [f"!isfinite({field}[{i}])" for i in range(3)]
+        elif s.kind == "int":
+            ranges.append(f"{field} < {int(s.minimum)} || {field} > {int(s.maximum)}")
+        elif s.kind == "choice":
+            ranges.append(f"{field} < 0 || {field} > {len(s.choices) - 1}")
+    return finite, ranges
+
+
 def controller_outputs():
     from derive import codegen, controllers
 
@@ -133,6 +178,8 @@ def controller_outputs():
     ctx["sz_w"] = max(int(f.sz_w()) for f in kernels) if uses_work else 0
     ctx["sz_iw"] = max(int(f.sz_iw()) for f in kernels) if uses_work else 0
     ctx["kernel_headers"] = [f.name() + ".h" for f in kernels]
+    ctx["flight_fields"] = flight_fields()
+    ctx["flight_finite"], ctx["flight_ranges"] = flight_checks()
     for name in ("usps_types.h", "usps_layout.h", "usps_controller.h", "usps_controller.c", "usps_sim.h",
                  "usps_paper_config.h", "usps_actuators.h", "usps_estimators.h"):
         files[name] = render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), **ctx)

@@ -136,29 +136,27 @@ static int flight_active(const usps_flight* f) {
 
 static int flight_check(const usps_flight* f, int has_payload) {
   int i, noisy = 0, status;
-  if (!isfinite(f->control_period) || !isfinite(f->turbulence) || !isfinite(f->altitude) || !isfinite(f->drag[0]) ||
-      !isfinite(f->drag[1]) || !isfinite(f->motor_time_constant)) {
+  /* the settings C takes as they are: their checks come with the layout (usps_layout.h, from the spec) */
+  if (!usps_flight_settings_finite(f) || !isfinite(f->control_period) || !isfinite(f->turbulence) ||
+      !isfinite(f->drag[0]) || !isfinite(f->drag[1])) {
     return USPS_E_NONFINITE;
-  }
-  for (i = 0; i < 3; ++i) {
-    if (!isfinite(f->wind_mean[i])) return USPS_E_NONFINITE;
   }
   for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) {
     if (!isfinite(f->noise[i])) return USPS_E_NONFINITE;
     if (f->noise[i] < 0) return USPS_E_CONFIG;
     noisy = noisy || f->noise[i] > 0;
   }
-  if (f->control_period < 0 || f->turbulence < 0 || f->drag[0] < 0 || f->drag[1] < 0 || f->motor_time_constant < 0) {
+  if (!usps_flight_settings_in_range(f) || f->control_period < 0 || f->turbulence < 0 || f->drag[0] < 0 ||
+      f->drag[1] < 0) {
     return USPS_E_CONFIG;
   }
-  if (f->delay_periods < 0 || f->delay_periods > USPS_MAX_DELAY) return USPS_E_CONFIG;
   /* a delay or a measurement needs a tick */
   if (!(f->control_period > 0) && (f->delay_periods > 0 || noisy)) return USPS_E_CONFIG;
   if (f->turbulence > 0 && !(f->altitude > 0)) return USPS_E_CONFIG;
   /* the estimators run once per tick */
   if ((f->observer || f->command_filter) && !(f->control_period > 0)) return USPS_E_CONFIG;
-  if (f->observer && !(isfinite(f->observer_bandwidth) && f->observer_bandwidth > 0)) return USPS_E_CONFIG;
-  if (f->command_filter && !(isfinite(f->filter_bandwidth) && f->filter_bandwidth > 0)) return USPS_E_CONFIG;
+  if (f->observer && !(f->observer_bandwidth > 0)) return USPS_E_CONFIG;
+  if (f->command_filter && !(f->filter_bandwidth > 0)) return USPS_E_CONFIG;
   if (f->controller_model) {
     status = usps_params_check(&f->controller_params, has_payload);
     if (status != USPS_OK) return status;

@@ -7,7 +7,8 @@ The C calls release the GIL (cffi does so for every call), so batches can run on
 import numpy as np
 
 from usps import spec
-from usps.config import Gains, Params, SimConfig, UspsError, short
+from usps.config import Gains, Params, SimConfig
+from usps.validate import UspsError, short
 
 
 def _module(precision):
@@ -190,35 +191,33 @@ class Lib:
         return s
 
     def _flight(self, f, cfg: SimConfig):
-        """The usps_flight fields of a validated SimConfig (left zero, the ideal loop, where it sets nothing)."""
+        """The usps_flight fields of a validated SimConfig (left zero, the ideal loop, where it sets nothing):
+        each on table's settings that C takes as they are (spec.SETTINGS' c), then the derived fields
+        (spec.FLIGHT_DERIVED)."""
+        for table in spec.SETTING_TABLES:
+            values = getattr(cfg, table)
+            if values is None:
+                continue
+            for setting in spec.settings_of(table):
+                if setting.c is not None:
+                    v = getattr(values, setting.key)
+                    v = (setting.choices.index(v) if setting.kind == "choice" else list(v) if setting.kind == "vector"
+                         else v)
+                    struct, _, name = setting.c.rpartition(".")
+                    setattr(getattr(f, struct) if struct else f, name, v)
         f.control_period = cfg.loop.period
-        f.delay_periods = cfg.loop.delay_periods
         if cfg.controller_model is not None:
             f.controller_model = 1
             f.controller_params = self.params(cfg.controller_model)[0]
         f.disturbance_unknown = int(not cfg.disturbance_known)
         if cfg.wind is not None:
-            f.wind_mean = list(cfg.wind.mean)
             f.turbulence = cfg.wind.sigma
-            f.altitude = cfg.wind.altitude
-            f.wind_seed = cfg.wind.seed
         if cfg.drag is not None:
             f.drag = list(cfg.drag.coefficients)
         if cfg.noise is not None:
-            f.noise_seed = cfg.noise.seed
             f.noise = cfg.noise.sigmas(cfg.gains.has_payload)
         f.stream = cfg.stream
-        if cfg.actuators is not None:
-            a = cfg.actuators
-            f.actuators = 1
-            f.quad = self.quad(a.arm_length, a.yaw_coefficient, a.rotor_thrust_max)[0]
-            f.motor_time_constant = a.motor_time_constant
-        if cfg.estimator is not None and cfg.estimator.observer:
-            f.observer = 1
-            f.observer_bandwidth = cfg.estimator.bandwidth
-        if cfg.commands is not None and cfg.commands.filtered:
-            f.command_filter = 1
-            f.filter_bandwidth = cfg.commands.filter_bandwidth
+        f.actuators = int(cfg.actuators is not None)
 
     # --- controller and simulator ---------------------------------------------------
     # Every array is converted, then its shape checked against the size the C code reads or writes

@@ -7,7 +7,7 @@ import math
 import pathlib
 import sys
 
-from usps.config import UspsError, short, suggest
+from usps.validate import UspsError, finite, short, suggest
 
 EXIT_USAGE = 2   # bad input: one line naming the field and the rule
 EXIT_STOPPED = 3  # the run left the model's domain: samples so far written, the event reported
@@ -147,10 +147,9 @@ def default_varies(sc, controller, spread, gamma_max):
     """--spread and --gamma-max as varies around the scenario's initial state (the sweep of earlier releases)."""
     import dataclasses
 
-    from usps.config import _finite
 
-    spread = _finite("--spread", spread)
-    gamma_max = _finite("--gamma-max", gamma_max)
+    spread = finite("--spread", spread)
+    gamma_max = finite("--gamma-max", gamma_max)
     if not 0 < spread <= 1e3:
         raise UspsError("--spread", "must be a number in (0, 1000] (m)")
     if not 0 < gamma_max < 85:

@@ -10,68 +10,14 @@ import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
 
-from usps import spec
+import numpy as np
 
+from usps import flight, spec
+from usps.trajectory import Waypoints
+from usps.validate import UspsError, finite, positive, require, seed, short, suggest, triple
 
-class UspsError(ValueError):
-    """Invalid input: names the field and the rule it breaks."""
-
-    def __init__(self, field_name, rule):
-        self.field = field_name
-        self.rule = rule
-        super().__init__(f"{field_name} {rule}")
-
-
-def short(value, limit=40):
-    """repr(value), cut to a length an error line can hold."""
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def suggest(name, choices) -> str:
-    """' (did you mean X?)' for the nearest of choices to a misspelled name, or ''."""
-    import difflib
-
-    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=1, cutoff=0.6)
-    return f" (did you mean {close[0]}?)" if close else ""
-
-
-def _finite(name, value):
-    # numbers only: a string such as "123" is not silently read as a number
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise UspsError(name, f"must be a number, got {short(value)}")
-    try:
-        value = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise UspsError(name, f"must be a number in the range of a double, got {short(value)}") from None
-    if not math.isfinite(value):
-        raise UspsError(name, "must be finite")
-    return value
-
-
-def _positive(name, value):
-    value = _finite(name, value)
-    if not value > 0:
-        raise UspsError(name, "must be > 0")
-    return value
-
-
-def _triple(name, value, check):
-    """A number (the same on each axis) or 3 numbers (x, y, z)."""
-    if isinstance(value, numbers.Real) and not isinstance(value, bool):
-        value = (value, value, value)
-    if isinstance(value, (str, bytes, dict)) or not hasattr(value, "__len__") or not hasattr(value, "__iter__"):
-        raise UspsError(name, f"must be a number or 3 numbers (x, y, z), got {short(value)}")
-    if len(value) != 3:
-        raise UspsError(name, f"must have 3 entries (x, y, z), got {len(value)}")
-    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(value))
-
-
-def _require(name, value, cls):
-    if not isinstance(value, cls):
-        names = " or ".join(c.__name__ for c in (cls if isinstance(cls, tuple) else (cls,)))
-        raise UspsError(name, f"must be a {names}, got {short(value)}")
-    return value
+__all__ = ["Gains", "Params", "SimConfig", "Trajectory", "UspsError", "check_state", "initial_state", "short",
+           "suggest"]
 
 
 _P = spec.PAPER_PARAMS
@@ -89,14 +35,14 @@ class Params:
     J: tuple = _P["J"]
 
     def __post_init__(self):
-        object.__setattr__(self, "m_q", _positive("m_q", self.m_q))
-        m_p = _finite("m_p", self.m_p)
+        object.__setattr__(self, "m_q", positive("m_q", self.m_q))
+        m_p = finite("m_p", self.m_p)
         if m_p < 0:
             raise UspsError("m_p", "must be >= 0")
         object.__setattr__(self, "m_p", m_p)
-        object.__setattr__(self, "l", _positive("l", self.l))
-        object.__setattr__(self, "g", _positive("g", self.g))
-        J = _triple("J", self.J, _positive)
+        object.__setattr__(self, "l", positive("l", self.l))
+        object.__setattr__(self, "g", positive("g", self.g))
+        J = triple("J", self.J, positive)
         object.__setattr__(self, "J", J)
 
     def require_payload(self) -> None:
@@ -139,12 +85,12 @@ class Gains:
         if not isinstance(self.saturation, str) or self.saturation not in spec.SATURATIONS:
             raise UspsError("saturation", f"must be one of {', '.join(spec.SATURATIONS)}")
         for name in spec.GAIN_VECTORS:
-            object.__setattr__(self, name, _triple(name, getattr(self, name), _positive))
-        alpha = _finite("alpha", self.alpha)
+            object.__setattr__(self, name, triple(name, getattr(self, name), positive))
+        alpha = finite("alpha", self.alpha)
         if not 0 < alpha <= 1:
             raise UspsError("alpha", "must be in (0, 1]")
         object.__setattr__(self, "alpha", alpha)
-        object.__setattr__(self, "sat_level", _positive("sat_level", self.sat_level))
+        object.__setattr__(self, "sat_level", positive("sat_level", self.sat_level))
         if self.compensate not in (0, 1):  # bool, or the spec's 0 / 1
             raise UspsError("compensate", f"must be true or false, got {short(self.compensate)}")
         object.__setattr__(self, "compensate", bool(self.compensate))
@@ -182,18 +128,12 @@ class Trajectory:
     def __post_init__(self):
         for f in fields(self):
             v = getattr(self, f.name)
-            checked = _triple(f.name, v, _finite) if isinstance(f.default, tuple) else _finite(f.name, v)
+            checked = triple(f.name, v, finite) if isinstance(f.default, tuple) else finite(f.name, v)
             object.__setattr__(self, f.name, checked)
-
-    def eval(self, t: float):
-        """q_d and its 1st…4th derivatives at t, shape (5, 3), by the generated evaluator."""
-        from usps import bindings
-
-        return bindings.lib().reference_at(self, t)[0]
 
 
 def _limit(name, v):
-    v = _finite(name, v)
+    v = finite(name, v)
     if v < 0:
         raise UspsError(name, "must be >= 0 (0: no limit)")
     return v
@@ -201,48 +141,44 @@ def _limit(name, v):
 
 @dataclass(frozen=True)
 class SimConfig:
+    """Everything one closed-loop run needs but its initial state and its steps: plant, controller, reference,
+    limits and the flight-like loop's tables (None or the defaults: the paper's ideal loop)."""
+
     params: Params = field(default_factory=Params)
     gains: Gains = field(default_factory=Gains)
-    trajectory: Trajectory = field(default_factory=Trajectory)
+    trajectory: Trajectory | Waypoints = field(default_factory=Trajectory)
     disturbance: tuple = (0.0, 0.0, 0.0)
     thrust_max: float = 0.0
     torque_max: tuple = (0.0, 0.0, 0.0)
     stop_on_slack: bool = True
-    # the flight-like loop (usps.flight); None / defaults: the paper's ideal loop
-    loop: object = None
-    controller_model: object = None  # Params the controller believes; None: the plant's
+    loop: flight.Loop = field(default_factory=flight.Loop)
+    controller_model: Params | None = None  # the parameters the controller believes; None: the plant's
     disturbance_known: bool = True  # False: the controller is told d = 0
-    wind: object = None
-    drag: object = None
-    noise: object = None
-    actuators: object = None
-    estimator: object = None  # usps.flight.Estimator: the disturbance observer
-    commands: object = None  # usps.flight.Commands: Θ_c's derivatives by the model or a command filter
+    wind: flight.Wind | None = None
+    drag: flight.Drag | None = None
+    noise: flight.Noise | None = None
+    actuators: flight.Actuators | None = None
+    estimator: flight.Estimator | None = None  # the disturbance observer
+    commands: flight.Commands | None = None  # Θ_c's derivatives by the model or a command filter
     stream: int = 0  # the random stream (turbulence, noise) of this run
 
-    def __post_init__(self):
-        from usps import flight
-
+    def __post_init__(self) -> None:
         if self.loop is None:
             object.__setattr__(self, "loop", flight.Loop())
-        for name, cls in (("loop", flight.Loop), ("wind", flight.Wind), ("drag", flight.Drag),
-                          ("noise", flight.Noise), ("actuators", flight.Actuators), ("controller_model", Params),
-                          ("estimator", flight.Estimator), ("commands", flight.Commands)):
+        for name, cls in (("loop", flight.Loop), ("controller_model", Params), *flight.TABLES.items()):
             if getattr(self, name) is not None:
-                _require(name, getattr(self, name), cls)
-        _require("disturbance_known", self.disturbance_known, bool)
-        object.__setattr__(self, "stream", flight._seed("stream", self.stream))
-        _require("params", self.params, Params)
-        _require("gains", self.gains, Gains)
-        from usps.trajectory import Waypoints
-
-        _require("trajectory", self.trajectory, (Trajectory, Waypoints))
-        _require("stop_on_slack", self.stop_on_slack, bool)
+                require(name, getattr(self, name), cls)
+        require("disturbance_known", self.disturbance_known, bool)
+        object.__setattr__(self, "stream", seed("stream", self.stream))
+        require("params", self.params, Params)
+        require("gains", self.gains, Gains)
+        require("trajectory", self.trajectory, (Trajectory, Waypoints))
+        require("stop_on_slack", self.stop_on_slack, bool)
         if self.gains.has_payload:
             self.params.require_payload()
-        object.__setattr__(self, "disturbance", _triple("d", self.disturbance, _finite))
+        object.__setattr__(self, "disturbance", triple("d", self.disturbance, finite))
         object.__setattr__(self, "thrust_max", _limit("thrust_max", self.thrust_max))
-        object.__setattr__(self, "torque_max", _triple("torque_max", self.torque_max, _limit))
+        object.__setattr__(self, "torque_max", triple("torque_max", self.torque_max, _limit))
         flight.check(self)
 
     @property
@@ -267,17 +203,15 @@ EULER_RATES = ("dphi", "dtheta", "dpsi")
 def initial_state(config, **values):
     """The simulation state vector from named entries (others 0, SI units, radians), checked against the
     model's domain. Names: the plant's state names, dqx/dqy/dqz, and Euler rates dphi/dtheta/dpsi."""
-    import numpy as np
-
     names = config.state_names
     x = np.zeros(len(names))
     euler_rates = np.zeros(3)
     for name, value in values.items():
         name = RATE_ALIASES.get(name, name)
         if name in EULER_RATES:
-            euler_rates[EULER_RATES.index(name)] = _finite(name, value)
+            euler_rates[EULER_RATES.index(name)] = finite(name, value)
         elif name in names and not name.startswith("chibar"):
-            x[names.index(name)] = _finite(name, value)
+            x[names.index(name)] = finite(name, value)
         else:
             known = [n for n in names if not n.startswith("chibar")] + list(EULER_RATES)
             raise UspsError(name, f"is not an initial-state name of this plant{suggest(name, known)}; "

@@ -13,7 +13,8 @@ import numbers
 import numpy as np
 
 from usps import bindings, scenarios, spec
-from usps.config import SimConfig, UspsError, short
+from usps.config import SimConfig
+from usps.validate import UspsError, short
 
 
 class Controller:

@@ -10,7 +10,7 @@ import contextlib
 import os
 import pathlib
 
-from usps.config import UspsError
+from usps.validate import UspsError
 
 
 class OutputError(UspsError):

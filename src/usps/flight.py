@@ -1,47 +1,79 @@
-"""The flight-like loop's settings: the scenario tables [loop], [controller_model], [disturbance], [wind],
-[drag], [noise] and [actuators], validated on construction (each off by default: the paper's ideal loop).
+"""The flight-like loop's settings: the scenario tables [loop], [wind], [drag], [noise], [actuators], [estimator] and
+[commands], each a frozen dataclass built from its rows in ``spec.SETTINGS`` and validated on construction by their
+kinds and ranges (each table off by default: the paper's ideal loop).
 
-The generated simulator (usps_sim.h, usps_flight) runs them; these classes only check and carry values.
+What is written here is what the rows cannot say: each table's derived quantities (the control period, the drag
+coefficients, the per-state noise sigmas) and the rules that join tables. The generated simulator (usps_sim.h,
+usps_flight) runs them.
 """
 
 from __future__ import annotations
 
-import numbers
-from dataclasses import MISSING, dataclass, fields
+import dataclasses
+from dataclasses import MISSING, fields
+from typing import Any
 
 from usps import spec
-from usps.config import UspsError, _finite, _positive, _triple, short, suggest
+from usps.validate import UspsError, choice, finite, seed, suggest, switch, triple, whole
 
 
-def _nonneg(name, v):
-    v = _finite(name, v)
-    if v < 0:
-        raise UspsError(name, "must be >= 0")
+def check_value(s: spec.Setting, value: object) -> Any:
+    """One setting's value checked by its kind and range, or UspsError naming `table.key`."""
+    name = s.name
+    if s.kind == "choice":
+        return choice(name, value, s.choices)
+    if s.kind == "bool":
+        return switch(name, value)
+    if s.kind == "seed":
+        return seed(name, value)
+    if s.kind == "int":
+        return whole(name, value, int(s.minimum or 0), int(s.maximum or 0))
+    if s.kind == "vector":
+        return triple(name, value, lambda n, v: _in_range(s, n, finite(n, v)))
+    return _in_range(s, name, finite(name, value))
+
+
+def _in_range(s: spec.Setting, name: str, v: float) -> float:
+    if s.minimum is not None and not (v > s.minimum if s.strict else v >= s.minimum):
+        raise UspsError(name, f"must be {'>' if s.strict else '>='} {s.minimum:g}")
+    if s.maximum is not None and v > s.maximum:
+        raise UspsError(name, f"must be <= {s.maximum:g} {s.unit}".rstrip())
     return v
 
 
-def _seed(name, v):
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not 0 <= v < 2**64:
-        raise UspsError(name, f"must be a whole number in [0, 2^64), got {short(v)}")
-    return int(v)
+def _needs_met(value: object, need: str) -> bool:
+    return value > 0 if need == ">0" else value == need  # type: ignore[operator]
 
 
-@dataclass(frozen=True)
-class Loop:
+_PY_TYPES = {"real": float, "int": int, "seed": int, "bool": bool, "vector": tuple, "choice": str}
+
+
+def _table(table: str) -> Any:
+    """The frozen dataclass of one table's rows: fields in their declared order, checked in __post_init__."""
+    rows = spec.settings_of(table)
+    specs = []
+    for s in rows:
+        if s.default is spec.REQUIRED:
+            specs.append((s.key, _PY_TYPES[s.kind]))
+        else:
+            specs.append((s.key, _PY_TYPES[s.kind], dataclasses.field(default=s.default)))
+
+    def __post_init__(self: Any) -> None:
+        for s in rows:
+            object.__setattr__(self, s.key, check_value(s, getattr(self, s.key)))
+        for s in rows:
+            for key, need in s.needs:
+                if getattr(self, s.key) != s.default and not _needs_met(getattr(self, key), need):
+                    rule = "> 0" if need == ">0" else f'= "{need}"'
+                    raise UspsError(s.name, f"needs {table}.{key} {rule}")
+
+    return dataclasses.make_dataclass(f"_{table.title()}Settings", specs, frozen=True,
+                                      namespace={"__post_init__": __post_init__})
+
+
+class Loop(_table("loop")):  # type: ignore[misc]
     """[loop]: the controller at control_rate_hz (0: at every RK4 stage, the paper's continuous loop); the
     command computed at tick k is applied from tick k + delay_periods (before then: tick 0's command)."""
-
-    control_rate_hz: float = 0.0
-    delay_periods: int = 0
-
-    def __post_init__(self):
-        object.__setattr__(self, "control_rate_hz", _nonneg("loop.control_rate_hz", self.control_rate_hz))
-        d = self.delay_periods
-        if isinstance(d, bool) or not isinstance(d, numbers.Integral) or not 0 <= d <= spec.MAX_DELAY:
-            raise UspsError("loop.delay_periods", f"must be a whole number in [0, {spec.MAX_DELAY}], got {short(d)}")
-        object.__setattr__(self, "delay_periods", int(d))
-        if d and not self.control_rate_hz > 0:
-            raise UspsError("loop.delay_periods", "needs loop.control_rate_hz > 0 (a delay is counted in periods)")
 
     @property
     def period(self) -> float:
@@ -58,79 +90,32 @@ class Loop:
                                                     f"not a whole number of integration steps dt = {dt:g} s")
 
 
-TURBULENCE = ("none", "dryden")
-
-
-@dataclass(frozen=True)
-class Wind:
+class Wind(_table("wind")):  # type: ignore[misc]
     """[wind]: mean air velocity (m/s, inertial) and Dryden gusts (MIL-HDBK-1797 low-altitude forms) of
     horizontal 1-sigma `intensity` (m/s), at `altitude` (m, sets the length scales), from `seed`."""
-
-    mean: tuple = (0.0, 0.0, 0.0)
-    turbulence: str = "none"
-    intensity: float = 0.0
-    seed: int = 0
-    altitude: float = spec.DRYDEN_MIN_ALTITUDE
-
-    def __post_init__(self):
-        object.__setattr__(self, "mean", _triple("wind.mean", self.mean, _finite))
-        if not isinstance(self.turbulence, str) or self.turbulence not in TURBULENCE:
-            raise UspsError("wind.turbulence", f"must be one of {', '.join(TURBULENCE)}, got "
-                                               f"{short(self.turbulence)}{suggest(self.turbulence, TURBULENCE)}")
-        object.__setattr__(self, "intensity", _nonneg("wind.intensity", self.intensity))
-        if self.intensity > 0 and self.turbulence == "none":
-            raise UspsError("wind.intensity", 'needs wind.turbulence = "dryden"')
-        object.__setattr__(self, "seed", _seed("wind.seed", self.seed))
-        alt = _positive("wind.altitude", self.altitude)
-        if alt > 304.8:
-            raise UspsError("wind.altitude", "must be <= 304.8 m (1000 ft, the top of the low-altitude forms)")
-        object.__setattr__(self, "altitude", alt)
 
     @property
     def sigma(self) -> float:
         return self.intensity if self.turbulence == "dryden" else 0.0
 
 
-@dataclass(frozen=True)
-class Drag:
+class Drag(_table("drag")):  # type: ignore[misc]
     """[drag]: quadratic drag 0.5 rho CdA |v - w| (v - w) on the UAV and, a force on the payload, on it."""
 
-    rho: float = 1.225
-    uav_cd_area: float = 0.0
-    payload_cd_area: float = 0.0
-
-    def __post_init__(self):
-        for f in fields(self):
-            object.__setattr__(self, f.name, _nonneg(f"drag.{f.name}", getattr(self, f.name)))
-
     @property
-    def coefficients(self) -> tuple:
+    def coefficients(self) -> tuple[float, float]:
         """(c_q, c_p) = 0.5 rho CdA of UAV and payload (kg/m), as the generated plant takes them."""
         return 0.5 * self.rho * self.uav_cd_area, 0.5 * self.rho * self.payload_cd_area
 
 
-@dataclass(frozen=True)
-class Noise:
+class Noise(_table("noise")):  # type: ignore[misc]
     """[noise]: white Gaussian 1-sigma on what the controller sees at each tick (never on the plant)."""
-
-    seed: int = 0
-    position: float = 0.0    # m
-    velocity: float = 0.0    # m/s
-    swing: float = 0.0       # rad
-    swing_rate: float = 0.0  # rad/s
-    attitude: float = 0.0    # rad
-    body_rate: float = 0.0   # rad/s
-
-    def __post_init__(self):
-        object.__setattr__(self, "seed", _seed("noise.seed", self.seed))
-        for name in spec.NOISE_BLOCKS:
-            object.__setattr__(self, name, _nonneg(f"noise.{name}", getattr(self, name)))
 
     @property
     def on(self) -> bool:
         return any(getattr(self, n) > 0 for n in spec.NOISE_BLOCKS)
 
-    def sigmas(self, with_payload: bool) -> list:
+    def sigmas(self, with_payload: bool) -> list[float]:
         """The 1-sigma of every plant-state entry (payload layout, zero beyond the UAV's 12 entries)."""
         out = [0.0] * spec.N_PAYLOAD_STATE
         blocks = spec.state_slices(with_payload)
@@ -143,91 +128,44 @@ class Noise:
         return out
 
 
-LAYOUTS = ("quad-x",)
-
-
-@dataclass(frozen=True)
-class Actuators:
+class Actuators(_table("actuators")):  # type: ignore[misc]
     """[actuators]: the generated quad-X layer in the plant (allocation with per-rotor saturation to
     [0, rotor_thrust_max], PX4's priority) and a first-order lag of each rotor's thrust."""
 
-    arm_length: float   # m
-    yaw_coefficient: float  # m (rotor torque / thrust)
-    rotor_thrust_max: float  # N per rotor
-    motor_time_constant: float = 0.0  # s; 0: none
-    layout: str = "quad-x"
 
-    def __post_init__(self):
-        if not isinstance(self.layout, str) or self.layout not in LAYOUTS:
-            raise UspsError("actuators.layout", f"must be one of {', '.join(LAYOUTS)}, got "
-                                                f"{short(self.layout)}{suggest(self.layout, LAYOUTS)}")
-        for name in spec.QUAD:
-            object.__setattr__(self, name, _positive(f"actuators.{name}", getattr(self, name)))
-        object.__setattr__(self, "motor_time_constant", _nonneg("actuators.motor_time_constant",
-                                                                self.motor_time_constant))
-
-
-ESTIMATES = ("none", "observer")
-
-
-@dataclass(frozen=True)
-class Estimator:
+class Estimator(_table("estimator")):  # type: ignore[misc]
     """[estimator]: the disturbance observer (Chen et al. 2000, derive/estimators.py) on the measured state,
     at `bandwidth` (rad/s, its error decays as e^{-bandwidth t}); its estimate is what the controller is told
     as d (it enters the command derivatives along the model's flow), and with `compensate` F_c also cancels it
     (F_c - m d_hat). Runs once per tick. With the command filter and compensate = false it has no effect."""
-
-    disturbance: str = "none"
-    bandwidth: float = 5.0
-    compensate: bool = True
-
-    def __post_init__(self):
-        if not isinstance(self.disturbance, str) or self.disturbance not in ESTIMATES:
-            raise UspsError("estimator.disturbance", f"must be one of {', '.join(ESTIMATES)}, got "
-                                                     f"{short(self.disturbance)}{suggest(self.disturbance, ESTIMATES)}")
-        object.__setattr__(self, "bandwidth", _positive("estimator.bandwidth", self.bandwidth))
-        if not isinstance(self.compensate, bool):
-            raise UspsError("estimator.compensate", "must be true or false")
 
     @property
     def observer(self) -> bool:
         return self.disturbance == "observer"
 
 
-DERIVATIVES = ("model", "filter")
-
-
-@dataclass(frozen=True)
-class Commands:
+class Commands(_table("commands")):  # type: ignore[misc]
     """[commands]: Theta_c's derivatives by AD along the model's flow (the paper) or from the command filter
     (Farrell et al. 2009, critically damped, `filter_bandwidth` rad/s: it follows a ramp 2/bandwidth + half a
     control period behind)."""
-
-    derivatives: str = "model"
-    filter_bandwidth: float = 40.0
-
-    def __post_init__(self):
-        if not isinstance(self.derivatives, str) or self.derivatives not in DERIVATIVES:
-            raise UspsError("commands.derivatives", f"must be one of {', '.join(DERIVATIVES)}, got "
-                                                    f"{short(self.derivatives)}{suggest(self.derivatives, DERIVATIVES)}")
-        object.__setattr__(self, "filter_bandwidth", _positive("commands.filter_bandwidth", self.filter_bandwidth))
 
     @property
     def filtered(self) -> bool:
         return self.derivatives == "filter"
 
 
-# the scenario tables and their keys (exact names, as the issues fixed them); [controller_model] takes the
-# parameter names and [disturbance] `constant` and `known`
-TABLES = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators, "estimator": Estimator,
-          "commands": Commands}
+# the scenario tables of the flight-like loop, by their TOML name ([controller_model] takes the parameter names and
+# [disturbance] `constant` and `known`: usps.scenarios reads those)
+TABLES: dict[str, type] = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators,
+                           "estimator": Estimator, "commands": Commands}
+assert tuple(TABLES) == spec.SETTING_TABLES
 
 
-def table_keys(table: str) -> tuple:
+def table_keys(table: str) -> tuple[str, ...]:
     return tuple(f.name for f in fields(TABLES[table]))
 
 
-def build(table: str, values: dict):
+def build(table: str, values: dict[str, object]) -> Any:
     """One table's object from its TOML values, a mistake naming `table.key`."""
     cls = TABLES[table]
     keys = table_keys(table)
@@ -240,7 +178,7 @@ def build(table: str, values: dict):
     return cls(**values)
 
 
-def check(cfg) -> None:
+def check(cfg: Any) -> None:
     """The rules that join tables or the plant: a SimConfig calls it on construction."""
     payload = cfg.gains.has_payload
     if cfg.noise is not None and cfg.noise.on:
@@ -260,18 +198,18 @@ def check(cfg) -> None:
             raise UspsError(f"controller_model.{e.field}", e.rule) from None
 
 
-def describe(cfg) -> dict:
+def describe(cfg: Any) -> dict[str, Any]:
     """The parts of the flight-like loop that are on, as plain data (for output metadata)."""
-    from dataclasses import asdict
-
-    out = {}
+    out: dict[str, Any] = {}
     if cfg.loop.control_rate_hz > 0:
-        out["loop"] = asdict(cfg.loop)
+        out["loop"] = dataclasses.asdict(cfg.loop)
     if cfg.controller_model is not None:
-        out["controller_model"] = asdict(cfg.controller_model)
+        out["controller_model"] = dataclasses.asdict(cfg.controller_model)
     if not cfg.disturbance_known:
         out["disturbance"] = {"constant": list(cfg.disturbance), "known": False}
-    for name in ("wind", "drag", "noise", "actuators", "estimator", "commands"):
+    for name in spec.SETTING_TABLES[1:]:
         if getattr(cfg, name) is not None:
-            out[name] = asdict(getattr(cfg, name))
+            out[name] = dataclasses.asdict(getattr(cfg, name))
     return out
+
+

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from usps import files, spec
+from usps import bindings, files, spec
+from usps.validate import UspsError
 
 
 def _save(fig, path):
@@ -182,7 +183,8 @@ def reference(traj, path, t_end=None, n=600):
     plt = _plt()
     t_end = (traj.knots[-1] + 1.0) if t_end is None and hasattr(traj, "knots") else (t_end or 30.0)
     t = np.linspace(0.0, t_end, n)
-    values = np.array([traj.eval(ti) for ti in t])  # (n, 5, 3)
+    evaluate = traj.eval if hasattr(traj, "knots") else (lambda ti: bindings.lib().reference_at(traj, ti)[0])
+    values = np.array([evaluate(ti) for ti in t])  # (n, 5, 3)
     labels = ["$q_d$ (m)", "$\\dot q_d$ (m/s)", "$\\ddot q_d$ (m/s$^2$)", "$q_d^{(3)}$ (m/s$^3$)",
               "$q_d^{(4)}$ (m/s$^4$)"]
     fig, axes = plt.subplots(5, 1, figsize=(7, 9), sharex=True)
@@ -214,7 +216,6 @@ def check_video(path):
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
-            from usps.config import UspsError
 
             raise UspsError("--out", "an .mp4 needs an ffmpeg: pip install 'usps[video]' (or write a .gif)") from None
 
@@ -307,7 +308,6 @@ def write_video(path, frames, fps, size):
         try:
             import imageio_ffmpeg
         except ImportError:
-            from usps.config import UspsError
 
             raise UspsError("--out", "an .mp4 needs an ffmpeg: pip install 'usps[video]' (or write a .gif)") from None
         writer = imageio_ffmpeg.write_frames(str(path), size, fps=fps, quality=7, macro_block_size=1)

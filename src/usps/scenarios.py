@@ -12,7 +12,8 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 from usps import spec
-from usps.config import Gains, Params, SimConfig, Trajectory, UspsError, initial_state, short, suggest
+from usps.config import Gains, Params, SimConfig, Trajectory, initial_state
+from usps.validate import UspsError, short, suggest
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = spec.FAMILIES

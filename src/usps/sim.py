@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from usps import bindings, files, scenarios, spec
-from usps.config import SimConfig, UspsError, check_state, initial_state, short
+from usps.config import SimConfig, check_state, initial_state
+from usps.validate import UspsError, short
 
 
 LOG_SLICES = spec.log_slices()

@@ -270,6 +270,133 @@ DRYDEN_MIN_ALTITUDE = 3.048
 DRYDEN_MIN_AIRSPEED = 1.0
 
 
+# --- the settings: every key of the scenario tables, declared once ------------------------------------
+# From these rows come the settings classes and their validation (usps.flight), the TOML keys and their "did you
+# mean", the keywords of usps.simulate and usps.Controller, the fields `usps sweep --vary` accepts, the C struct
+# usps_flight (usps_sim.h) with its field checks (usps_layout.h), the bindings' packing and the docs' table of
+# settings (docs/settings.md). A new setting is one row plus its physics (its C, its reference).
+
+REQUIRED = None  # the default of a setting that has none: the table needs it
+
+@dataclass(frozen=True)
+class Setting:
+    """One key of a scenario table: `table.key` in TOML, `key` as a keyword, checked by its kind and range."""
+
+    table: str
+    key: str
+    kind: str  # "real", "int" (0 .. maximum), "seed" (0 .. 2^64), "bool", "vector" (3 reals), "choice"
+    unit: str
+    default: object
+    doc: str
+    minimum: float | None = None  # value >= minimum (> with strict); a vector's every entry
+    strict: bool = False
+    maximum: float | None = None  # value <= maximum
+    choices: tuple = ()
+    # the usps_flight field that receives the value as it is (a choice: its index in choices); None: the table's
+    # packing converts it (usps.bindings)
+    c: str | None = None
+    # on (off its default) only with the other key of its table set so: (key, ">0") or (key, a choice)
+    needs: tuple = ()
+
+    @property
+    def name(self) -> str:
+        return f"{self.table}.{self.key}"
+
+    @property
+    def rule(self) -> str:
+        """The range in words, as an error line or the docs state it."""
+        if self.kind == "choice":
+            return "one of " + ", ".join(self.choices)
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "seed":
+            return "a whole number in [0, 2^64)"
+        if self.kind == "int":
+            return f"a whole number in [{self.minimum:g}, {self.maximum:g}]"
+        low = "" if self.minimum is None else f"{'>' if self.strict else '>='} {self.minimum:g}"
+        high = "" if self.maximum is None else f"<= {self.maximum:g}"
+        return " and ".join(r for r in (low, high) if r) or "any finite number"
+
+
+_RATE = ("control_rate_hz", ">0")
+SETTINGS = (
+    Setting("loop", "control_rate_hz", "real", "Hz", 0.0, "the controller's rate; 0: at every RK4 stage (the paper's "
+            "continuous loop)", minimum=0.0),
+    Setting("loop", "delay_periods", "int", "periods", 0, "the command of tick k is applied from tick k + "
+            "delay_periods (before then: tick 0's)", minimum=0, maximum=MAX_DELAY, c="delay_periods", needs=(_RATE,)),
+    Setting("wind", "mean", "vector", "m/s", (0.0, 0.0, 0.0), "mean air velocity, inertial", c="wind_mean"),
+    Setting("wind", "turbulence", "choice", "", "none", "gust model: none, or the Dryden forms of MIL-HDBK-1797 "
+            "(low altitude)", choices=("none", "dryden")),
+    Setting("wind", "intensity", "real", "m/s", 0.0, "horizontal 1-sigma of the gusts (vertical: the MIL-HDBK-1797 "
+            "ratio)", minimum=0.0, needs=(("turbulence", "dryden"),)),
+    Setting("wind", "seed", "seed", "", 0, "the gusts' random seed", c="wind_seed"),
+    Setting("wind", "altitude", "real", "m", DRYDEN_MIN_ALTITUDE, "sets the Dryden length scales (below 10 ft: the "
+            "10 ft ones; 1000 ft is the top of the low-altitude forms)", minimum=0.0, strict=True, maximum=304.8,
+            c="altitude"),
+    Setting("drag", "rho", "real", "kg/m^3", 1.225, "air density", minimum=0.0),
+    Setting("drag", "uav_cd_area", "real", "m^2", 0.0, "drag coefficient times area of the UAV: f = -1/2 rho CdA "
+            "|v - w| (v - w)", minimum=0.0),
+    Setting("drag", "payload_cd_area", "real", "m^2", 0.0, "drag coefficient times area of the payload",
+            minimum=0.0),
+    Setting("noise", "seed", "seed", "", 0, "the measurement noise's random seed", c="noise_seed"),
+    Setting("noise", "position", "real", "m", 0.0, "1-sigma white noise on q the controller sees", minimum=0.0),
+    Setting("noise", "velocity", "real", "m/s", 0.0, "1-sigma white noise on q'", minimum=0.0),
+    Setting("noise", "swing", "real", "rad", 0.0, "1-sigma white noise on gamma", minimum=0.0),
+    Setting("noise", "swing_rate", "real", "rad/s", 0.0, "1-sigma white noise on gamma'", minimum=0.0),
+    Setting("noise", "attitude", "real", "rad", 0.0, "1-sigma white noise on Theta", minimum=0.0),
+    Setting("noise", "body_rate", "real", "rad/s", 0.0, "1-sigma white noise on omega", minimum=0.0),
+    Setting("actuators", "arm_length", "real", "m", REQUIRED, "rotor distance from the centre (quad-X, 45 deg arms)",
+            minimum=0.0, strict=True, c="quad.arm_length"),
+    Setting("actuators", "yaw_coefficient", "real", "m", REQUIRED, "rotor reaction torque per thrust", minimum=0.0,
+            strict=True, c="quad.yaw_coefficient"),
+    Setting("actuators", "rotor_thrust_max", "real", "N", REQUIRED, "each rotor's thrust range is [0, "
+            "rotor_thrust_max]", minimum=0.0, strict=True, c="quad.rotor_thrust_max"),
+    Setting("actuators", "motor_time_constant", "real", "s", 0.0, "first-order lag of each rotor's thrust (0: none)",
+            minimum=0.0, c="motor_time_constant"),
+    Setting("actuators", "layout", "choice", "", "quad-x", "rotor layout (PX4's quad-X numbering)",
+            choices=("quad-x",)),
+    Setting("estimator", "disturbance", "choice", "", "none", "the disturbance observer (Chen et al. 2000) on the "
+            "measured state, once per tick; its estimate is what the controller is told as d", choices=("none", "observer"),
+            c="observer"),
+    Setting("estimator", "bandwidth", "real", "rad/s", 5.0, "the observer's error decays as e^(-bandwidth t)",
+            minimum=0.0, strict=True, c="observer_bandwidth"),
+    Setting("estimator", "compensate", "bool", "", True, "F_c also cancels the estimate (F_c - m d_hat)"),
+    Setting("commands", "derivatives", "choice", "", "model", "Theta_c's derivatives: by AD along the model's flow "
+            "(the paper) or from the command filter (Farrell et al. 2009)", choices=("model", "filter"),
+            c="command_filter"),
+    Setting("commands", "filter_bandwidth", "real", "rad/s", 40.0, "the critically damped filter's bandwidth (it "
+            "follows a ramp 2/bandwidth + half a control period behind)", minimum=0.0, strict=True,
+            c="filter_bandwidth"),
+)
+SETTING_TABLES = tuple(dict.fromkeys(s.table for s in SETTINGS))
+
+
+def settings_of(table: str) -> tuple:
+    """The rows of one scenario table, in their declared order."""
+    return tuple(s for s in SETTINGS if s.table == table)
+
+
+# the fields of usps_flight that no setting fills as it is: the bindings derive them from the tables
+# (name, C type, doc); the direct ones come from SETTINGS' c
+FLIGHT_DERIVED = (
+    ("loop", "control_period", "usps_real", "s: 1 / loop.control_rate_hz; 0: the controller at every RK4 stage (the "
+                                            "paper's continuous loop); a whole number of integration steps"),
+    ("controller_model", "controller_model", "int", "1: the controller believes controller_params instead of params"),
+    ("controller_model", "controller_params", "usps_params", "[controller_model]"),
+    ("disturbance", "disturbance_unknown", "int", "1: the controller is told d = 0 (the plant still feels d)"),
+    ("wind", "turbulence", "usps_real", "m/s, wind.intensity with wind.turbulence = dryden; 0: none"),
+    ("drag", "drag", "usps_real[2]", "c = 1/2 rho CdA of the UAV and of the payload (kg/m): f = -c |v - w| (v - w)"),
+    ("noise", "noise", "usps_real[USPS_N_PAYLOAD_STATE]", "1-sigma per plant-state entry (plant layout), added to "
+                                                          "the state the controller sees at each tick"),
+    ("run", "stream", "uint64_t", "the random stream of this run"),
+    ("actuators", "actuators", "int", "1: the quad-X layer in the plant: allocation with per-rotor saturation, lag"),
+    ("actuators", "quad", "usps_quad", "its geometry and limits"),
+)
+# the order of usps_flight's fields: each table's derived fields, then those its settings fill as they are
+FLIGHT_ORDER = ("loop", "controller_model", "disturbance", "wind", "drag", "noise", "run", "actuators", "estimator",
+                "commands")
+
+
 # --- status codes and guards -----------------------------------------------------------------
 
 # status codes of every C entry point: (name, meaning); the code is the position

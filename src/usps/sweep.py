@@ -20,12 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from usps import files, scenarios, sim, spec
-from usps.config import UspsError, short, suggest
+from usps.validate import UspsError, short, suggest
 
 KINDS = ("uniform", "normal", "choice", "grid")
 MAX_RUNS = 10**9
-# integral fields: a drawn or listed value is taken as a whole number there
-_INTEGRAL = ("seed", "delay_periods")
+# integral settings: a drawn or listed value is taken as a whole number there
+_INTEGRAL = {s.name for s in spec.SETTINGS if s.kind in ("int", "seed")}
 
 
 @dataclass(frozen=True)
@@ -140,7 +140,7 @@ def apply(sc: scenarios.Scenario, values: dict) -> scenarios.Scenario:
     top = {}
     for name, value in values.items():
         table, key, axis = _target(name, sc)
-        if key.endswith(_INTEGRAL):
+        if f"{table}.{key}" in _INTEGRAL:
             value = int(round(value))
         else:
             value = float(value)

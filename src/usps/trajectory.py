@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from usps import spec
-from usps.config import UspsError, short
+from usps.validate import UspsError, short
 
 DEGREE = spec.WAYPOINT_DEGREE  # position: minimum crackle, C⁴ continuity imposed (C⁸ at the optimum)
 YAW_DEGREE = spec.YAW_DEGREE  # ψ_c: minimum jerk, C² imposed
