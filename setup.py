@@ -2,4 +2,4 @@
 
 from setuptools import setup
 
-setup(cffi_modules=["src/usps/_build_ffi.py:ffi_double", "src/usps/_build_ffi.py:ffi_single"])
+setup(cffi_modules=["src/usps/core/_build_ffi.py:ffi_double", "src/usps/core/_build_ffi.py:ffi_single"])

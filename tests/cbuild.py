@@ -1,6 +1,6 @@
 """Where the C sources are and the strict flags the project promises for them (the tests compile with these).
 
-Tests call generated code through the one binding layer, usps.bindings.
+Tests call generated code through the one binding layer, usps.core.bindings.
 """
 
 import pathlib

@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
-from usps import bindings, spec
+from usps import spec
+from usps.core import bindings
 
 L = bindings.lib()
 ARM, K_YAW, TMAX = 0.2, 0.016, 4.0

@@ -9,7 +9,8 @@ import sys
 import numpy as np
 import pytest
 
-from usps import cli, scenarios
+from usps import cli
+from usps.settings import scenarios
 
 
 def run(args, capsys):
@@ -110,7 +111,7 @@ def test_slack_tether_stops_the_run_and_keeps_a_readable_csv(tmp_path, capsys):
 
 
 def test_sweep_and_scenarios(tmp_path, capsys):
-    from usps import sweep
+    from usps.analysis import sweep
 
     code, err = run(["sweep", "--scenario", "fig2a", "--n", "40", "--duration", "20", "--out", str(tmp_path)], capsys)
     assert code == 0, err
@@ -254,7 +255,7 @@ def test_run_refused_at_its_initial_state_stops_at_t_0(tmp_path, capsys):
 
 
 def test_a_failed_write_keeps_the_previous_file_and_names_the_path(tmp_path, capsys, monkeypatch):
-    from usps import sim
+    from usps.sim import run as sim
 
     out = tmp_path / "good.csv"
     code, _ = run(["simulate", "--scenario", "fig2a", "--duration", "0.5", "--out", str(out)], capsys)
@@ -270,7 +271,7 @@ def test_a_failed_write_keeps_the_previous_file_and_names_the_path(tmp_path, cap
 
 
 def test_interrupted_simulate_keeps_the_previous_file(tmp_path, capsys, monkeypatch):
-    from usps import sim
+    from usps.sim import run as sim
 
     out = tmp_path / "good.csv"
     run(["simulate", "--scenario", "fig2a", "--duration", "0.5", "--out", str(out)], capsys)
@@ -292,7 +293,7 @@ def test_interrupted_simulate_keeps_the_previous_file(tmp_path, capsys, monkeypa
 
 
 def test_interrupted_sweep_keeps_the_finished_runs_marked_partial(tmp_path, capsys, monkeypatch):
-    from usps import bindings
+    from usps.core import bindings
 
     real_batch, calls = bindings.Lib.batch, []
 
@@ -308,7 +309,7 @@ def test_interrupted_sweep_keeps_the_finished_runs_marked_partial(tmp_path, caps
     assert code == 130 and "interrupted: 128 of 200 runs kept" in err and "the same command resumes" in err
     import json
 
-    from usps import sweep
+    from usps.analysis import sweep
 
     assert sweep.read(tmp_path).num_rows == 128
     summary = json.loads((tmp_path / "summary.json").read_text())

@@ -5,8 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from usps import bindings, config, spec
-from usps.config import Gains, Params, SimConfig, Trajectory
+from usps import spec
+from usps.core import bindings
+from usps.settings import config
+from usps.settings.config import Gains, Params, SimConfig, Trajectory
 
 LOG = spec.log_slices()
 

@@ -5,7 +5,7 @@ import pytest
 
 import usps
 from usps import sim, spec
-from usps.config import UspsError
+from usps.settings.config import UspsError
 
 CASES = [(sc, c) for sc, fam in (("fig2a", "payload"), ("fig3b", "uav")) for c in spec.controllers_of(fam)]
 
@@ -54,7 +54,7 @@ def test_bad_input_is_refused_by_name():
         ctrl.step(0.0, np.zeros(16), d=[0.0])
     x = np.zeros(16)
     x[spec.PAYLOAD_STATE.index("g1")] = 1.55
-    with pytest.raises(usps.bindings.CError, match="USPS_E_SWING"):
+    with pytest.raises(usps.core.bindings.CError, match="USPS_E_SWING"):
         ctrl.step(0.0, x)
 
 
@@ -72,15 +72,15 @@ def test_external_loop_example_flies_its_route():
 
 
 def test_reference_plot(tmp_path):
-    from usps import plots
-    from usps.trajectory import Waypoints
+    from usps.analysis import plots
+    from usps.settings.trajectory import Waypoints
 
     plots.reference(Waypoints([[0, 0, 1], [1, 1, 2]], speed=0.5), tmp_path / "ref.png")
     assert (tmp_path / "ref.png").stat().st_size > 10_000
 
 
 def test_controller_flies_waypoints_given_in_python():
-    from usps.trajectory import Waypoints
+    from usps.settings.trajectory import Waypoints
 
     route = Waypoints([[0, 0, 1], [1, 0, 1.5]], times=[0, 5])
     ctrl = usps.Controller("fig3a", "pd", trajectory=route)

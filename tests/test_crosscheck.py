@@ -1,4 +1,4 @@
-"""Generated C (through the bindings) against the independent NumPy reference (src/usps/reference.py)."""
+"""Generated C (through the bindings) against the independent NumPy reference (src/usps/sim/reference.py)."""
 
 import math
 import zlib
@@ -8,8 +8,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from usps import bindings, reference as R, scenarios, sim, spec
-from usps.config import Gains, Params
+from usps import sim, spec
+from usps.core import bindings
+from usps.settings import scenarios
+from usps.sim import reference as R
+from usps.settings.config import Gains, Params
 
 L = bindings.lib()
 N = 1000

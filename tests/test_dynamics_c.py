@@ -7,8 +7,8 @@ import pytest
 import sympy as sp
 
 from derive import model
-from usps import bindings
-from usps.config import Params
+from usps.core import bindings
+from usps.settings.config import Params
 
 N_STATES = 1000
 GAMMA_MAX = np.deg2rad(80.0)

@@ -9,9 +9,12 @@ import pytest
 import sympy as sp
 
 from derive import estimators as E
-from usps import bindings, reference as R, scenarios, sim, spec
-from usps.config import Params, UspsError
-from usps.flight import Commands, Estimator, Loop
+from usps import sim, spec
+from usps.core import bindings
+from usps.settings import scenarios
+from usps.sim import reference as R
+from usps.settings.config import Params, UspsError
+from usps.settings.flight import Commands, Estimator, Loop
 
 from test_flight import everything
 
@@ -197,7 +200,7 @@ def test_estimator_tables_in_toml_and_their_errors(tmp_path):
 
 
 def test_position_loop_without_derivatives_is_the_position_loop():
-    from usps.config import Gains
+    from usps.settings.config import Gains
 
     rng = np.random.default_rng(2)
     for c in spec.CONTROLLERS:

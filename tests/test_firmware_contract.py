@@ -10,8 +10,10 @@ import pytest
 
 from tests.cbuild import GENERATED, STRICT
 from tests.test_controller_c import BAD_INPUTS, S, control_with
-from usps import bindings, reference as R, spec
-from usps.config import Gains, Params
+from usps import spec
+from usps.core import bindings
+from usps.sim import reference as R
+from usps.settings.config import Gains, Params
 
 L = bindings.lib()
 VARIANTS = [(c, s) for c in spec.CONTROLLERS for s in c.saturations]

@@ -8,9 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from usps import bindings, reference as R, scenarios, sim, spec
-from usps.config import Params, UspsError
-from usps.flight import Actuators, Drag, Loop, Noise, Wind
+from usps import sim, spec
+from usps.core import bindings
+from usps.settings import scenarios
+from usps.sim import reference as R
+from usps.settings.config import Params, UspsError
+from usps.settings.flight import Actuators, Drag, Loop, Noise, Wind
 
 LIB = bindings.lib()
 LOG = spec.log_slices()
@@ -262,7 +265,7 @@ def test_rotor_thrusts_stay_within_their_limits():
     ("drag", {"rho": -1.0}, "drag.rho"),
 ])
 def test_bad_tables_name_their_key(table, values, field):
-    from usps import flight
+    from usps.settings import flight
 
     with pytest.raises(UspsError) as e:
         flight.build(table, values)

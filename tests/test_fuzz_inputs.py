@@ -7,8 +7,10 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from usps import bindings, cli, scenarios, spec
-from usps.config import Gains, Params, SimConfig, UspsError
+from usps import cli, spec
+from usps.core import bindings
+from usps.settings import scenarios
+from usps.settings.config import Gains, Params, SimConfig, UspsError
 
 FUZZ = settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -17,8 +17,11 @@ import platform
 import numpy as np
 import pytest
 
-from usps import bindings, report, scenarios, sim, spec
-from usps.config import Gains, Params
+from usps import sim, spec
+from usps.analysis import report
+from usps.core import bindings
+from usps.settings import scenarios
+from usps.settings.config import Gains, Params
 
 GOLDEN = __import__("pathlib").Path(__file__).with_name("goldens") / "paper_figures.npz"
 # one sample a second: a change anywhere in a run moves every later sample

@@ -12,8 +12,10 @@ import mpmath
 import numpy as np
 import pytest
 
-from usps import bindings, scenarios, sim, spec
-from usps.config import Gains, Params, SimConfig, Trajectory, UspsError
+from usps import sim, spec
+from usps.core import bindings
+from usps.settings import scenarios
+from usps.settings.config import Gains, Params, SimConfig, Trajectory, UspsError
 from tests.cbuild import CSRC, GENERATED, ROOT, STRICT
 
 RUNTIME = sorted(GENERATED.glob("*.c"))
@@ -137,7 +139,7 @@ def test_bindings_accept_any_array_like():
 VALGRIND_SCRIPT = """
 import numpy as np
 from tests.test_robustness import BINDING_CASES
-from usps.config import UspsError
+from usps.settings.config import UspsError
 refused = 0
 for make, _ in BINDING_CASES.values():
     try:
@@ -149,8 +151,8 @@ print("refused", refused, "of", len(BINDING_CASES))
 # the control: the same short buffer handed to the C directly, past the binding's checks
 VALGRIND_CONTROL = """
 import numpy as np
-from usps import bindings
-from usps.config import SimConfig
+from usps.core import bindings
+from usps.settings.config import SimConfig
 L = bindings.lib()
 x, xdot, log = np.zeros(1) + 0.1, np.zeros(1), np.zeros(64)
 f = L.ffi.from_buffer

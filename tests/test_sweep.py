@@ -8,8 +8,10 @@ import threading
 import numpy as np
 import pytest
 
-from usps import scenarios, sim, sweep
-from usps.config import UspsError
+from usps import sim
+from usps.analysis import sweep
+from usps.settings import scenarios
+from usps.settings.config import UspsError
 
 SHORT = dict(duration=5.0, dt=0.005)
 

@@ -5,9 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from usps import bindings, cli, reference as R, scenarios, sim, spec
-from usps.config import Gains, Params, SimConfig
-from usps.trajectory import Waypoints, _derivative_row
+from usps import cli, sim, spec
+from usps.core import bindings
+from usps.settings import scenarios
+from usps.sim import reference as R
+from usps.settings.config import Gains, Params, SimConfig
+from usps.settings.trajectory import Waypoints, _derivative_row
 
 POINTS = [[0, 0, 1], [1, 0, 1.5], [1, 1, 2], [0, 1, 1]]
 W = Waypoints(POINTS, times=[0, 4, 8, 12], yaw=[0, 0.5, 1.0, 0.2])
@@ -40,7 +43,7 @@ def test_is_the_minimum_of_its_quadratic_program():
     and a minimum (the cost is convex): checked with SciPy's null space of the constraints."""
     from scipy.linalg import null_space
 
-    from usps.trajectory import quadratic_program
+    from usps.settings.trajectory import quadratic_program
 
     durations = np.diff(W.knots)
     for axis in range(3):

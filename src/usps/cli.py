@@ -54,7 +54,7 @@ def _pairs(items, what):
 
 
 def _split_params(pairs):
-    from usps import scenarios
+    from usps.settings import scenarios
 
     return scenarios.split_overrides(pairs)
 
@@ -92,7 +92,7 @@ def cmd_simulate(a):
 
 
 def cmd_report(a):
-    from usps import report
+    from usps.analysis import report
 
     report.write(pathlib.Path(a.out), progress=progress_bar("report"))
     print(f"report written to {a.out}", file=sys.stderr)
@@ -100,7 +100,8 @@ def cmd_report(a):
 
 
 def cmd_animate(a):
-    from usps import plots, sim
+    from usps import sim
+    from usps.analysis import plots
 
     if pathlib.Path(a.out).suffix not in (".gif", ".mp4"):
         raise UspsError("--out", f"must end in .gif or .mp4, got {short(pathlib.Path(a.out).name)}")
@@ -116,7 +117,8 @@ def cmd_animate(a):
 def cmd_sweep(a):
     import dataclasses
 
-    from usps import scenarios, sweep
+    from usps.analysis import sweep
+    from usps.settings import scenarios
 
     params, gains = _split_params(_pairs(a.param, "--param"))
     sc = scenarios.load(a.scenario)
@@ -167,7 +169,7 @@ def default_varies(sc, controller, spread, gamma_max):
 
 
 def cmd_scenarios(a):
-    from usps import scenarios
+    from usps.settings import scenarios
 
     if a.name:
         if a.name not in scenarios.builtin_names():

@@ -271,7 +271,7 @@ DRYDEN_MIN_AIRSPEED = 1.0
 
 
 # --- the settings: every key of the scenario tables, declared once ------------------------------------
-# From these rows come the settings classes and their validation (usps.flight), the TOML keys and their "did you
+# From these rows come the settings classes and their validation (usps.settings.flight), the TOML keys and their "did you
 # mean", the keywords of usps.simulate and usps.Controller, the fields `usps sweep --vary` accepts, the C struct
 # usps_flight (usps_sim.h) with its field checks (usps_layout.h), the bindings' packing and the docs' table of
 # settings (docs/settings.md). A new setting is one row plus its physics (its C, its reference).
@@ -293,7 +293,7 @@ class Setting:
     maximum: float | None = None  # value <= maximum
     choices: tuple = ()
     # the usps_flight field that receives the value as it is (a choice: its index in choices); None: the table's
-    # packing converts it (usps.bindings)
+    # packing converts it (usps.core.bindings)
     c: str | None = None
     # on (off its default) only with the other key of its table set so: (key, ">0") or (key, a choice)
     needs: tuple = ()

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from usps.config import Params
+from usps.settings.config import Params
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
@@ -127,7 +127,8 @@ def python_call():
     import sympy as sp
 
     from derive import dynamics, model
-    from usps import bindings, reference
+    from usps.core import bindings
+    from usps.sim import reference
 
     L = bindings.lib()
     rng = np.random.default_rng(0)
@@ -162,7 +163,9 @@ def closed_loop():
     import casadi as ca
 
     from derive import controllers, dynamics
-    from usps import bindings, reference, scenarios
+    from usps.core import bindings
+    from usps.settings import scenarios
+    from usps.sim import reference
 
     sc = scenarios.load("fig2a")
     cfg = sc.config("nested-sat")
@@ -217,8 +220,9 @@ def flight_loop():
     step, same plant and controller, interleaved in the same run."""
     import dataclasses
 
-    from usps import bindings, scenarios
-    from usps.flight import Actuators, Drag, Loop, Noise, Wind
+    from usps.core import bindings
+    from usps.settings import scenarios
+    from usps.settings.flight import Actuators, Drag, Loop, Noise, Wind
 
     sc = scenarios.load("fig2a")
     cfg = sc.config("nested-sat")
@@ -251,7 +255,8 @@ def controller_step():
     """usps.Controller.step against the raw prechecked C call through cffi with prebuilt structs (its floor),
     and the generic Lib.control that rebuilds every struct per call."""
     import usps
-    from usps import bindings, sim
+    from usps import sim
+    from usps.core import bindings
 
     ctrl = usps.Controller("fig2a", "pd")
     L = bindings.lib()
@@ -283,7 +288,9 @@ def controller_step():
 def monte_carlo():
     import shutil
 
-    from usps import cli, scenarios, sweep
+    from usps import cli
+    from usps.analysis import sweep
+    from usps.settings import scenarios
 
     sc = scenarios.load("fig2a")
     varies = cli.default_varies(sc, "pd", 0.5, 10.0)
@@ -315,7 +322,9 @@ def sweep_engines():
     import resource
     import shutil
 
-    from usps import cli, scenarios, sweep
+    from usps import cli
+    from usps.analysis import sweep
+    from usps.settings import scenarios
 
     sc = scenarios.load("fig2a")
     varies = cli.default_varies(sc, "pd", 0.5, 10.0)

@@ -4,7 +4,8 @@ Fig. 2(a) with (18) at the paper's k_c1 = 2 and at k_c1 = 4: the stiffer positio
 swings the payload further.
 """
 
-from usps import metrics, sim
+from usps import sim
+from usps.analysis import metrics
 
 
 def compare(kc1_values=(2.0, 4.0), duration=30.0):

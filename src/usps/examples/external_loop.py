@@ -8,8 +8,9 @@ held between ticks, as flight firmware does, while the plant is integrated at 1 
 import numpy as np
 
 import usps
-from usps import bindings, spec
-from usps.trajectory import Waypoints
+from usps import spec
+from usps.core import bindings
+from usps.settings.trajectory import Waypoints
 
 ROUTE = Waypoints([[-0.5, 0.0, 1.5], [0.5, 0.5, 2.0], [1.5, 0.0, 2.0]], times=[0.0, 8.0, 16.0])
 

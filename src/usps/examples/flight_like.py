@@ -9,8 +9,9 @@ import dataclasses
 
 import numpy as np
 
-from usps import scenarios, sim
-from usps.flight import Estimator, Loop, Noise
+from usps import sim
+from usps.settings import scenarios
+from usps.settings.flight import Estimator, Loop, Noise
 
 
 def final_errors(duration=40.0):

@@ -9,7 +9,7 @@ waypoint (within 0.1 mm).
 import numpy as np
 
 from usps import sim
-from usps.trajectory import Waypoints
+from usps.settings.trajectory import Waypoints
 
 ROUTE = Waypoints([[-0.5, 0.0, 1.5], [0.5, 1.0, 2.0], [1.5, 0.5, 2.5]], speed=0.25)
 

@@ -1,7 +1,7 @@
 """A gain map on your machine: `python -m usps.examples.sweep_gains [OUT]`.
 
 Settling time of Fig. 2(a) with (18) over a 5 x 5 grid of (k_c1, k_c2), three random initial swings per point,
-through `usps.sweep` (the same as `usps sweep --vary kc1=grid:1:3:5 --vary kc2=grid:2:6:5 --vary
+through `usps.analysis.sweep` (the same as `usps sweep --vary kc1=grid:1:3:5 --vary kc2=grid:2:6:5 --vary
 initial.g1=uniform:-0.15:0.15 --n 3`). Run it again with the same OUT: it resumes and does no work.
 """
 
@@ -10,7 +10,7 @@ import tempfile
 
 import numpy as np
 
-from usps import sweep
+from usps.analysis import sweep
 
 
 def gain_map(out, duration=20.0):

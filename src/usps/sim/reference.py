@@ -487,7 +487,7 @@ def simulate(cfg, x0, dt, n_steps, every=1, feedforward=FEEDFORWARD):
     return np.array(out)
 
 
-# --- the flight-like loop (usps.flight), from its description in usps_sim.h, not from usps_sim.c ------
+# --- the flight-like loop (usps.settings.flight), from its description in usps_sim.h, not from usps_sim.c ------
 
 def payload_jacobian(xi1, P):
     """∂p/∂ξ₁ (3×5) of p = q + l (s₁c₂, s₂, −c₁c₂), by hand."""

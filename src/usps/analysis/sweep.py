@@ -19,7 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from usps import files, scenarios, sim, spec
+from usps import files, spec
+from usps.settings import scenarios
+from usps.sim.run import check_step_size, steps
 from usps.validate import UspsError, short, suggest
 
 KINDS = ("uniform", "normal", "choice", "grid")
@@ -216,7 +218,7 @@ def run_chunk(plan: Plan, start: int, stop: int):
     """Runs start..stop-1 as one batch C call; a pyarrow Table, one row per run."""
     import pyarrow as pa
 
-    from usps import bindings
+    from usps.core import bindings
 
     values = plan.values(start, stop)
     lib = bindings.lib(plan.precision)
@@ -234,7 +236,7 @@ def run_chunk(plan: Plan, start: int, stop: int):
         cfgs.append(cfg)
         initial = {n: v for n, v in run_values.items() if n not in config_fields}
         x0.append((apply(sc, initial) if initial else sc).initial_state(cfg))
-    n_steps = sim.steps(plan.duration, plan.dt)
+    n_steps = steps(plan.duration, plan.dt)
     out = lib.batch(cfgs[:1] if len(cache) == 1 else cfgs, np.array(x0), plan.dt, n_steps, plan.settle_tol)
     blocks = spec.state_slices(cfgs[0].gains.has_payload)
     finals = {id(c): lib.reference_at(c.trajectory, n_steps * plan.dt)[0][0] for _, c in cache.values()}
@@ -316,7 +318,7 @@ def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2
         workers = _check("workers", workers, 1, 1024)
     duration = sc.duration if duration is None else duration
     dt = sc.dt if dt is None else dt
-    sim.steps(duration, dt)
+    steps(duration, dt)
     plan = Plan(sc, varies, n, seed, float(duration), float(dt), float(settle_tol), precision)
     if plan.total > MAX_RUNS:
         raise UspsError("n", f"times the grid makes {plan.total} runs: at most {MAX_RUNS}")
@@ -333,7 +335,7 @@ def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2
         probe = apply(sc, {name: v[0] for name, v in plan.values(k, k + 1).items()})
         cfg = probe.config()
         probe.initial_state(cfg)
-        sim.check_step_size(cfg, plan.dt)
+        check_step_size(cfg, plan.dt)
         cfg.loop.check_step(plan.dt)
     out = pathlib.Path(out)
     runs_dir = out / "runs"
@@ -452,7 +454,7 @@ def write_summary(out, plan: Plan, partial: bool) -> dict:
             "max_swing_deg": _stats(np.degrees(np.asarray(t.column("max_swing")))),
             "min_tension_N": _stats(np.asarray(t.column("min_tension"))),
         })
-        from usps import plots
+        from usps.analysis import plots
 
         plots.sweep_histograms(t, out / "sweep.png")
         if len(plan.grids) == 2 and not summary["partial"]:

@@ -155,7 +155,7 @@ class Commands(_table("commands")):  # type: ignore[misc]
 
 
 # the scenario tables of the flight-like loop, by their TOML name ([controller_model] takes the parameter names and
-# [disturbance] `constant` and `known`: usps.scenarios reads those)
+# [disturbance] `constant` and `known`: usps.settings.scenarios reads those)
 TABLES: dict[str, type] = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators,
                            "estimator": Estimator, "commands": Commands}
 assert tuple(TABLES) == spec.SETTING_TABLES

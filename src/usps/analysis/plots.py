@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from usps import bindings, files, spec
+from usps import files, spec
+from usps.core import bindings
 from usps.validate import UspsError
 
 
@@ -135,7 +136,7 @@ def attitude_thrust_tension(res, path, title):
 
 
 def sweep_histograms(t, path):
-    """Histograms of a sweep's results (a pyarrow Table of usps.sweep): settling time, final error, max swing."""
+    """Histograms of a sweep's results (a pyarrow Table of usps.analysis.sweep): settling time, final error, max swing."""
     plt = _plt()
     conv = np.asarray(t.column("converged"))
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))

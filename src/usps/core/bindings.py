@@ -7,7 +7,7 @@ The C calls release the GIL (cffi does so for every call), so batches can run on
 import numpy as np
 
 from usps import spec
-from usps.config import Gains, Params, SimConfig
+from usps.settings.config import Gains, Params, SimConfig
 from usps.validate import UspsError, short
 
 
@@ -136,7 +136,7 @@ class Lib:
 
     def trajectory(self, t):
         """A usps_trajectory struct of a validated Trajectory (sinusoid family) or Waypoints."""
-        from usps.trajectory import Waypoints
+        from usps.settings.trajectory import Waypoints
 
         s = self.ffi.new("usps_trajectory*")
         if isinstance(t, Waypoints):

@@ -12,8 +12,10 @@ import numbers
 
 import numpy as np
 
-from usps import bindings, scenarios, spec
-from usps.config import SimConfig
+from usps import spec
+from usps.core import bindings
+from usps.settings import scenarios
+from usps.settings.config import SimConfig
 from usps.validate import UspsError, short
 
 

@@ -12,8 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from usps import bindings, files, scenarios, spec
-from usps.config import SimConfig, check_state, initial_state
+from usps import files, spec
+from usps._version import __version__
+from usps.core import bindings
+from usps.settings import flight, scenarios
+from usps.settings.config import SimConfig, check_state, initial_state
 from usps.validate import UspsError, short
 
 
@@ -119,8 +122,6 @@ class Result:
     def metadata(self) -> dict:
         """What a file of this run needs to read back alone: columns with units, scenario, controller,
         status and the package version."""
-        from usps import __version__, flight
-
         return {"usps_version": __version__, "scenario": self.scenario, "controller_equation":
                 self.config.gains.equation, "saturation": self.config.gains.saturation, "status": self.status_name,
                 "stop_time_s": self.stop_time, "flight": flight.describe(self.config), "columns": self.units()}

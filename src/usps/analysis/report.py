@@ -3,7 +3,9 @@ with metrics and the paper's claims checked."""
 
 import numpy as np
 
-from usps import files, metrics, plots, scenarios, sim, spec
+from usps import files, sim, spec
+from usps.analysis import metrics, plots
+from usps.settings import scenarios
 
 FIG2 = [("fig2a", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")] + \
        [("fig2b", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")]
@@ -109,7 +111,7 @@ GOAL_MISMATCH = 0.01
 
 
 def _variants():
-    from usps.flight import Commands, Estimator
+    from usps.settings.flight import Commands, Estimator
 
     obs = Estimator("observer", OBSERVER_BANDWIDTH, True)
     filt = Commands("filter", FILTER_BANDWIDTH)
@@ -130,10 +132,10 @@ def _goal(ok):
 
 def robustness_section():
     """Final position errors with d unknown, a wrong model and gusts: the paper's derivatives along the model's
-    flow against the disturbance observer and the command filter (usps.flight.Estimator, Commands)."""
+    flow against the disturbance observer and the command filter (usps.settings.flight.Estimator, Commands)."""
     import dataclasses
 
-    from usps.flight import Drag, Loop, Wind
+    from usps.settings.flight import Drag, Loop, Wind
 
     variants = _variants()
     head = "| case | " + " | ".join(variants) + " |\n|" + "---|" * (len(variants) + 1) + "\n"
@@ -209,7 +211,7 @@ def fig4_section(out, progress=None):
              f"printed in the paper) to q_d = {spec.FIG4_TARGET} m; controller at {cfg.loop.control_rate_hz:g} Hz with "
              f"{cfg.loop.delay_periods} period of delay, motion-capture noise (position {cfg.noise.position:g} m, "
              f"attitude {cfg.noise.attitude:g} rad, 1-sigma), drag, quad-X rotors of {a.rotor_thrust_max:g} N with a "
-             f"{a.motor_time_constant:g} s lag; every value cited in src/usps/scenarios/fig4.toml, none tuned to the "
+             f"{a.motor_time_constant:g} s lag; every value cited in src/usps/settings/scenarios/fig4.toml, none tuned to the "
              f"paper. Settling: the last time |q - q_d| was above 5 % of its initial value (the paper does not give "
              f"its band). MAE of |gamma| and its maximum over the whole run.\n",
              "![Fig. 4](fig4.png)\n", head + rows,

@@ -12,8 +12,9 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from usps import flight, spec
-from usps.trajectory import Waypoints
+from usps import spec
+from usps.settings import flight
+from usps.settings.trajectory import Waypoints
 from usps.validate import UspsError, finite, positive, require, seed, short, suggest, triple
 
 __all__ = ["Gains", "Params", "SimConfig", "Trajectory", "UspsError", "check_state", "initial_state", "short",

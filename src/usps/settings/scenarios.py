@@ -1,4 +1,4 @@
-"""Scenarios: the paper's cases as TOML files (src/usps/scenarios/*.toml), and user TOML files of the same form."""
+"""Scenarios: the paper's cases as TOML files (src/usps/settings/scenarios/*.toml), and user TOML files of the same form."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
 from usps import spec
-from usps.config import Gains, Params, SimConfig, Trajectory, initial_state
+from usps.settings.config import Gains, Params, SimConfig, Trajectory, initial_state
 from usps.validate import UspsError, short, suggest
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
@@ -39,7 +39,7 @@ def split_overrides(values: dict) -> tuple:
 
 
 def builtin_names() -> list:
-    """The names of the built-in scenarios (src/usps/scenarios/*.toml)."""
+    """The names of the built-in scenarios (src/usps/settings/scenarios/*.toml)."""
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
 
 
@@ -68,7 +68,7 @@ class Scenario:
     disturbance_known: bool = True
     # the flight-like loop's tables as read (None: absent); validated by config()
     flight: dict = field(default_factory=dict)
-    # [sweep]: what `usps sweep` varies (usps.sweep.from_toml checks it)
+    # [sweep]: what `usps sweep` varies (usps.analysis.sweep.from_toml checks it)
     sweep: dict = field(default_factory=dict)
 
     def config(self, controller: str | None = None, saturation: str | None = None, params: dict | None = None,
@@ -97,7 +97,7 @@ class Scenario:
 
     def flight_config(self, plant: Params) -> dict:
         """The SimConfig fields of the flight-like tables present in the scenario."""
-        from usps import flight
+        from usps.settings import flight
 
         out = {}
         for table, values in self.flight.items():
@@ -111,7 +111,7 @@ class Scenario:
         """The scenario's reference: Waypoints when [trajectory] has waypoints, else the sinusoid family."""
         tr = self.trajectory
         if "waypoints" in tr:
-            from usps.trajectory import Waypoints
+            from usps.settings.trajectory import Waypoints
 
             for name in tr:
                 if name not in WAYPOINT_NAMES:
