@@ -61,7 +61,7 @@ BAD_CLI = {
     "duration must be finite and > 0": ["--duration", "-1"],
     "m_p must be finite": ["--param", "m_p=nan"],
     "controller must be one of": ["--controller", "pid"],  # a UAV controller on a payload scenario
-    "bogus is not a parameter or gain": ["--param", "bogus=1"],
+    "bogus is not a setting": ["--param", "bogus=1"],
     "zz is not an initial-state name": ["--init", "zz=1"],
 }
 

@@ -42,7 +42,7 @@ def test_pid_integrator_advances_between_steps_and_resets():
 
 
 def test_bad_input_is_refused_by_name():
-    with pytest.raises(UspsError, match="kp is not a parameter or gain"):
+    with pytest.raises(UspsError, match="kp is not a setting"):
         usps.Controller("fig2a", kp=1.0)
     with pytest.raises(UspsError, match="kc1\\[0\\] must be > 0"):
         usps.Controller("fig2a", kc1=-1.0)

@@ -53,10 +53,31 @@ def _pairs(items, what):
     return out
 
 
-def _split_params(pairs):
+def _settings(items):
+    """--param NAME=VALUE: any setting by its one name (usps.settings.scenarios.resolve); a number, x,y,z, a name
+    for a choice (turbulence=dryden), true/false for a switch, a whole number for a seed or a count."""
+    from usps import spec
     from usps.settings import scenarios
 
-    return scenarios.split_overrides(pairs)
+    kinds = {s.name: s.kind for s in spec.SETTINGS}
+    out = {}
+    for item in items or []:
+        name, _, text = item.partition("=")
+        if not _:
+            raise UspsError("--param", f"expects NAME=VALUE, got {short(item)}")
+        name = name.strip()
+        table, key = scenarios.resolve(name)
+        kind = kinds.get(f"{table}.{key}", "real")
+        if kind == "choice":
+            out[name] = text.strip()
+        elif kind == "bool" or key in ("compensate", "stop_on_slack"):
+            if text.strip() not in ("true", "false"):
+                raise UspsError(name, f"must be true or false, got {short(text)}")
+            out[name] = text.strip() == "true"
+        else:
+            value = _pairs([f"{name}={text}"], "--param")[name]
+            out[name] = int(value) if kind in ("int", "seed") and float(value).is_integer() else value
+    return out
 
 
 def progress_bar(label, unit="it"):
@@ -79,9 +100,8 @@ def cmd_simulate(a):
     from usps import sim
 
     out = _run_output(a.out)
-    params, gains = _split_params(_pairs(a.param, "--param"))
     res = sim.simulate(a.scenario, a.controller, saturation=a.saturation, duration=a.duration, dt=a.dt,
-                       sample_dt=a.sample_dt, params=params, gains=gains, init=_pairs(a.init, "--init"))
+                       sample_dt=a.sample_dt, init=_pairs(a.init, "--init"), **_settings(a.param))
     {".npz": res.to_npz, ".parquet": res.to_parquet}.get(out.suffix, res.to_csv)(out)
     if not res.ok:
         print(f"usps: run stopped at t = {res.stop_time:.4f} s: {res.status_name}: {res.message}; "
@@ -115,14 +135,10 @@ def cmd_animate(a):
 
 
 def cmd_sweep(a):
-    import dataclasses
-
     from usps.analysis import sweep
     from usps.settings import scenarios
 
-    params, gains = _split_params(_pairs(a.param, "--param"))
-    sc = scenarios.load(a.scenario)
-    sc = dataclasses.replace(sc, params={**sc.params, **params}, gains={**sc.gains, **gains})
+    sc = scenarios.override(scenarios.load(a.scenario), _settings(a.param))
     toml = sweep.from_toml(sc.sweep)
     varies = list(a.vary or []) or toml.pop("varies")
     toml.pop("varies", None)
@@ -203,8 +219,10 @@ def parser():
     fmt = _DefaultsShown
     controllers = f"payload: {', '.join(spec.PAYLOAD_CONTROLLERS)}; UAV: {', '.join(spec.UAV_CONTROLLERS)} " \
                   "(default: the scenario's)"
-    params = f"parameter or gain (SI): {', '.join(spec.PARAMS + spec.INERTIA)}, " \
-             f"{', '.join(spec.GAIN_VECTORS + spec.GAIN_SCALARS)}; x,y,z for a vector; repeatable"
+    params = f"any setting by its name (SI): a parameter ({', '.join(spec.PARAMS)}, J or Jxx, Jyy, Jzz), a gain " \
+             f"({', '.join(spec.GAIN_VECTORS + spec.GAIN_SCALARS)}), disturbance, thrust_max, torque_max, or a " \
+             "flight-like key (control_rate_hz, delay_periods, ...; table.key where two tables share it, e.g. " \
+             "noise.seed); x,y,z for a vector; repeatable"
 
     s = sub.add_parser("simulate", help="one closed-loop run to CSV or .npz (with a .json of units)",
                        formatter_class=fmt)

@@ -124,6 +124,12 @@ def _target(name: str, sc: scenarios.Scenario):
     for table, names in (("params", scenarios.PARAM_NAMES), ("gains", scenarios.GAIN_NAMES)):
         if base in names:
             return table, base, axis
+    if scenarios.is_setting_key(base):  # a flight-like key by its one name (or refused as ambiguous)
+        try:
+            table, key = scenarios.resolve(base)
+        except UspsError as e:
+            raise UspsError(f"--vary {name}", e.rule) from None
+        return table, key, axis
     return "initial", base, axis
 
 

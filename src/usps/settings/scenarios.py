@@ -21,20 +21,89 @@ FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators
 _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "dt", "disturbance", "thrust_max",
              "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory", "sweep", *FLIGHT_TABLES}
 DISTURBANCE_KEYS = ("constant", "known")
-PARAM_NAMES = spec.PARAMS + spec.INERTIA
-GAIN_NAMES = spec.GAIN_VECTORS + spec.GAIN_SCALARS
+PARAM_NAMES = spec.PARAMS + ("J",) + spec.INERTIA
+GAIN_NAMES = spec.GAIN_VECTORS + spec.GAIN_SCALARS + spec.GAIN_FLAGS
 TRAJECTORY_NAMES = spec.TRAJECTORY_VECTORS + spec.TRAJECTORY_SCALARS
 WAYPOINT_NAMES = ("waypoints", "times", "speed", "yaw")
 
 
+# the top-level keys a run can override by name (the TOML keys of the same name)
+TOP_SETTINGS = ("disturbance", "thrust_max", "torque_max", "stop_on_slack")
+_SETTING_KEYS: dict[str, list[str]] = {}
+for _s in spec.SETTINGS:
+    _SETTING_KEYS.setdefault(_s.key, []).append(_s.table)
+
+
+def resolve(name: str) -> tuple[str, str]:
+    """(table, key) of a setting's one name, in TOML, on the CLI (--param) and as a Python keyword: a parameter
+    (m_q, m_p, l, g, J, Jxx, Jyy, Jzz: table "params"), a gain ("gains"), a top-level key ("" : disturbance,
+    thrust_max, torque_max, stop_on_slack), a key of a flight-like table ("loop", ...: bare where no other table has
+    it, else `table.key`)."""
+    if not isinstance(name, str):
+        raise UspsError("setting", f"names are strings, got {short(name)}")
+    table, dot, key = name.partition(".")
+    if dot:
+        keys = [s.key for s in spec.settings_of(table)] if table in spec.SETTING_TABLES else \
+            list(PARAM_NAMES) if table == "params" else list(GAIN_NAMES) if table == "gains" else None
+        if keys is None:
+            tables = ("params", "gains") + spec.SETTING_TABLES
+            raise UspsError(name, f"{table} is not a table of settings{suggest(table, tables)}; known: {', '.join(tables)}")
+        if key not in keys:
+            raise UspsError(name, f"is not a key of [{table}]{suggest(key, keys)}; known: {', '.join(keys)}")
+        return table, key
+    if name in PARAM_NAMES:
+        return "params", name
+    if name in GAIN_NAMES:
+        return "gains", name
+    if name in TOP_SETTINGS:
+        return "", name
+    tables = _SETTING_KEYS.get(name)
+    if tables and len(tables) == 1:
+        return tables[0], name
+    if tables:
+        raise UspsError(name, "is a key of " + " and ".join(f"[{t}]" for t in tables) + ": say "
+                        + " or ".join(f"{t}.{name}" for t in tables) + " (in Python: "
+                        + " or ".join(f"{t}={{{name!r}: ...}}" for t in tables) + ")")
+    known = list(dict.fromkeys(PARAM_NAMES + GAIN_NAMES + TOP_SETTINGS + tuple(sorted(_SETTING_KEYS))))
+    raise UspsError(name, f"is not a setting{suggest(name, known)}; known: {', '.join(known)}")
+
+
+def is_setting_key(name: str) -> bool:
+    """Whether a bare name is a key of a flight-like table (of one or of several)."""
+    return name in _SETTING_KEYS
+
+
+def override(sc: "Scenario", values: dict) -> "Scenario":
+    """The scenario with settings replaced by their names (as resolve() reads them); a flight-like table, or
+    controller_model, may also be given whole as a dict of its keys. Checked when the scenario is configured."""
+    import dataclasses
+
+    params, gains, flight = dict(sc.params), dict(sc.gains), {t: dict(v) for t, v in sc.flight.items()}
+    top: dict = {}
+    for name, value in values.items():
+        if name in FLIGHT_TABLES and isinstance(value, dict):
+            flight[name] = {**flight.get(name, {}), **value}
+            continue
+        table, key = resolve(name)
+        if table == "params":
+            params[key] = value
+        elif table == "gains":
+            gains[key] = value
+        elif table == "":
+            top[key] = value
+        else:
+            flight.setdefault(table, {})[key] = value
+    return dataclasses.replace(sc, params=params, gains=gains, flight=flight, **top)
+
+
 def split_overrides(values: dict) -> tuple:
-    """Overrides by name (as `usps simulate --param` and Controller(**overrides) take them) as (params, gains)."""
-    params = {k: v for k, v in values.items() if k in PARAM_NAMES}
-    gains = {k: v for k, v in values.items() if k in GAIN_NAMES}
-    for k in values:
-        if k not in params and k not in gains:
-            known = PARAM_NAMES + GAIN_NAMES
-            raise UspsError(k, f"is not a parameter or gain{suggest(k, known)}; known: {', '.join(known)}")
+    """Parameter and gain overrides by name as (params, gains); any other name is refused, with a suggestion."""
+    params, gains = {}, {}
+    for k, v in values.items():
+        table, key = resolve(k)
+        if table not in ("params", "gains"):
+            raise UspsError(k, "is not a parameter or gain")
+        (params if table == "params" else gains)[key] = v
     return params, gains
 
 
@@ -133,7 +202,7 @@ class Scenario:
 
 def model_params(plant: Params, values: dict) -> Params:
     """[controller_model]: the plant's parameters with the named ones replaced (m_q, m_p, l, g, J, Jxx, ...)."""
-    known = PARAM_NAMES + ("J",)
+    known = PARAM_NAMES
     kw = {n: getattr(plant, n) for n in spec.PARAMS}
     J = list(plant.J)
     for k, v in values.items():

@@ -23,7 +23,8 @@ class Controller:
     """The cascade controller of a scenario, for an external loop.
 
     ``Controller("fig2a", "nested-sat", kc1=3.0, m_p=0.25)``: a built-in name, a TOML path or a Scenario,
-    then the controller name and overrides of parameters and gains by name (as ``usps simulate --param``);
+    then the controller name and overrides of parameters, gains and the disturbance by their names (as
+    ``usps.simulate`` and ``usps simulate --param`` take them; J or Jxx, Jyy, Jzz for the inertia);
     ``trajectory=`` a Waypoints or Trajectory to fly instead of the scenario's reference.
     ``step(t, x)`` takes the plant state (the 16-entry slung-payload layout ``spec.PAYLOAD_STATE``, or the
     12-entry UAV layout) and returns ``(F, tau)``: the thrust (N) and the body torque (N m, 3 entries).
@@ -33,8 +34,12 @@ class Controller:
     def __init__(self, scenario, controller: str | None = None, *, trajectory=None, precision: str = "double",
                  **overrides):
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
-        params, gains = scenarios.split_overrides(overrides)
-        self.config: SimConfig = sc.config(controller, None, params, gains)
+        for name in overrides:  # the names simulate() takes; those of the flight-like loop are the loop's
+            table, _ = scenarios.resolve(name) if name not in scenarios.FLIGHT_TABLES else (name, "")
+            if table not in ("params", "gains", "") or name in ("thrust_max", "torque_max", "stop_on_slack"):
+                raise UspsError(name, "has no effect on a Controller: it is a setting of the simulated loop "
+                                      "(the external loop sets its rate, delay, sensors and actuators)")
+        self.config: SimConfig = scenarios.override(sc, overrides).config(controller)
         if trajectory is not None:  # a Waypoints or Trajectory instead of the scenario's reference
             self.config = dataclasses.replace(self.config, trajectory=trajectory)
         self.scenario = sc.name

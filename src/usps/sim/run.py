@@ -240,17 +240,22 @@ def plan(duration, dt, sample_dt, n_x) -> tuple:
 def simulate(scenario, controller: str | None = None, *, x0=None, saturation: str | None = None,
              duration: float | None = None, dt: float | None = None, sample_dt: float = 0.01,
              params: dict | None = None, gains: dict | None = None, init: dict | None = None,
-             trajectory=None, precision: str = "double") -> Result:
+             trajectory=None, precision: str = "double", **settings) -> Result:
     """Run a closed loop through the generated C simulator.
 
     scenario: a built-in name, a TOML path or a Scenario (controller, saturation, params, gains and init
     override its fields); or a SimConfig, with x0 (a state vector or a dict of initial-state names), duration
     and dt given here. trajectory: a Waypoints or Trajectory instead of the scenario's reference.
+    settings: any setting by its one name, as in TOML and on the CLI: ``m_q=1.2``, ``J=(0.01, 0.01, 0.02)``,
+    ``kc1=3``, ``control_rate_hz=200``, ``delay_periods=1``, ``disturbance=(0, 0, 0.1)``, or a whole table,
+    ``wind={"mean": (2, 0, 0), "seed": 3}`` (see ``usps.settings.scenarios.resolve``).
     """
     if not isinstance(scenario, (SimConfig, scenarios.Scenario, str, os.PathLike)):
         raise UspsError("scenario", f"must be a scenario name, a TOML path, a Scenario or a SimConfig, "
                                     f"got {short(scenario)}")
     if isinstance(scenario, SimConfig):
+        if settings:
+            raise UspsError(next(iter(settings)), "is set in the SimConfig itself (dataclasses.replace), not here")
         cfg, name = scenario, "custom"
         if duration is None or dt is None:
             raise UspsError("duration", "and dt are required with a SimConfig")
@@ -262,6 +267,7 @@ def simulate(scenario, controller: str | None = None, *, x0=None, saturation: st
         check_state(cfg.state_names, x0)
     else:
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
+        sc = scenarios.override(sc, settings)
         cfg, name = sc.config(controller, saturation, params, gains), sc.name
         if trajectory is not None:
             cfg = dataclasses.replace(cfg, trajectory=trajectory)
