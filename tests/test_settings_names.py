@@ -73,3 +73,19 @@ def test_settings_a_controller_cannot_apply_are_refused():
     assert e.value.field == "control_rate_hz" and "no effect on a Controller" in e.value.rule
     ctrl = usps.Controller("fig2a", kc1=3.0, m_p=0.25)
     assert ctrl.config.gains.kc1 == (3.0, 3.0, 3.0) and math.isclose(ctrl.config.params.m_p, 0.25)
+
+
+def test_settings_table_in_the_docs_is_the_spec(request):
+    """docs/settings.md is generated from the spec; --update-generated rewrites it."""
+    import pathlib
+
+    from usps.settings import flight
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "docs" / "settings.md"
+    if request.config.getoption("--update-generated"):
+        path.write_text(flight.settings_markdown())
+    text = path.read_text()
+    assert text == flight.settings_markdown(), "docs/settings.md is stale: pytest --update-generated -k settings_table"
+    assert all(f"`{s.name}`" in text for s in spec.SETTINGS)
+    assert set(spec.GAIN_DOCS) == set(spec.GAIN_VECTORS + spec.GAIN_SCALARS + spec.GAIN_FLAGS)
+    assert set(spec.PARAM_DOCS) == set(spec.PARAMS) | {"J"}

@@ -221,7 +221,7 @@ def parser():
                   "(default: the scenario's)"
     params = f"any setting by its name (SI): a parameter ({', '.join(spec.PARAMS)}, J or Jxx, Jyy, Jzz), a gain " \
              f"({', '.join(spec.GAIN_VECTORS + spec.GAIN_SCALARS)}), disturbance, thrust_max, torque_max, or a " \
-             "flight-like key (control_rate_hz, delay_periods, ...; table.key where two tables share it, e.g. " \
+             "flight-like key (control_rate_hz, ...; table.key where two tables share it, e.g. " \
              "noise.seed); x,y,z for a vector; repeatable"
 
     s = sub.add_parser("simulate", help="one closed-loop run to CSV or .npz (with a .json of units)",

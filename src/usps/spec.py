@@ -61,6 +61,18 @@ PARAMS = ("m_q", "m_p", "l", "g")
 # the UAV inertia, diagonal (paper Section V uses J = diag(Jxx, Jyy, Jzz))
 INERTIA = ("Jxx", "Jyy", "Jzz")
 
+# what each parameter and gain is, for the docs' table of settings: (unit, rule, doc)
+PARAM_DOCS = {"m_q": ("kg", "> 0", "UAV mass"), "m_p": ("kg", ">= 0 (> 0 with a payload)", "payload mass"),
+              "l": ("m", "> 0", "tether length"), "g": ("m/s^2", "> 0", "gravity"),
+              "J": ("kg m^2", "> 0 each", "UAV inertia diag(Jxx, Jyy, Jzz); a number: the same on each axis")}
+GAIN_DOCS = {"kc1": ("", "> 0 each", "position gain k_c1 of (18)-(21), (29), (30); K = -[diag(kc1) diag(kc2)] of (28)"),
+             "kc2": ("", "> 0 each", "velocity gain k_c2"), "kc3": ("", "> 0 each", "inner gain k_c3 of (21), (30)"),
+             "ki": ("", "> 0 each", "integral gain of (31): K_1 = -diag(ki)"),
+             "ktau1": ("", "> 0 each", "attitude gain k_tau1 of (17)"), "ktau2": ("", "> 0 each", "k_tau2 of (17)"),
+             "alpha": ("", "in (0, 1]", "homogeneity degree of (17)"),
+             "sat_level": ("", "> 0", "the bound d_0 of sigma(s) = d_0 sat(s / d_0)"),
+             "compensate": ("", "true or false", "F_c cancels the disturbance it is told (F_c - m d)")}
+
 # paper Section V: m_q = 1.121 kg, m_p = 0.2 kg, J = diag(0.01, 0.0082, 0.0148) kg m², l = 1 m
 PAPER_PARAMS = {"m_q": 1.121, "m_p": 0.2, "l": 1.0, "g": 9.81, "J": (0.01, 0.0082, 0.0148)}
 

@@ -72,8 +72,7 @@ def _table(table: str) -> Any:
 
 
 class Loop(_table("loop")):  # type: ignore[misc]
-    """[loop]: the controller at control_rate_hz (0: at every RK4 stage, the paper's continuous loop); the
-    command computed at tick k is applied from tick k + delay_periods (before then: tick 0's command)."""
+    """[loop]: when the controller runs and when its command applies."""
 
     @property
     def period(self) -> float:
@@ -91,8 +90,7 @@ class Loop(_table("loop")):  # type: ignore[misc]
 
 
 class Wind(_table("wind")):  # type: ignore[misc]
-    """[wind]: mean air velocity (m/s, inertial) and Dryden gusts (MIL-HDBK-1797 low-altitude forms) of
-    horizontal 1-sigma `intensity` (m/s), at `altitude` (m, sets the length scales), from `seed`."""
+    """[wind]: mean air velocity and Dryden gusts (MIL-HDBK-1797 low-altitude forms)."""
 
     @property
     def sigma(self) -> float:
@@ -134,10 +132,9 @@ class Actuators(_table("actuators")):  # type: ignore[misc]
 
 
 class Estimator(_table("estimator")):  # type: ignore[misc]
-    """[estimator]: the disturbance observer (Chen et al. 2000, derive/estimators.py) on the measured state,
-    at `bandwidth` (rad/s, its error decays as e^{-bandwidth t}); its estimate is what the controller is told
-    as d (it enters the command derivatives along the model's flow), and with `compensate` F_c also cancels it
-    (F_c - m d_hat). Runs once per tick. With the command filter and compensate = false it has no effect."""
+    """[estimator]: the disturbance observer (Chen et al. 2000, derive/estimators.py) on the measured state, once per
+    tick; its estimate enters the command derivatives along the model's flow. With the command filter and
+    compensate = false it has no effect."""
 
     @property
     def observer(self) -> bool:
@@ -145,9 +142,7 @@ class Estimator(_table("estimator")):  # type: ignore[misc]
 
 
 class Commands(_table("commands")):  # type: ignore[misc]
-    """[commands]: Theta_c's derivatives by AD along the model's flow (the paper) or from the command filter
-    (Farrell et al. 2009, critically damped, `filter_bandwidth` rad/s: it follows a ramp 2/bandwidth + half a
-    control period behind)."""
+    """[commands]: where Theta_c's derivatives come from."""
 
     @property
     def filtered(self) -> bool:
@@ -159,6 +154,38 @@ class Commands(_table("commands")):  # type: ignore[misc]
 TABLES: dict[str, type] = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators,
                            "estimator": Estimator, "commands": Commands}
 assert tuple(TABLES) == spec.SETTING_TABLES
+
+
+def keys_doc(table: str) -> str:
+    """A table's keys as its docstring lists them, from their rows in spec.SETTINGS."""
+    lines = []
+    for s in spec.settings_of(table):
+        default = "required" if s.default is spec.REQUIRED else f"default {s.default!r}"
+        unit = f" ({s.unit})" if s.unit else ""
+        lines.append(f"    {s.key}{unit}: {s.doc}; {s.rule}, {default}.")
+    return "Keys (usps.spec.SETTINGS):\n\n" + "\n".join(lines)
+
+
+def settings_markdown() -> str:
+    """The docs' table of every setting (docs/settings.md), from the spec."""
+    rows = ["| name | unit | default | rule | what it is |", "|---|---|---|---|---|"]
+    for name, (unit, rule, doc) in spec.PARAM_DOCS.items():
+        rows.append(f"| `params.{name}` | {unit} | {spec.PAPER_PARAMS[name]!r} | {rule} | {doc} |")
+    for name, (unit, rule, doc) in spec.GAIN_DOCS.items():
+        rows.append(f"| `gains.{name}` | {unit} | {spec.PAPER_GAINS[name]!r} | {rule} | {doc} |")
+    for s in spec.SETTINGS:
+        default = "required" if s.default is spec.REQUIRED else f"{s.default!r}"
+        rows.append(f"| `{s.name}` | {s.unit} | {default} | {s.rule} | {s.doc} |")
+    return ("# Settings\n\nEvery key of a scenario's tables, generated from `usps.spec` (`SETTINGS`, `PARAM_DOCS`, "
+            "`GAIN_DOCS`; do not edit by hand: `pytest --update-generated -k settings_table` rewrites it). A key is set "
+            "by the same name in TOML (`[table] key = ...`), on the CLI (`--param key=...`, or `--param table.key=...` "
+            "where two tables share a key), as a keyword of `usps.simulate` and `usps.Controller` (`key=...`, or "
+            "`table={key: ...}`) and in `usps sweep --vary`. The flight-like tables are off unless present: the "
+            "paper's ideal loop.\n\n" + "\n".join(rows) + "\n")
+
+
+for _table_name, _cls in TABLES.items():
+    _cls.__doc__ = f"{_cls.__doc__}\n\n{keys_doc(_table_name)}\n"
 
 
 def table_keys(table: str) -> tuple[str, ...]:

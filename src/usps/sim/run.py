@@ -247,7 +247,7 @@ def simulate(scenario, controller: str | None = None, *, x0=None, saturation: st
     override its fields); or a SimConfig, with x0 (a state vector or a dict of initial-state names), duration
     and dt given here. trajectory: a Waypoints or Trajectory instead of the scenario's reference.
     settings: any setting by its one name, as in TOML and on the CLI: ``m_q=1.2``, ``J=(0.01, 0.01, 0.02)``,
-    ``kc1=3``, ``control_rate_hz=200``, ``delay_periods=1``, ``disturbance=(0, 0, 0.1)``, or a whole table,
+    ``kc1=3``, ``control_rate_hz=200``, ``disturbance=(0, 0, 0.1)``, or a whole table,
     ``wind={"mean": (2, 0, 0), "seed": 3}`` (see ``usps.settings.scenarios.resolve``).
     """
     if not isinstance(scenario, (SimConfig, scenarios.Scenario, str, os.PathLike)):
