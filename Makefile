@@ -38,7 +38,10 @@ derive: $(BOOTSTRAP)
 	$(PY) -m pip install --quiet $$($(PY) -m derive --requirements)  # pyproject's derive extra
 	$(PY) -m derive --out generated
 
+# lint and types first (seconds), then the suite
 test: toolchain deps
+	$(PY) -m ruff check src derive tests
+	$(PY) -m mypy
 	$(PY) -m pytest -q
 
 # the paper's figures, metrics and an animation in out/

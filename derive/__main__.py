@@ -11,8 +11,8 @@
 
 import argparse
 import json
-import re
 import pathlib
+import re
 import sys
 import time
 
@@ -72,9 +72,7 @@ def dynamics_outputs():
 
 
 def precision_header():
-    from derive import codegen
-
-    from derive import fastmath
+    from derive import codegen, fastmath
 
     return {name: render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), math=codegen._MATH,
                          **fastmath.context()) for name in ("usps_real.h", "usps_math.c")}
@@ -99,13 +97,15 @@ def c_api_context():
         payload_state=spec.PAYLOAD_STATE, uav_state=spec.UAV_STATE, n_payload=spec.N_PAYLOAD_STATE,
         n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_log=spec.N_LOG, n_reference=spec.N_REFERENCE,
         n_gains=spec.N_GAINS, statuses=spec.STATUS, controllers=table, saturations=spec.SATURATIONS,
-        gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, gain_flags=spec.GAIN_FLAGS, reference=spec.REFERENCE,
+        gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, gain_flags=spec.GAIN_FLAGS,
+        reference=spec.REFERENCE,
         reference_yaw=spec.REFERENCE_YAW, command_out=command_out, torque_out=torque_out,
         control_out=command_out + torque_out, attitude_kernel=inner.name(), log_fields=log_fields,
         swing_limit=spec.SWING_LIMIT, pitch_limit=spec.PITCH_LIMIT, params=spec.PARAMS,
         paper_params=spec.PAPER_PARAMS, paper_gains=spec.PAPER_GAINS, fig2_target=spec.FIG2_TARGET,
         trajectory_vectors=spec.TRAJECTORY_VECTORS, trajectory_scalars=spec.TRAJECTORY_SCALARS,
-        rotors=spec.ROTORS, n_rotors=spec.N_ROTORS, quad=spec.QUAD, max_segments=spec.MAX_SEGMENTS, max_delay=spec.MAX_DELAY,
+        rotors=spec.ROTORS, n_rotors=spec.N_ROTORS, quad=spec.QUAD, max_segments=spec.MAX_SEGMENTS,
+        max_delay=spec.MAX_DELAY,
         random_channels=spec.RANDOM_CHANNELS, dryden_min_altitude=spec.DRYDEN_MIN_ALTITUDE,
         dryden_min_airspeed=spec.DRYDEN_MIN_AIRSPEED,
         waypoint_degree=spec.WAYPOINT_DEGREE, yaw_degree=spec.YAW_DEGREE,

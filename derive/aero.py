@@ -15,7 +15,7 @@ import casadi as ca
 import sympy as sp
 
 from derive import dynamics, model
-from derive.codegen import SympyToCasadi, documented
+from derive.codegen import documented
 from usps import spec
 
 wind = sp.Matrix(sp.symbols("w_x w_y w_z", real=True))

@@ -7,8 +7,8 @@ depending on ``USPS_SINGLE_PRECISION`` (see ``templates/usps_real.h.j2``).
 
 import collections
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import casadi as ca
 import sympy as sp
@@ -256,7 +256,8 @@ def hoisted_pointers(code):
                        for m in _POINTER_RE.finditer(lines[k])}, key=lambda u: (u[0] != "arg", u[1]))
         for k in range(i + 1, end):
             lines[k] = _POINTER_RE.sub(r"usps_\1\2[", lines[k])
-        lines[i] += "".join(f"\n  {'const casadi_real' if kind == 'arg' else 'casadi_real'}* usps_{kind}{n} = {kind}[{n}];"
+        lines[i] += "".join(f"\n  {'const casadi_real' if kind == 'arg' else 'casadi_real'}* "
+                            f"usps_{kind}{n} = {kind}[{n}];"
                             for kind, n in used)
     return "\n".join(lines) + "\n"
 

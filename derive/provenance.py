@@ -1,14 +1,15 @@
 """Pinned tool versions and the input hash stamped into every generated file.
 
 The hash covers the derivation sources, the templates, the hand-written C
-runtime that derive copies (csrc/runtime/), the spec module and the tool versions, so a stale file in ``generated/`` is detectable by hashing
+runtime that derive copies (csrc/runtime/), the spec module and the tool versions, so a stale file in
+``generated/`` is detectable by hashing
 alone (``python -m derive --stale``), without running SymPy. The pins themselves
 are the ``derive`` extra of pyproject.toml, their one place.
 """
 
 import hashlib
-import re
 import pathlib
+import re
 from importlib import metadata
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -26,7 +26,8 @@ def test_headers_compile_as_cpp(tmp_path):
     if not shutil.which("g++"):
         pytest.skip("no g++")
     src = tmp_path / "t.cpp"
-    src.write_text("".join(f'#include "{h.name}"\n' for h in sorted(GENERATED.glob("*.h"))) + "int main() { return 0; }\n")
+    includes = "".join(f'#include "{h.name}"\n' for h in sorted(GENERATED.glob("*.h")))
+    src.write_text(includes + "int main() { return 0; }\n")
     r = subprocess.run(["g++", "-Wall", "-Wextra", "-Werror", f"-I{GENERATED}", "-c", str(src), "-o",
                         str(tmp_path / "t.o")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

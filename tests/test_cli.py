@@ -41,7 +41,8 @@ def test_simulate_writes_csv_with_required_columns(tmp_path, capsys):
 def test_uav_scenario_and_overrides(tmp_path, capsys):
     out = tmp_path / "r.csv"
     code, err = run(["simulate", "--scenario", "fig3b", "--controller", "pid", "--duration", "2", "--param", "m_q=1.3",
-                     "--param", "kc1=3", "--init", "qx=0.2", "--init", "dtheta=0.1", "--dt", "0.002", "--out", str(out)],
+                     "--param", "kc1=3", "--init", "qx=0.2", "--init", "dtheta=0.1", "--dt", "0.002",
+                     "--out", str(out)],
                     capsys)
     assert code == 0, err
     header, data = read_csv(out)
@@ -195,7 +196,8 @@ BAD_RUNS = {
     "dt must not exceed the duration (1e-09 s)": ["sweep", "--duration", "1e-9"],
     "--out must end in .gif or .mp4": ["animate", "--out-name", "a.avi"],
     "--speed must be a number in [0.1, 100]": ["animate", "--speed", "0", "--out-name", "a.gif"],
-    "dt = 1 s is too large for the model's fastest mode (attitude loop (17)": ["simulate", "--dt", "1", "--duration", "10"],
+    "dt = 1 s is too large for the model's fastest mode (attitude loop (17)":
+        ["simulate", "--dt", "1", "--duration", "10"],
     "is not a regular file": ["simulate", "--scenario", "/dev/zero"],
 }
 

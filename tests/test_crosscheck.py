@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from usps import sim, spec
 from usps.core import bindings
 from usps.settings import scenarios
-from usps.sim import reference as R
 from usps.settings.config import Gains, Params
+from usps.sim import reference as R
 
 L = bindings.lib()
 N = 1000

@@ -66,7 +66,8 @@ def test_euler_lagrange_residual_is_zero():
     t = model.t
     fn = [sp.Function(str(s))(t) for s in model.xi1]
     qx, qy, qz, a, b = fn
-    p = sp.Matrix([qx + model.l * sp.sin(a) * sp.cos(b), qy + model.l * sp.sin(b), qz - model.l * sp.cos(a) * sp.cos(b)])
+    p = sp.Matrix([qx + model.l * sp.sin(a) * sp.cos(b), qy + model.l * sp.sin(b),
+                   qz - model.l * sp.cos(a) * sp.cos(b)])
     qv = sp.Matrix([qx, qy, qz])
     T = (model.m_q * qv.diff(t).dot(qv.diff(t)) + model.m_p * p.diff(t).dot(p.diff(t))) / 2
     V = model.m_q * model.g * qz + model.m_p * model.g * p[2]
@@ -85,7 +86,8 @@ def test_euler_lagrange_residual_is_zero():
 
 
 def test_gravity_is_gradient_of_potential():
-    V = (model.m_q + model.m_p) * model.g * model.xi1[2] - model.m_p * model.g * model.l * sp.cos(model.g1) * sp.cos(model.g2)
+    V = ((model.m_q + model.m_p) * model.g * model.xi1[2]
+         - model.m_p * model.g * model.l * sp.cos(model.g1) * sp.cos(model.g2))
     assert is_zero_matrix(model.gravity_vector() - sp.Matrix([V]).jacobian(model.xi1).T)
 
 
@@ -111,8 +113,8 @@ def test_appendix_b_lie_derivative_of_pd_lyapunov_function():
     # (18) as the kernels emit it (derive/equations.py), not restated here
     Fc = equations.payload_force(equations.SYMPY, 18, None, qt, model.v, gains, model.m_t, model.g)
     M = model.mass_matrix()
-    V = ((model.xi2.T * M * model.xi2)[0] / 2 + model.m_p * model.g * model.l * (1 - sp.cos(model.g1) * sp.cos(model.g2))
-         + (qt.T * k1 * qt)[0] / 2)
+    V = ((model.xi2.T * M * model.xi2)[0] / 2
+         + model.m_p * model.g * model.l * (1 - sp.cos(model.g1) * sp.cos(model.g2)) + (qt.T * k1 * qt)[0] / 2)
     rates = list(model.xi2) + list(model.accelerations(Fc))
     Vdot = model.time_derivative(V, list(model.xi1) + list(model.xi2), rates)
     assert sp.simplify(sp.trigsimp(sp.expand(Vdot + (model.v.T * k2 * model.v)[0]))) == 0

@@ -7,16 +7,15 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
+from test_flight import everything
 
 from derive import estimators as E
 from usps import sim, spec
 from usps.core import bindings
 from usps.settings import scenarios
-from usps.sim import reference as R
 from usps.settings.config import Params, UspsError
 from usps.settings.flight import Commands, Estimator, Loop
-
-from test_flight import everything
+from usps.sim import reference as R
 
 LIB = bindings.lib()
 FFI = LIB.ffi
@@ -143,7 +142,8 @@ def test_flight_loop_with_estimators_against_reference():
         for key, kw in (("observer", dict(estimator=Estimator("observer", 5.0, True))),
                         ("filter", dict(commands=Commands("filter", 30.0))),
                         ("both", dict(estimator=Estimator("observer", 3.0, True), commands=Commands("filter", 30.0))),
-                        ("inert", dict(estimator=Estimator("observer", 3.0, False), commands=Commands("filter", 30.0)))):
+                        ("inert", dict(estimator=Estimator("observer", 3.0, False),
+                                       commands=Commands("filter", 30.0)))):
             c = dataclasses.replace(everything(cfg), **kw)
             X, _, _ = R.simulate_flight(c, x0, 0.005, 300)
             status, _, Xc, _ = LIB.run(c, x0, 0.005, 300, 1)

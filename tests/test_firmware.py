@@ -67,7 +67,8 @@ def test_instruction_counts_are_calibrated_and_within_their_ceilings(report):
     for target in costs.values():
         # 100 000 nops and their loop of 100 iterations: the 40-instructions-per-tick factor holds
         assert 100_000 <= target["calibration"] <= 101_000, target["calibration"]
-    single = {(c["what"], c["equation"], c["saturation"]): c["instructions"] for c in costs["Cortex-M4F, single"]["costs"]}
+    single = {(c["what"], c["equation"], c["saturation"]): c["instructions"]
+              for c in costs["Cortex-M4F, single"]["costs"]}
     for equation, ceiling in firmware.COST_CEILING.items():
         assert single[("step", equation, "tanh")] <= ceiling, (equation, single[("step", equation, "tanh")])
     for equation, ceiling in firmware.LARGE_ANGLE_CEILING.items():

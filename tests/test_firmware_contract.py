@@ -12,8 +12,8 @@ from tests.cbuild import GENERATED, STRICT
 from tests.test_controller_c import BAD_INPUTS, S, control_with
 from usps import spec
 from usps.core import bindings
-from usps.sim import reference as R
 from usps.settings.config import Gains, Params
+from usps.sim import reference as R
 
 L = bindings.lib()
 VARIANTS = [(c, s) for c in spec.CONTROLLERS for s in c.saturations]

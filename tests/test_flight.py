@@ -11,9 +11,9 @@ import pytest
 from usps import sim, spec
 from usps.core import bindings
 from usps.settings import scenarios
-from usps.sim import reference as R
 from usps.settings.config import Params, UspsError
 from usps.settings.flight import Actuators, Drag, Loop, Noise, Wind
+from usps.sim import reference as R
 
 LIB = bindings.lib()
 LOG = spec.log_slices()

@@ -12,11 +12,11 @@ import mpmath
 import numpy as np
 import pytest
 
+from tests.cbuild import CSRC, GENERATED, ROOT, STRICT
 from usps import sim, spec
 from usps.core import bindings
 from usps.settings import scenarios
 from usps.settings.config import Gains, Params, SimConfig, Trajectory, UspsError
-from tests.cbuild import CSRC, GENERATED, ROOT, STRICT
 
 RUNTIME = sorted(GENERATED.glob("*.c"))
 FUZZ_SECONDS = int(os.environ.get("USPS_FUZZ_SECONDS", "30"))
@@ -310,7 +310,8 @@ def exact_fdyn(xi1, xi2, F, p):
                            [0, 0, m_q + m_p, m_p * l * s1 * c2, m_p * l * c1 * s2],
                            [m_p * l * c1 * c2, 0, m_p * l * s1 * c2, m_p * l**2 * c2**2, 0],
                            [-m_p * l * s1 * s2, m_p * l * c2, m_p * l * c1 * s2, 0, m_p * l**2]])
-        Cm = mpmath.matrix([[0, 0, 0, -m_p * l * (d1 * s1 * c2 + d2 * c1 * s2), -m_p * l * (d1 * c1 * s2 + d2 * s1 * c2)],
+        Cm = mpmath.matrix([[0, 0, 0, -m_p * l * (d1 * s1 * c2 + d2 * c1 * s2),
+                             -m_p * l * (d1 * c1 * s2 + d2 * s1 * c2)],
                             [0, 0, 0, 0, -m_p * l * d2 * s2],
                             [0, 0, 0, m_p * l * (d1 * c1 * c2 - d2 * s1 * s2), m_p * l * (d2 * c1 * c2 - d1 * s1 * s2)],
                             [0, 0, 0, -m_p * l**2 * d2 * c2 * s2, -m_p * l**2 * d1 * c2 * s2],

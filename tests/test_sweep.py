@@ -29,7 +29,8 @@ def assert_same(a, b):
 
 def test_specs_sample_what_they_say():
     u = np.linspace(0.001, 0.999, 999)
-    assert np.all((sweep.parse("m_p=uniform:0.1:0.3").sample(u) > 0.1) & (sweep.parse("m_p=uniform:0.1:0.3").sample(u) < 0.3))
+    drawn = sweep.parse("m_p=uniform:0.1:0.3").sample(u)
+    assert np.all((drawn > 0.1) & (drawn < 0.3))
     assert set(sweep.parse("noise.seed=choice:1,2,7").sample(u)) == {1.0, 2.0, 7.0}
     assert list(sweep.parse("kc1=grid:1:3:3").grid()) == [1.0, 2.0, 3.0]
     z = sweep.parse("g1=normal:0.1:0.02").sample(sweep._uniforms(3, 0, 0, 20000))
@@ -75,7 +76,8 @@ def test_bad_engine_arguments(tmp_path):
 
 
 def test_grid_times_random_draws_and_exact_column_names(tmp_path):
-    varies = ["kc1=grid:1.5:2.5:3", "gains.kc2=grid:3:5:2", "initial.g1=uniform:-0.1:0.1", "wind.intensity=choice:0,0.3"]
+    varies = ["kc1=grid:1.5:2.5:3", "gains.kc2=grid:3:5:2", "initial.g1=uniform:-0.1:0.1",
+              "wind.intensity=choice:0,0.3"]
     sc = scenarios.load("fig2a")
     sc = scenarios.from_dict("windy", {"family": "payload", "duration": 5.0, "wind": {"turbulence": "dryden"},
                                        "initial": {"qz": 1.5}, "trajectory": {"center": [0.5, 1.0, 2.5]}})

@@ -8,9 +8,9 @@ import pytest
 from usps import cli, sim, spec
 from usps.core import bindings
 from usps.settings import scenarios
-from usps.sim import reference as R
 from usps.settings.config import Gains, Params, SimConfig
 from usps.settings.trajectory import Waypoints, _derivative_row
+from usps.sim import reference as R
 
 POINTS = [[0, 0, 1], [1, 0, 1.5], [1, 1, 2], [0, 1, 1]]
 W = Waypoints(POINTS, times=[0, 4, 8, 12], yaw=[0, 0.5, 1.0, 0.2])

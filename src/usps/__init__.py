@@ -5,7 +5,8 @@ The names a user needs are here (``usps.__all__``), each imported on first use, 
 those below it:
 
 0. ``usps.spec`` (the declarative spec), ``usps.validate`` (``UspsError`` and the validators), ``usps.files``;
-1. ``usps.settings``: the validated settings of a run (parameters, gains, references, the flight-like tables, scenarios);
+1. ``usps.settings``: the validated settings of a run (parameters, gains, references, the flight-like tables,
+   scenarios);
 2. ``usps.core``: the generated C and its bindings;
 3. ``usps.sim``: ``simulate``, ``Controller`` and the independent NumPy reference;
 4. ``usps.analysis``: metrics, the report, plots and sweeps;

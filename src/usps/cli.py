@@ -1,13 +1,20 @@
 """The `usps` command: simulate, report, animate, sweep, scenarios."""
 
+from __future__ import annotations
+
 import argparse
 import contextlib
 import json
 import math
 import pathlib
 import sys
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING, Any
 
 from usps.validate import UspsError, finite, short, suggest
+
+if TYPE_CHECKING:
+    from usps.settings import scenarios
 
 EXIT_USAGE = 2   # bad input: one line naming the field and the rule
 EXIT_STOPPED = 3  # the run left the model's domain: samples so far written, the event reported
@@ -16,7 +23,7 @@ EXIT_INTERRUPTED = 130  # Ctrl-C: what finished is kept (and marked partial), no
 RUN_FORMATS = (".csv", ".npz", ".parquet")
 
 
-def _run_output(path):
+def _run_output(path: str) -> pathlib.Path:
     """The output path of a run, its format chosen by extension, refused before any work."""
     out = pathlib.Path(path)
     if out.suffix not in RUN_FORMATS:
@@ -25,7 +32,7 @@ def _run_output(path):
 
 
 @contextlib.contextmanager
-def _locked(folder):
+def _locked(folder: pathlib.Path) -> Iterator[None]:
     """Hold an exclusive lock on an output folder: a second writer is refused instead of interleaving."""
     import fcntl
 
@@ -38,7 +45,7 @@ def _locked(folder):
         yield
 
 
-def _pairs(items, what):
+def _pairs(items: list[str] | None, what: str) -> dict[str, Any]:
     out = {}
     for item in items or []:
         if "=" not in item:
@@ -53,14 +60,14 @@ def _pairs(items, what):
     return out
 
 
-def _settings(items):
+def _settings(items: list[str] | None) -> dict[str, Any]:
     """--param NAME=VALUE: any setting by its one name (usps.settings.scenarios.resolve); a number, x,y,z, a name
     for a choice (turbulence=dryden), true/false for a switch, a whole number for a seed or a count."""
     from usps import spec
     from usps.settings import scenarios
 
     kinds = {s.name: s.kind for s in spec.SETTINGS}
-    out = {}
+    out: dict[str, Any] = {}
     for item in items or []:
         name, _, text = item.partition("=")
         if not _:
@@ -80,11 +87,11 @@ def _settings(items):
     return out
 
 
-def progress_bar(label, unit="it"):
+def progress_bar(label: str, unit: str = "it") -> Callable[[int, int], None]:
     """A progress callback (done, total) drawing a tqdm bar on stderr."""
     bar = None
 
-    def show(done, total):
+    def show(done: int, total: int) -> None:
         nonlocal bar
         from tqdm import tqdm
 
@@ -96,7 +103,7 @@ def progress_bar(label, unit="it"):
     return show
 
 
-def cmd_simulate(a):
+def cmd_simulate(a: argparse.Namespace) -> int:
     from usps import sim
 
     out = _run_output(a.out)
@@ -111,7 +118,7 @@ def cmd_simulate(a):
     return 0
 
 
-def cmd_report(a):
+def cmd_report(a: argparse.Namespace) -> int:
     from usps.analysis import report
 
     report.write(pathlib.Path(a.out), progress=progress_bar("report"))
@@ -119,7 +126,7 @@ def cmd_report(a):
     return 0
 
 
-def cmd_animate(a):
+def cmd_animate(a: argparse.Namespace) -> int:
     from usps import sim
     from usps.analysis import plots
 
@@ -134,7 +141,7 @@ def cmd_animate(a):
     return 0 if res.ok else EXIT_STOPPED
 
 
-def cmd_sweep(a):
+def cmd_sweep(a: argparse.Namespace) -> int:
     from usps.analysis import sweep
     from usps.settings import scenarios
 
@@ -151,7 +158,8 @@ def cmd_sweep(a):
     with _locked(out):
         try:
             summary = sweep.run(sc, varies, out=out, engine=a.engine, threads=a.threads, workers=a.workers,
-                                scheduler=a.scheduler, duration=a.duration, dt=a.dt, progress=progress_bar("sweep", "run"),
+                                scheduler=a.scheduler, duration=a.duration, dt=a.dt,
+                                progress=progress_bar("sweep", "run"),
                                 controller=a.controller, **kw)
         except sweep.Interrupted as e:
             print(f"usps: interrupted: {e.summary['runs']} of {e.summary['requested']} runs kept in {out / 'runs'}; "
@@ -161,7 +169,7 @@ def cmd_sweep(a):
     return 0
 
 
-def default_varies(sc, controller, spread, gamma_max):
+def default_varies(sc: scenarios.Scenario, controller: str | None, spread: float, gamma_max: float) -> list[str]:
     """--spread and --gamma-max as varies around the scenario's initial state (the sweep of earlier releases)."""
     import dataclasses
 
@@ -184,7 +192,7 @@ def default_varies(sc, controller, spread, gamma_max):
     return out
 
 
-def cmd_scenarios(a):
+def cmd_scenarios(a: argparse.Namespace) -> int:
     from usps.settings import scenarios
 
     if a.name:
@@ -202,7 +210,7 @@ def cmd_scenarios(a):
 class _DefaultsShown(argparse.HelpFormatter):
     """Shows an option's default where it has one (None means: the scenario's, said in the help)."""
 
-    def _get_help_string(self, action):
+    def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
         if action.default is not None and action.default is not argparse.SUPPRESS and action.default is not False \
                 and "%(default)" not in text:
@@ -210,7 +218,7 @@ class _DefaultsShown(argparse.HelpFormatter):
         return text
 
 
-def parser():
+def parser() -> argparse.ArgumentParser:
     from usps import spec
 
     ap = argparse.ArgumentParser(prog="usps", description="UAV slung-payload simulation through the generated C. "
@@ -237,10 +245,12 @@ def parser():
     s.add_argument("--init", action="append", metavar="NAME=VALUE",
                    help="initial state: qx qy qz (m), g1 g2 phi theta psi (rad), vqx.. (m/s), dg1 dg2 wx wy wz "
                         "dphi dtheta dpsi (rad/s); repeatable")
-    s.add_argument("--out", required=True, help="output file: .csv, .npz or .parquet (units and metadata beside or inside)")
+    s.add_argument("--out", required=True,
+                   help="output file: .csv, .npz or .parquet (units and metadata beside or inside)")
     s.set_defaults(func=cmd_simulate)
 
-    r = sub.add_parser("report", help="reproduce Fig. 2 and 3, fly Fig. 4 flight-like, with metrics.md", formatter_class=fmt)
+    r = sub.add_parser("report", help="reproduce Fig. 2 and 3, fly Fig. 4 flight-like, with metrics.md",
+                       formatter_class=fmt)
     r.add_argument("--out", required=True, help="output folder")
     r.set_defaults(func=cmd_report)
 
@@ -259,10 +269,10 @@ def parser():
                                                         "seed, chunk)")
     w.add_argument("--controller", help=controllers)
     w.add_argument("--vary", action="append", metavar="NAME=SPEC",
-                   help="a scenario field (params.m_p or m_p, gains.kc1, kc1[2], initial.g1, disturbance[0], wind.intensity, "
-                        "noise.seed, controller_model.l, ...) and uniform:a:b | normal:mu:sigma | choice:v1,v2 | "
-                        "grid:a:b:n (grids form a product; random specs are drawn --n times per grid point); "
-                        "repeatable. None: initial position ± --spread and swing ± --gamma-max")
+                   help="a scenario field (params.m_p or m_p, gains.kc1, kc1[2], initial.g1, disturbance[0], "
+                        "wind.intensity, noise.seed, controller_model.l, ...) and uniform:a:b | normal:mu:sigma | "
+                        "choice:v1,v2 | grid:a:b:n (grids form a product; random specs are drawn --n times per grid "
+                        "point); repeatable. None: initial position ± --spread and swing ± --gamma-max")
     w.add_argument("--n", type=int, help="random draws per grid point (default: 1000, or 1 with only grids)")
     w.add_argument("--seed", type=int, help="seed of the draws (>= 0; default: 0): the same seed gives the same "
                                             "runs on every engine, worker count and chunk size")
@@ -286,7 +296,7 @@ def parser():
     return ap
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.func(args)

@@ -9,8 +9,15 @@ from __future__ import annotations
 import contextlib
 import os
 import pathlib
+from collections.abc import Callable, Iterator
+from typing import IO, Any
 
 from usps.validate import UspsError
+
+# what every function that writes a file takes as its path
+PathLike = str | os.PathLike[str]
+# what a long job (report, sweep, animation) reports its progress to: (done, total)
+Progress = Callable[[int, int], None]
 
 
 class OutputError(UspsError):
@@ -18,7 +25,7 @@ class OutputError(UspsError):
 
 
 @contextlib.contextmanager
-def atomic_path(path):
+def atomic_path(path: PathLike) -> Iterator[pathlib.Path]:
     """Yields a temporary path beside ``path``; on success it is renamed onto ``path``, otherwise removed."""
     path = pathlib.Path(path)
     # the suffix is kept: writers that pick the format by extension (Pillow, matplotlib) still see it
@@ -34,12 +41,12 @@ def atomic_path(path):
 
 
 @contextlib.contextmanager
-def atomic_open(path, mode="w", **kw):
+def atomic_open(path: PathLike, mode: str = "w", **kw: Any) -> Iterator[IO[Any]]:
     """open() of a temporary file that becomes ``path`` only when the block completes."""
     with atomic_path(path) as tmp, open(tmp, mode, **kw) as f:
         yield f
 
 
-def write_text(path, text):
+def write_text(path: PathLike, text: str) -> None:
     with atomic_open(path, "w") as f:
         f.write(text)

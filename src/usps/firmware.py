@@ -12,10 +12,11 @@ import pathlib
 import re
 import subprocess
 import sys
+from collections.abc import Sequence
+from typing import Any
 
 
-
-def _checkout():
+def _checkout() -> pathlib.Path:
     """The source checkout (generated/ and csrc/ are not installed with the package): cwd or a parent."""
     for d in [pathlib.Path.cwd(), *pathlib.Path.cwd().parents]:
         if (d / "generated" / "usps_sim.c").exists() and (d / "csrc" / "firmware").is_dir():
@@ -104,18 +105,18 @@ int main(void) {
 """
 
 
-def run(cmd, **kw):
+def run(cmd: Sequence[object], **kw: Any) -> str:
     r = subprocess.run([str(c) for c in cmd], capture_output=True, text=True, **kw)
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(map(str, cmd))}\n{r.stdout}{r.stderr}")
     return r.stdout
 
 
-def precision_flags(single):
+def precision_flags(single: bool) -> list[str]:
     return ["-DUSPS_SINGLE_PRECISION"] if single else []
 
 
-def compile_objects(out, single):
+def compile_objects(out: pathlib.Path, single: bool) -> list[pathlib.Path]:
     """Every generated .c, strict, with stack usage; returns the object paths."""
     out.mkdir(parents=True, exist_ok=True)
     objs = []
@@ -133,7 +134,7 @@ DOUBLE = re.compile(r"^(__aeabi_d\w+|__aeabi_f2d|__aeabi_i2d|__aeabi_l2d|sin|cos
                     r"exp|log|tanh|fabs|fmax|fmin)$")
 
 
-def check_objects(objs, single=False):
+def check_objects(objs: list[pathlib.Path], single: bool = False) -> list[str]:
     """No heap, no I/O, no mutable static state (and in single precision no double arithmetic): nm."""
     problems = []
     for obj in objs:
@@ -149,7 +150,7 @@ def check_objects(objs, single=False):
     return problems
 
 
-def stack_usage(objdir):
+def stack_usage(objdir: pathlib.Path) -> dict[str, tuple[int, str]]:
     """Per-function static stack (bytes) from -fstack-usage."""
     out = {}
     for su in objdir.glob("*.su"):
@@ -159,11 +160,11 @@ def stack_usage(objdir):
     return out
 
 
-def text_size(elf):
+def text_size(elf: pathlib.Path) -> int:
     return int(run(["arm-none-eabi-size", "-A", elf]).split(".text")[1].split()[0])
 
 
-def link_probe(out, name, program, single, with_call):
+def link_probe(out: pathlib.Path, name: str, program: str, single: bool, with_call: bool) -> pathlib.Path:
     src = out / f"{name}.c"
     src.write_text(program)
     elf = out / f"{name}_{int(with_call)}.elf"
@@ -173,7 +174,7 @@ def link_probe(out, name, program, single, with_call):
     return elf
 
 
-def own_symbols(objs):
+def own_symbols(objs: list[pathlib.Path]) -> set[str]:
     names = set()
     for obj in objs:
         for line in run(["arm-none-eabi-nm", "--defined-only", obj]).splitlines():
@@ -181,7 +182,7 @@ def own_symbols(objs):
     return names
 
 
-def flash_of(out, name, program, single, own):
+def flash_of(out: pathlib.Path, name: str, program: str, single: bool, own: set[str]) -> tuple[int, int]:
     """(flash of our code, flash incl. libm) that one call pulls in.
 
     Our code: sizes of the linked symbols defined in generated/ objects; with libm: .text of a program
@@ -198,7 +199,7 @@ def flash_of(out, name, program, single, own):
     return ours, with_call - without
 
 
-def build_example(out, single):
+def build_example(out: pathlib.Path, single: bool) -> pathlib.Path:
     elf = out / "fig2a_pd.elf"
     sources = [FIRMWARE / "startup.S", FIRMWARE / "main.c"] + sorted(GENERATED.glob("*.c"))
     run([CC, *MCU, *STRICT, *SECTIONS, *precision_flags(single), "-DUSPS_ONLY_CONTROLLER=18", f"-I{GENERATED}",
@@ -206,18 +207,26 @@ def build_example(out, single):
     return elf
 
 
-def run_example(elf, timeout=300):
-    text = run(QEMU + [elf], timeout=timeout)
+def _found(pattern: str, text: str) -> re.Match[str]:
+    """The first match of a line the firmware must print, or an error that shows what it printed."""
+    m = re.search(pattern, text, re.M)
+    if m is None:
+        raise RuntimeError(f"the firmware's output has no line matching {pattern!r}:\n{text[-2000:]}")
+    return m
+
+
+def run_example(elf: pathlib.Path, timeout: float = 300) -> dict[str, Any]:
+    text = run([*QEMU, elf], timeout=timeout)
     x = {int(m.group(1)): int(m.group(2)) * 1e-6 for m in re.finditer(r"^x\[(\d+)\] (-?\d+)$", text, re.M)}
-    stack = re.search(r"stack: control step (\d+) bytes, simulator step (\d+) bytes", text)
-    status = re.search(r"run: status (\d+)", text)
+    stack = _found(r"stack: control step (\d+) bytes, simulator step (\d+) bytes", text)
+    status = _found(r"run: status (\d+)", text)
     return {"output": text, "x": [x[i] for i in sorted(x)], "status": int(status.group(1)),
             "stack_control": int(stack.group(1)), "stack_sim": int(stack.group(2))}
 
 
-def instruction_costs(out):
+def instruction_costs(out: pathlib.Path) -> dict[str, Any]:
     """{target: {"calibration": n, "costs": [{what, equation, saturation, instructions}]}} from cycles.c."""
-    result = {}
+    result: dict[str, Any] = {}
     out.mkdir(parents=True, exist_ok=True)
     for name, (mcu, defines, machine) in COST_TARGETS.items():
         elf = out / f"cycles_{len(result)}.elf"
@@ -228,13 +237,13 @@ def instruction_costs(out):
         costs = [{"what": m.group(1), "equation": int(m.group(2)),
                   "saturation": ("tanh", "algebraic")[int(m.group(3))], "instructions": int(m.group(4))}
                  for m in re.finditer(r"^cost (\w+) (\d+) (\d+) (\d+)$", text, re.M)]
-        calibration = int(re.search(r"^calibration (\d+)", text, re.M).group(1))
+        calibration = int(_found(r"^calibration (\d+)", text).group(1))
         errors = re.findall(r"^status (-?\d+) for controller (\d+)$", text, re.M)
         result[name] = {"calibration": calibration, "costs": costs, "errors": errors}
     return result
 
 
-def build_all(out):
+def build_all(out: pathlib.Path) -> dict[str, Any]:
     report = {"instructions": instruction_costs(out)}
     for precision, single in (("double", False), ("single", True)):
         d = out / precision
@@ -258,7 +267,7 @@ def build_all(out):
     return report
 
 
-def write_report(report, out):
+def write_report(report: dict[str, Any], out: pathlib.Path) -> None:
     s = report["single"]
     lines = ["# Cortex-M4F build report (arm-none-eabi-gcc, -O2, USPS_ONLY_CONTROLLER=18)\n",
              "| | double | single | budget (single) |", "|---|---|---|---|"]
@@ -286,13 +295,13 @@ def write_report(report, out):
     targets = list(report["instructions"].values())
     for row, cost in enumerate(targets[0]["costs"]):
         label = f"({cost['equation']}) {cost['saturation']}" if cost["equation"] else "quad-X"
-        lines.append(f"| {cost['what']} | {label} | " + " | ".join(str(t["costs"][row]["instructions"]) for t in targets)
-                     + " |")
+        counts = " | ".join(str(t["costs"][row]["instructions"]) for t in targets)
+        lines.append(f"| {cost['what']} | {label} | {counts} |")
     (out / "report.md").write_text("\n".join(lines) + "\n")
     (out / "report.json").write_text(json.dumps(report, indent=1) + "\n")
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m usps.firmware")
     ap.add_argument("--out", type=pathlib.Path, default=ROOT / "out" / "firmware")
     a = ap.parse_args(argv)

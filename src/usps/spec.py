@@ -38,7 +38,7 @@ CHIBAR = ("chibar_x", "chibar_y", "chibar_z")
 N_CHIBAR = len(CHIBAR)
 
 
-def _slices(names, groups):
+def _slices(names: tuple[str, ...], groups: dict[str, tuple[str, str]]) -> dict[str, slice]:
     return {group: slice(names.index(first), names.index(last) + 1) for group, (first, last) in groups.items()}
 
 
@@ -216,7 +216,7 @@ def state_unit(name: str) -> str:
     return "rad/s" if name in XI2 + OMEGA else "rad"
 
 
-def _log_names(name, n) -> tuple:
+def _log_names(name: str, n: int) -> tuple[str, ...]:
     if n == 1:
         return (name,)
     if name == "rotor":
@@ -233,8 +233,8 @@ def log_columns() -> tuple:
 
 def log_units() -> tuple:
     """The SI unit of every column of a log row, in the order of log_columns()."""
-    return tuple(state_unit(s) if name == "measured" else LOG_UNITS[name] for name, n in LOG
-                 for s in (PAYLOAD_STATE if name == "measured" else range(n)))
+    measured = tuple(state_unit(s) for s in PAYLOAD_STATE)
+    return tuple(u for name, n in LOG for u in (measured if name == "measured" else (LOG_UNITS[name],) * n))
 
 
 def log_slices() -> dict:
@@ -283,10 +283,10 @@ DRYDEN_MIN_AIRSPEED = 1.0
 
 
 # --- the settings: every key of the scenario tables, declared once ------------------------------------
-# From these rows come the settings classes and their validation (usps.settings.flight), the TOML keys and their "did you
-# mean", the keywords of usps.simulate and usps.Controller, the fields `usps sweep --vary` accepts, the C struct
-# usps_flight (usps_sim.h) with its field checks (usps_layout.h), the bindings' packing and the docs' table of
-# settings (docs/settings.md). A new setting is one row plus its physics (its C, its reference).
+# From these rows come the settings classes and their validation (usps.settings.flight), the TOML keys and their
+# "did you mean", the keywords of usps.simulate and usps.Controller, the fields `usps sweep --vary` accepts, the C
+# struct usps_flight (usps_sim.h) with its field checks (usps_layout.h), the bindings' packing and the docs' table
+# of settings (docs/settings.md). A new setting is one row plus its physics (its C, its reference).
 
 REQUIRED = None  # the default of a setting that has none: the table needs it
 
@@ -368,7 +368,8 @@ SETTINGS = (
     Setting("actuators", "layout", "choice", "", "quad-x", "rotor layout (PX4's quad-X numbering)",
             choices=("quad-x",)),
     Setting("estimator", "disturbance", "choice", "", "none", "the disturbance observer (Chen et al. 2000) on the "
-            "measured state, once per tick; its estimate is what the controller is told as d", choices=("none", "observer"),
+            "measured state, once per tick; its estimate is what the controller is told as d",
+            choices=("none", "observer"),
             c="observer"),
     Setting("estimator", "bandwidth", "real", "rad/s", 5.0, "the observer's error decays as e^(-bandwidth t)",
             minimum=0.0, strict=True, c="observer_bandwidth"),

@@ -75,13 +75,13 @@ def triple(name: str, value: object, check: Callable[[str, object], float]) -> t
 
 def whole(name: str, value: object, low: int, high: int) -> int:
     """An integer in [low, high] (booleans and floats refused: a seed is not rounded through a float)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not low <= value <= high:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not low <= int(value) <= high:
         raise UspsError(name, f"must be a whole number in [{low}, {high}], got {short(value)}")
     return int(value)
 
 
 def seed(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < 2**64:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= int(value) < 2**64:
         raise UspsError(name, f"must be a whole number in [0, 2^64), got {short(value)}")
     return int(value)
 

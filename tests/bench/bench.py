@@ -103,7 +103,8 @@ def c_fdyn(tmp):
         "usps_fdyn (single)": (["gcc", *CFLAGS, "-DIMPL_USPS", "-DUSPS_SINGLE_PRECISION", f"-I{GENERATED}", src,
                                 GENERATED / "usps_fdyn.c"], []),
         "SymForce C++ (closed form)": (["g++", "-O2", "-x", "c++", "-DIMPL_SYMFORCE", "-I/usr/include/eigen3",
-                                        f"-I{sf_dir}", f"-I{GENERATED}", "-include", "Eigen/Dense", "-include", "cstdlib", src], []),
+                                        f"-I{sf_dir}", f"-I{GENERATED}", "-include", "Eigen/Dense", "-include",
+                                        "cstdlib", src], []),
         "CasADi C, generic solve": (["gcc", *CFLAGS, "-DIMPL_CASADI", f"-I{cs_dir}", f"-I{GENERATED}", src,
                                      cs_dir / "casadi_solve_fdyn.c"], []),
         "floor: sin+cos of the two swing angles": (["gcc", *CFLAGS, f"-I{GENERATED}", src], []),
@@ -123,7 +124,6 @@ def c_fdyn(tmp):
 # --- 2. Python-level single-state call ---------------------------------------------------------
 
 def python_call():
-    import casadi as ca
     import sympy as sp
 
     from derive import dynamics, model
@@ -240,7 +240,7 @@ def flight_loop():
     t = {"ideal": [], "flight": [], "continuous": []}
     for _ in range(REPEATS):  # interleaved, so all see the same machine load
         for name, c in (("ideal", cfg), ("flight", flight), ("continuous", continuous)):
-            t[name].append(timed(lambda: L.run(c, x0, dt, n, n), repeats=1)["median"])
+            t[name].append(timed(lambda c=c: L.run(c, x0, dt, n, n), repeats=1)["median"])
     statuses = [int(L.run(c, x0, dt, n, n)[0]) for c in (flight, continuous)]
     ideal = np.array(t["ideal"])
     return {"ideal_us": float(np.median(ideal)) / n * 1e6, "flight_us": float(np.median(t["flight"])) / n * 1e6,
@@ -279,8 +279,9 @@ def controller_step():
         for _ in range(n // 10):
             L.control(ctrl.config.params, ctrl.config.gains, x, np.zeros((5, 3)))
 
-    return {"Controller.step": timed(steps)["median"] / n, "raw C call (cffi, prebuilt structs)":
-            timed(raw_calls)["median"] / n, "Lib.control (structs rebuilt per call)": timed(generic)["median"] / (n // 10)}
+    return {"Controller.step": timed(steps)["median"] / n,
+            "raw C call (cffi, prebuilt structs)": timed(raw_calls)["median"] / n,
+            "Lib.control (structs rebuilt per call)": timed(generic)["median"] / (n // 10)}
 
 
 # --- 4. Monte Carlo ------------------------------------------------------------------------------
@@ -419,12 +420,14 @@ def report(r):
              "| implementation | ns/eval | [min–max] | vs SymForce |", "|---|---|---|---|"]
     for name, s in f.items():
         lines.append(f"| {name} | {s['median']:.1f} | [{s['min']:.1f}–{s['max']:.1f}] | {s['median'] / base:.2f}× |")
-    lines.append("\nOp counts: " + "; ".join(f"{k}: {v['total']} ({', '.join(f'{n} {kk}' for kk, n in v.items() if kk != 'total' and n)})"
-                                              for k, v in r["op_counts"].items()))
+    def ops(v: dict) -> str:
+        return ", ".join(f"{n} {kk}" for kk, n in v.items() if kk != "total" and n)
+
+    lines.append("\nOp counts: " + "; ".join(f"{k}: {v['total']} ({ops(v)})" for k, v in r["op_counts"].items()))
     p = r["python_call_ns"]
     ca_call = p["CasADi Function call"]["median"]
-    lines += ["\n## 2. Python-level single-state call of ξ̇₂\n", "| call | ns/call | [min–max] | speed-up vs CasADi Function |",
-              "|---|---|---|---|"]
+    lines += ["\n## 2. Python-level single-state call of ξ̇₂\n",
+              "| call | ns/call | [min–max] | speed-up vs CasADi Function |", "|---|---|---|---|"]
     for name, s in p.items():
         lines.append(f"| {name} | {s['median']:.0f} | [{s['min']:.0f}–{s['max']:.0f}] | {ca_call / s['median']:.1f}× |")
     c = r["closed_loop"]
@@ -432,14 +435,16 @@ def report(r):
               "| implementation | µs/step | simulated s per wall s | C speed-up |", "|---|---|---|---|"]
     cs = c["C simulator (usps_sim_run)"]["s_per_step"]
     for name, s in c.items():
-        lines.append(f"| {name} | {s['s_per_step'] * 1e6:.2f} | {s['sim_s_per_wall_s']:.1f} | {s['s_per_step'] / cs:.0f}× |")
+        lines.append(f"| {name} | {s['s_per_step'] * 1e6:.2f} | {s['sim_s_per_wall_s']:.1f} | "
+                     f"{s['s_per_step'] / cs:.0f}× |")
     lines.append(f"\nCasADi VM and C simulator agree to {r['closed_loop_vm_vs_c_max_diff']:.1e} after 2 s.")
     fl = r["flight_loop"]
     lines += ["\n## 3c. Flight-like loop against the ideal loop ((20), dt = 1 ms, same run, interleaved)\n",
               "Everything on: 250 Hz control with one period of delay, a wrong payload mass in the controller, "
               "unknown d, 2 m/s wind with Dryden gusts, drag on UAV and payload, noise on every state, quad-X rotors "
               "with a 20 ms lag.\n", "| loop | µs/step |", "|---|---|",
-              f"| ideal (the paper's) | {fl['ideal_us']:.2f} |", f"| flight-like, everything on | {fl['flight_us']:.2f} |",
+              f"| ideal (the paper's) | {fl['ideal_us']:.2f} |",
+              f"| flight-like, everything on | {fl['flight_us']:.2f} |",
               f"| the same with the controller at every RK4 stage (no tick: no delay, no noise) | "
               f"{fl['continuous_us']:.2f} |",
               f"\nRatios against the ideal step (median of per-repeat ratios): everything on **{fl['ratio']:.2f}×** "
@@ -450,7 +455,8 @@ def report(r):
     lines += [f"| {name} | {v * 1e6:.2f} |" for name, v in cs.items()]
     m = r["monte_carlo"]
     d = r["derive_s"]
-    lines += [f"\n## 4. Monte Carlo\n\n{m['runs']} Fig. 2(a)-style runs (random initial positions ± 0.5 m, swing ± 10°), "
+    lines += [f"\n## 4. Monte Carlo\n\n{m['runs']} Fig. 2(a)-style runs (random initial positions ± 0.5 m, "
+              f"swing ± 10°), "
               f"30 s at dt = 5 ms, batch C API on 2 threads: **{m['wall_s']:.1f} s** wall, {m['converged']} converged. "
               f"Two threads against one on 1000 runs: {m['thread_speedup']:.2f}× (the C call releases the GIL).",
               f"\n## 5. make derive\n\n{d['median']:.1f} s [{d['min']:.1f}–{d['max']:.1f}] over {d['n']} runs.\n",

@@ -1,13 +1,18 @@
 """Run metrics: settling, overshoot, swing, tracking error, effort, tension."""
 
+from __future__ import annotations
+
+from typing import Any
+
 import numpy as np
 
 from usps import spec
+from usps.sim.run import Result
 
 BAND = 0.02  # settling band: 2 % of each axis's initial error
 
 
-def settling_times(res, band=BAND):
+def settling_times(res: Result, band: float = BAND) -> list[float]:
     """Per axis: the last time |q_i - q_d,i| exceeded band * |initial error| (0 if it never did)."""
     e = res.position - res.qd
     out = []
@@ -19,7 +24,7 @@ def settling_times(res, band=BAND):
     return out
 
 
-def overshoot(res):
+def overshoot(res: Result) -> list[float]:
     """Per axis, % of the initial error by which q_i crossed past q_d,i (set points only)."""
     e = res.position - res.qd
     out = []
@@ -29,7 +34,7 @@ def overshoot(res):
     return out
 
 
-def summary(res):
+def summary(res: Result) -> dict[str, Any]:
     t = res.t
     e = np.linalg.norm(res.position - res.qd, axis=1)
     ts = settling_times(res)
@@ -56,7 +61,7 @@ def summary(res):
     return m
 
 
-def experiment(res, band=0.05):
+def experiment(res: Result, band: float = 0.05) -> dict[str, Any]:
     """The figures the paper gives for its experiment (Section V-B): settling time t_s (here: the last time
     |q - q_d| was above band * |q(0) - q_d|; the paper does not define its band), the MAE of |q - q_d| after
     t_s, and the MAE and maximum of |gamma| (deg) over the run."""

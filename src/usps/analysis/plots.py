@@ -1,25 +1,33 @@
 """Figures of the paper and diagnostics (matplotlib, non-interactive backend)."""
 
+from __future__ import annotations
+
+from typing import Any
+
 import numpy as np
 
 from usps import files, spec
 from usps.core import bindings
+from usps.files import PathLike, Progress
+from usps.settings.config import Trajectory
+from usps.settings.trajectory import Waypoints
+from usps.sim.run import Result
 from usps.validate import UspsError
 
 
-def _save(fig, path):
+def _save(fig: Any, path: PathLike) -> None:
     """savefig to a temporary name, then rename: an interrupted report leaves no truncated PNG."""
     with files.atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110)
 
 
-def _finish(plt, fig, path):
+def _finish(plt: Any, fig: Any, path: PathLike) -> None:
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
 
 
-def _plt():
+def _plt() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -28,12 +36,12 @@ def _plt():
     return plt
 
 
-def label(res):
+def label(res: Result) -> str:
     """A run's legend: its equation number and name, "(18) PD"."""
     return spec.controller(res.config.gains.equation).label
 
 
-def fig2(runs, path):
+def fig2(runs: dict[Any, Result], path: PathLike) -> None:
     """Positions and swing angles vs time; runs: {(case, controller): Result}."""
     plt = _plt()
     cases = sorted({c for c, _ in runs})
@@ -59,7 +67,7 @@ def fig2(runs, path):
     _finish(plt, fig, path)
 
 
-def error_norms(runs, path, title):
+def error_norms(runs: dict[Any, Result], path: PathLike, title: str) -> None:
     """|q − q_d| of each run on a log scale; runs: {name: Result}."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 4.5))
@@ -72,7 +80,7 @@ def error_norms(runs, path, title):
     _finish(plt, fig, path)
 
 
-def fig3(runs, path):
+def fig3(runs: dict[Any, Result], path: PathLike) -> None:
     """3D trajectories against the reference; runs: {(case, controller): Result}."""
     plt = _plt()
     cases = sorted({c for c, _ in runs})
@@ -91,7 +99,7 @@ def fig3(runs, path):
     _finish(plt, fig, path)
 
 
-def fig4(runs, path):
+def fig4(runs: dict[Any, Result], path: PathLike) -> None:
     """As the paper's Fig. 4: position errors and swing angles of each run; runs: {label: Result}."""
     plt = _plt()
     fig, axes = plt.subplots(len(runs), 2, figsize=(12, 3.6 * len(runs)), squeeze=False)
@@ -110,7 +118,7 @@ def fig4(runs, path):
     _finish(plt, fig, path)
 
 
-def attitude_thrust_tension(res, path, title):
+def attitude_thrust_tension(res: Result, path: PathLike, title: str) -> None:
     """Attitude against its command, thrust, torque (its own axis) and, with a payload, the tether tension."""
     plt = _plt()
     has_payload = res.config.gains.has_payload
@@ -135,8 +143,9 @@ def attitude_thrust_tension(res, path, title):
     _finish(plt, fig, path)
 
 
-def sweep_histograms(t, path):
-    """Histograms of a sweep's results (a pyarrow Table of usps.analysis.sweep): settling time, final error, max swing."""
+def sweep_histograms(t: Any, path: PathLike) -> None:
+    """Histograms of a sweep's results (a pyarrow Table of usps.analysis.sweep): settling time, final error,
+    max swing."""
     plt = _plt()
     conv = np.asarray(t.column("converged"))
     fig, axes = plt.subplots(1, 3, figsize=(15, 4))
@@ -153,7 +162,7 @@ def sweep_histograms(t, path):
     _finish(plt, fig, path)
 
 
-def sweep_heatmap(t, x_name, y_name, path):
+def sweep_heatmap(t: Any, x_name: str, y_name: str, path: PathLike) -> None:
     """For a 2-D grid: the mean settling time (converged runs) and the converged fraction over the grid."""
     plt = _plt()
     x, y = np.asarray(t.column(x_name)), np.asarray(t.column(y_name))
@@ -179,12 +188,15 @@ def sweep_heatmap(t, x_name, y_name, path):
     _finish(plt, fig, path)
 
 
-def reference(traj, path, t_end=None, n=600):
+def reference(traj: Trajectory | Waypoints, path: PathLike, t_end: float | None = None, n: int = 600) -> None:
     """q_d and its four derivatives against time, one row per order (a Waypoints or a Trajectory)."""
     plt = _plt()
-    t_end = (traj.knots[-1] + 1.0) if t_end is None and hasattr(traj, "knots") else (t_end or 30.0)
+    def evaluate(ti: float) -> np.ndarray:
+        return traj.eval(ti) if isinstance(traj, Waypoints) else bindings.lib().reference_at(traj, ti)[0]
+
+    if t_end is None:
+        t_end = traj.knots[-1] + 1.0 if isinstance(traj, Waypoints) else 30.0
     t = np.linspace(0.0, t_end, n)
-    evaluate = traj.eval if hasattr(traj, "knots") else (lambda ti: bindings.lib().reference_at(traj, ti)[0])
     values = np.array([evaluate(ti) for ti in t])  # (n, 5, 3)
     labels = ["$q_d$ (m)", "$\\dot q_d$ (m/s)", "$\\ddot q_d$ (m/s$^2$)", "$q_d^{(3)}$ (m/s$^3$)",
               "$q_d^{(4)}$ (m/s$^4$)"]
@@ -203,7 +215,7 @@ def reference(traj, path, t_end=None, n=600):
     _finish(plt, fig, path)
 
 
-def _rotation(phi, theta, psi):
+def _rotation(phi: float, theta: float, psi: float) -> np.ndarray:
     """R = R_z(ψ) R_y(θ) R_x(φ) (paper eq. 3), for drawing the body."""
     cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
     return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
@@ -211,7 +223,7 @@ def _rotation(phi, theta, psi):
                      [-st, ct * sf, ct * cf]])
 
 
-def check_video(path):
+def check_video(path: PathLike) -> None:
     """Refuses an .mp4 before any work when there is no encoder."""
     if str(path).endswith(".mp4"):
         try:
@@ -221,7 +233,8 @@ def check_video(path):
             raise UspsError("--out", "an .mp4 needs an ffmpeg: pip install 'usps[video]' (or write a .gif)") from None
 
 
-def animate(res, path, fps=15, speed=2.0, trail_s=5.0, arm_scale=2.0, progress=None):
+def animate(res: Result, path: PathLike, fps: int = 15, speed: float = 2.0, trail_s: float = 5.0,
+            arm_scale: float = 2.0, progress: Progress | None = None) -> None:
     """The flight seen from the side (x-z) and from above (x-y): UAV body with its arms at its attitude,
     tether and payload, the target, the last trail_s seconds of trail and the time; `speed` times real time.
     Blitted 2-D frames written straight to the encoder: a 20 s flight renders in about 2 s. progress(done, total)
@@ -266,7 +279,7 @@ def animate(res, path, fps=15, speed=2.0, trail_s=5.0, arm_scale=2.0, progress=N
     fig.tight_layout()
     n_trail = max(1, int(round(trail_s / max(t[1] - t[0], 1e-9))))
 
-    def frame(k):
+    def frame(k: int) -> Any:
         s = idx[k]
         R = _rotation(*theta[s])
         ends = q[s] + rotors @ R.T  # rotor positions in the inertial frame: arms 1-2 and 3-4 cross at the hub
@@ -288,7 +301,7 @@ def animate(res, path, fps=15, speed=2.0, trail_s=5.0, arm_scale=2.0, progress=N
     fig.canvas.draw()
     background = fig.canvas.copy_from_bbox(fig.bbox)
 
-    def frames():
+    def frames() -> Any:
         for k in range(len(idx)):
             moving = frame(k)
             fig.canvas.restore_region(background)
@@ -303,7 +316,7 @@ def animate(res, path, fps=15, speed=2.0, trail_s=5.0, arm_scale=2.0, progress=N
     plt.close(fig)
 
 
-def write_video(path, frames, fps, size):
+def write_video(path: PathLike, frames: Any, fps: int, size: tuple[int, int]) -> None:
     """RGB frames to an MP4 (the ffmpeg of imageio-ffmpeg, usps[video]) or an animated GIF (Pillow)."""
     if str(path).endswith(".mp4"):
         try:

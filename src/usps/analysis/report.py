@@ -1,11 +1,18 @@
 """`usps report`: the paper's Fig. 2 and Fig. 3 reproduced, and its Fig. 4 experiment flown in the flight-like loop,
 with metrics and the paper's claims checked."""
 
+from __future__ import annotations
+
+import pathlib
+from typing import Any
+
 import numpy as np
 
 from usps import files, sim, spec
 from usps.analysis import metrics, plots
+from usps.files import Progress
 from usps.settings import scenarios
+from usps.settings.config import SimConfig
 
 FIG2 = [("fig2a", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")] + \
        [("fig2b", c) for c in ("pd", "nested-sat", "sat-pd", "nested-sat2")]
@@ -14,7 +21,7 @@ EQ = {name: f"({eq})" for name, eq in spec.PAYLOAD_CONTROLLERS.items()}
 EQ_UAV = {name: f"({eq})" for name, eq in spec.UAV_CONTROLLERS.items()}
 
 
-def _fmt(v):
+def _fmt(v: Any) -> str:
     if isinstance(v, list):
         return "/".join(f"{x:.2f}" for x in v)
     if isinstance(v, float):
@@ -22,16 +29,16 @@ def _fmt(v):
     return str(v)
 
 
-def _table(rows, keys):
+def _table(rows: list[tuple[str, dict]], keys: list[str]) -> str:
     head = "| run | " + " | ".join(keys) + " |\n|" + "---|" * (len(keys) + 1) + "\n"
     return head + "".join(f"| {name} | " + " | ".join(_fmt(m.get(k, "")) for k in keys) + " |\n" for name, m in rows)
 
 
-def _verdict(ok):
+def _verdict(ok: bool) -> str:
     return "**agrees**" if ok else "**does not agree**"
 
 
-def write(out, progress=None):
+def write(out: pathlib.Path, progress: Progress | None = None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     cases = FIG2 + FIG3
     runs = {}
@@ -53,7 +60,8 @@ def write(out, progress=None):
     plots.attitude_thrust_tension(runs[("fig2a", "pd")], out / "fig2a_pd_attitude_thrust_tension.png", "fig2a (18)")
     plots.attitude_thrust_tension(runs[("fig3b", "pid")], out / "fig3b_pid_attitude_thrust.png", "fig3b (31)")
 
-    fig2_keys = ["status", "settling_time_s", "overshoot_pct", "max_swing_deg", "swing_rms_after_settling_deg", "final_swing_deg",
+    fig2_keys = ["status", "settling_time_s", "overshoot_pct", "max_swing_deg", "swing_rms_after_settling_deg",
+                 "final_swing_deg",
                  "mae_after_settling_m", "steady_error_m", "F_rms_dev_N", "tau_rms_Nm", "min_tension_N"]
     fig3_keys = ["status", "steady_error_m", "mae_after_settling_m", "F_rms_dev_N", "tau_rms_Nm"]
     k0 = runs[FIG2[0]].config.gains
@@ -110,7 +118,7 @@ GOAL_FIG3B = {"pd": 0.10, "pid": 1e-3}
 GOAL_MISMATCH = 0.01
 
 
-def _variants():
+def _variants() -> dict[str, dict[str, Any]]:
     from usps.settings.flight import Commands, Estimator
 
     obs = Estimator("observer", OBSERVER_BANDWIDTH, True)
@@ -119,18 +127,19 @@ def _variants():
             "observer + filter": {"estimator": obs, "commands": filt}}
 
 
-def _final_error(cfg, sc, duration, window=0.0):
+def _final_error(cfg: SimConfig, sc: scenarios.Scenario, duration: float,
+                 window: float = 0.0) -> tuple[float, str]:
     """|q - q_d| at the end, or its mean over the last `window` seconds (gusts make one instant a lottery)."""
     r = sim.simulate(cfg, x0=sc.initial_state(cfg), duration=duration, dt=sc.dt)
     e = np.linalg.norm(r.position - r.qd, axis=1)
     return float(e[r.t >= r.t[-1] - window].mean()) if r.ok else float("nan"), r.status_name
 
 
-def _goal(ok):
+def _goal(ok: bool) -> str:
     return "**met**" if ok else "**missed**"
 
 
-def robustness_section():
+def robustness_section() -> list[str]:
     """Final position errors with d unknown, a wrong model and gusts: the paper's derivatives along the model's
     flow against the disturbance observer and the command filter (usps.settings.flight.Estimator, Commands)."""
     import dataclasses
@@ -139,7 +148,8 @@ def robustness_section():
 
     variants = _variants()
     head = "| case | " + " | ".join(variants) + " |\n|" + "---|" * (len(variants) + 1) + "\n"
-    rows, results = [], {}
+    rows: list[tuple[str, dict[str, tuple[float, str]]]] = []
+    results: dict[tuple[str, ...], dict[str, tuple[float, str]]] = {}
     sc = scenarios.load("fig3b")
     for c in ("pd", "pid"):
         cfg = dataclasses.replace(sc.config(c), disturbance_known=False, loop=Loop(ROBUST_RATE))
@@ -147,11 +157,12 @@ def robustness_section():
                                  for v, kw in variants.items()}
         rows.append((f"Fig. 3(b) {EQ_UAV[c]}, d = 0.1 m/s^2 unknown, after {sc.duration:g} s", results[("fig3b", c)]))
     sc = scenarios.load("fig2a")
-    gusts = dict(wind=Wind(mean=(2.0, 0.0, 0.0), turbulence="dryden", intensity=0.5, seed=1),
+    gusts: dict[str, Any] = dict(wind=Wind(mean=(2.0, 0.0, 0.0), turbulence="dryden", intensity=0.5, seed=1),
                  drag=Drag(uav_cd_area=0.05, payload_cd_area=0.02))
     for c in ("pd", "nested-sat"):
         plant = sc.config(c)
-        cases = [(f"m_p = {m}", {"controller_model": dataclasses.replace(plant.params, m_p=m)}) for m in (0.1, 0.3)]
+        cases: list[tuple[str, dict[str, Any]]] = [
+            (f"m_p = {m}", {"controller_model": dataclasses.replace(plant.params, m_p=m)}) for m in (0.1, 0.3)]
         cases += [("l = 0.8", {"controller_model": dataclasses.replace(plant.params, l=0.8)}),
                   ("2 m/s wind, Dryden 0.5 m/s, drag", gusts)]
         for label, kw in cases:
@@ -186,7 +197,7 @@ FIG4 = ("pd", "nested-sat")
 FIG4_FACTOR = 1.5
 
 
-def fig4_section(out, progress=None):
+def fig4_section(out: pathlib.Path, progress: Progress | None = None) -> list[str]:
     """Fig. 4, the experiment, run in the flight-like loop of the fig4 scenario, against the paper's figures."""
     sc = scenarios.load("fig4")
     runs = {c: sim.simulate(sc, c) for c in FIG4}
@@ -202,16 +213,18 @@ def fig4_section(out, progress=None):
     rows += f"| final_swing_deg | < {spec.PAPER_FIG4_STEADY_SWING_DEG} | {m[FIG4[0]]['final_swing_deg']:.3g} | " \
             f"< {spec.PAPER_FIG4_STEADY_SWING_DEG} | {m[FIG4[1]]['final_swing_deg']:.3g} |\n"
 
-    def near(c, k):
+    def near(c: str, k: str) -> bool:
         return 1 / FIG4_FACTOR <= m[c][k] / paper[c][k] <= FIG4_FACTOR
 
-    a = cfg.actuators
+    a, noise = cfg.actuators, cfg.noise
+    assert a is not None and noise is not None, "the fig4 scenario flies rotors and noise"
     lines = ["\n## Fig. 4: the experiment, in the flight-like loop\n",
              f"The fig4 scenario: q(0) = hover at rest at {tuple(float(v) for v in sc.initial_state(cfg)[:3])} m (not "
              f"printed in the paper) to q_d = {spec.FIG4_TARGET} m; controller at {cfg.loop.control_rate_hz:g} Hz with "
-             f"{cfg.loop.delay_periods} period of delay, motion-capture noise (position {cfg.noise.position:g} m, "
-             f"attitude {cfg.noise.attitude:g} rad, 1-sigma), drag, quad-X rotors of {a.rotor_thrust_max:g} N with a "
-             f"{a.motor_time_constant:g} s lag; every value cited in src/usps/settings/scenarios/fig4.toml, none tuned to the "
+             f"{cfg.loop.delay_periods} period of delay, motion-capture noise (position {noise.position:g} m, "
+             f"attitude {noise.attitude:g} rad, 1-sigma), drag, quad-X rotors of {a.rotor_thrust_max:g} N with a "
+             f"{a.motor_time_constant:g} s lag; every value cited in src/usps/settings/scenarios/fig4.toml, none "
+             f"tuned to the "
              f"paper. Settling: the last time |q - q_d| was above 5 % of its initial value (the paper does not give "
              f"its band). MAE of |gamma| and its maximum over the whole run.\n",
              "![Fig. 4](fig4.png)\n", head + rows,

@@ -13,16 +13,23 @@ import hashlib
 import json
 import math
 import numbers
+import os
 import pathlib
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from usps import files, spec
+from usps.files import PathLike, Progress
 from usps.settings import scenarios
 from usps.sim.run import check_step_size, steps
 from usps.validate import UspsError, short, suggest
+
+if TYPE_CHECKING:
+    import pyarrow
 
 KINDS = ("uniform", "normal", "choice", "grid")
 MAX_RUNS = 10**9
@@ -60,7 +67,7 @@ class Vary:
         return choices[np.minimum((u * len(choices)).astype(np.int64), len(choices) - 1)]
 
 
-def _number(where, text):
+def _number(where: str, text: str) -> float:
     try:
         v = float(text)
     except ValueError:
@@ -106,7 +113,7 @@ _INDEX = re.compile(r"^(.*)\[(\d)\]$")
 _TABLES = ("params", "gains", "initial", "trajectory") + scenarios.FLIGHT_TABLES
 
 
-def _target(name: str, sc: scenarios.Scenario):
+def _target(name: str, sc: scenarios.Scenario) -> Any:
     """(table, key, axis or None) of a NAME: table.key[axis], a top-level vector or limit
     (disturbance, thrust_max, torque_max), or a bare parameter / gain / initial-state name."""
     m = _INDEX.match(name)
@@ -133,7 +140,7 @@ def _target(name: str, sc: scenarios.Scenario):
     return "initial", base, axis
 
 
-def _set(value, axis, old):
+def _set(value: Any, axis: Any, old: Any) -> Any:
     if axis is None:
         return value
     vec = list(old) if isinstance(old, (tuple, list)) else [old if old is not None else 0.0] * 3
@@ -143,9 +150,9 @@ def _set(value, axis, old):
 
 def apply(sc: scenarios.Scenario, values: dict) -> scenarios.Scenario:
     """The scenario with each NAME set to its value (validated later, by Scenario.config)."""
-    tables = {t: dict(getattr(sc, t)) for t in ("params", "gains", "initial", "trajectory")}
+    tables: dict[str, Any] = {t: dict(getattr(sc, t)) for t in ("params", "gains", "initial", "trajectory")}
     flight = {t: dict(v) for t, v in sc.flight.items()}
-    top = {}
+    top: dict[str, Any] = {}
     for name, value in values.items():
         table, key, axis = _target(name, sc)
         if f"{table}.{key}" in _INTEGRAL:
@@ -177,7 +184,7 @@ class Plan:
     precision: str = "double"
 
     @property
-    def grids(self):
+    def grids(self) -> list[Vary]:
         return [v for v in self.varies if not v.random]
 
     @property
@@ -212,7 +219,7 @@ class Plan:
                 "runs": self.total}
 
 
-def _uniforms(seed, j, start, stop):
+def _uniforms(seed: int, j: int, start: int, stop: int) -> np.ndarray:
     """Uniforms in (0, 1) of runs start..stop-1 for random spec j: Philox keyed by (seed, j), output i for run i."""
     g = np.random.Philox(key=int(seed) + (int(j) << 64))
     g.advance(start // 4)  # numpy's Philox yields 4 outputs per counter step
@@ -220,7 +227,7 @@ def _uniforms(seed, j, start, stop):
     return ((raw >> np.uint64(11)).astype(np.float64) + 0.5) * 2.0**-53
 
 
-def run_chunk(plan: Plan, start: int, stop: int):
+def run_chunk(plan: Plan, start: int, stop: int) -> Any:
     """Runs start..stop-1 as one batch C call; a pyarrow Table, one row per run."""
     import pyarrow as pa
 
@@ -280,22 +287,24 @@ def todo(total: int, done: list, chunk: int) -> list:
     return out
 
 
-def _write(runs_dir, start, stop, table):
+def _write(runs_dir: pathlib.Path, start: int, stop: int, table: Any) -> None:
     import pyarrow.parquet as pq
 
     with files.atomic_path(runs_dir / f"chunk-{start:010d}-{stop:010d}.parquet") as tmp:
         pq.write_table(table, tmp)
 
 
-def _check(name, v, low, high):
-    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not low <= v <= high:
+def _check(name: str, v: Any, low: int, high: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not low <= int(v) <= high:
         raise UspsError(name, f"must be a whole number in [{low}, {high}], got {short(v)}")
     return int(v)
 
 
-def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2, workers=None, scheduler=None,
-        chunk=256, duration=None, dt=None, settle_tol=0.02, precision="double", progress=None, controller=None,
-        client=None) -> dict:
+def run(scenario: str | os.PathLike[str] | scenarios.Scenario, varies: Sequence[str | Vary] = (), *,
+        n: int | None = None, seed: int = 0, out: PathLike, engine: str = "threads", threads: int = 2,
+        workers: int | None = None, scheduler: str | None = None, chunk: int = 256, duration: float | None = None,
+        dt: float | None = None, settle_tol: float = 0.02, precision: str = "double", progress: Progress | None = None,
+        controller: str | None = None, client: Any = None) -> dict:
     """Run (or resume) a sweep into the folder `out`: Parquet chunks under out/runs, out/summary.json, plots.
 
     varies: NAME=SPEC strings or Vary; n: random draws per grid point (default: 1 with only grid axes, else
@@ -304,8 +313,8 @@ def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2
     sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
     if controller is not None:
         sc = dataclasses.replace(sc, controller=controller)
-    varies = tuple(v if isinstance(v, Vary) else parse(v) for v in varies)
-    names = [v.name for v in varies]
+    parsed = tuple(v if isinstance(v, Vary) else parse(v) for v in varies)
+    names = [v.name for v in parsed]
     if len(set(names)) != len(names):
         raise UspsError("--vary", "names a field twice")
     for name in names:
@@ -313,19 +322,20 @@ def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2
                     "min_tension", "converged"):
             raise UspsError(f"--vary {name}", "is a result column's name")
     if n is None:
-        n = 1 if varies and all(not v.random for v in varies) else 1000
+        n = 1 if parsed and all(not v.random for v in parsed) else 1000
     n = _check("n", n, 1, MAX_RUNS)
     seed = _check("seed", seed, 0, 2**63 - 1)
     chunk = _check("chunk", chunk, 1, 10**6)
     if engine not in ("threads", "dask"):
-        raise UspsError("--engine", f"must be threads or dask, got {short(engine)}{suggest(engine, ('threads', 'dask'))}")
+        raise UspsError("--engine", f"must be threads or dask, got {short(engine)}"
+                                    f"{suggest(engine, ('threads', 'dask'))}")
     threads = _check("threads", threads, 1, 1024)
     if workers is not None:
         workers = _check("workers", workers, 1, 1024)
     duration = sc.duration if duration is None else duration
     dt = sc.dt if dt is None else dt
     steps(duration, dt)
-    plan = Plan(sc, varies, n, seed, float(duration), float(dt), float(settle_tol), precision)
+    plan = Plan(sc, parsed, n, seed, float(duration), float(dt), float(settle_tol), precision)
     if plan.total > MAX_RUNS:
         raise UspsError("n", f"times the grid makes {plan.total} runs: at most {MAX_RUNS}")
     # every field and value is checked before any run: each NAME alone (an error names it), then the first and
@@ -359,9 +369,9 @@ def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2
         progress(finished, plan.total)
     try:
         if chunks:
-            for s, e, table in _engine(engine, plan, chunks, threads, workers, scheduler, client):
-                _write(runs_dir, s, e, table)
-                finished += e - s
+            for lo, hi, table in _engine(engine, plan, chunks, threads, workers, scheduler, client):
+                _write(runs_dir, lo, hi, table)
+                finished += hi - lo
                 if progress:
                     progress(finished, plan.total)
     except KeyboardInterrupt:
@@ -373,12 +383,13 @@ def run(scenario, varies=(), *, n=None, seed=0, out, engine="threads", threads=2
 class Interrupted(Exception):
     """Ctrl-C during a sweep: the finished chunks are on disk; `summary` describes them (partial)."""
 
-    def __init__(self, summary):
+    def __init__(self, summary: dict[str, Any]) -> None:
         super().__init__(f"interrupted after {summary['runs']} runs")
         self.summary = summary
 
 
-def _engine(engine, plan, chunks, threads, workers, scheduler, client):
+def _engine(engine: str, plan: Plan, chunks: list[tuple[int, int]], threads: int, workers: int | None,
+            scheduler: str | None, client: Any) -> Any:
     if engine == "threads":
         from concurrent.futures import ThreadPoolExecutor
 
@@ -395,7 +406,7 @@ def _engine(engine, plan, chunks, threads, workers, scheduler, client):
     yield from _dask(plan, chunks, workers, scheduler, client)
 
 
-def _dask(plan, chunks, workers, scheduler, client):
+def _dask(plan: Plan, chunks: list[tuple[int, int]], workers: int | None, scheduler: str | None, client: Any) -> Any:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -415,8 +426,8 @@ def _dask(plan, chunks, workers, scheduler, client):
     try:
         futures = {client.submit(run_chunk, plan, s, e, pure=False, retries=3): (s, e) for s, e in chunks}
         for f in as_completed(futures):
-            s, e = futures[f]
-            yield s, e, f.result()
+            lo, hi = futures[f]
+            yield lo, hi, f.result()
     finally:
         if own:
             client.close()
@@ -426,7 +437,7 @@ def _dask(plan, chunks, workers, scheduler, client):
 
 # --- results ----------------------------------------------------------------------------------
 
-def read(out) -> "pyarrow.Table":  # noqa: F821
+def read(out: PathLike) -> pyarrow.Table | None:
     """Every finished run of the sweep in `out`, in run order."""
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -436,7 +447,7 @@ def read(out) -> "pyarrow.Table":  # noqa: F821
     return pa.concat_tables(tables) if tables else None
 
 
-def _stats(x):
+def _stats(x: Any) -> dict[str, float] | None:
     x = np.asarray(x, float)
     if not len(x):
         return None
@@ -444,7 +455,7 @@ def _stats(x):
             "p95": float(np.percentile(x, 95)), "min": float(x.min()), "max": float(x.max())}
 
 
-def write_summary(out, plan: Plan, partial: bool) -> dict:
+def write_summary(out: PathLike, plan: Plan, partial: bool) -> dict:
     """out/summary.json and the plots, from the chunks on disk."""
     out = pathlib.Path(out)
     t = read(out)

@@ -22,7 +22,7 @@ _CASADI_DECL = re.compile(r"^int (usps_\w+)\(const casadi_real\*\* arg, casadi_r
                           r"casadi_real\* w, int mem\);$", re.M)
 
 
-def cdef_blocks():
+def cdef_blocks() -> str:
     out = []
     for path in HEADERS:
         text = path.read_text()
@@ -30,13 +30,13 @@ def cdef_blocks():
     return "\n".join(out)
 
 
-def casadi_functions():
+def casadi_functions() -> list[str]:
     """The dynamics functions: one header each, all of them included by usps_dynamics.h."""
     headers = re.findall(r'^#include "(usps_\w+\.h)"$', (GENERATED / "usps_dynamics.h").read_text(), re.M)
     return [f for h in headers for f in _CASADI_DECL.findall((GENERATED / h).read_text())]
 
 
-def casadi_cdef():
+def casadi_cdef() -> str:
     lines = []
     for f in casadi_functions():
         lines.append(f"int {f}(const usps_real** arg, usps_real** res, int* iw, usps_real* w, int mem);")
@@ -47,13 +47,14 @@ def casadi_cdef():
     return "\n".join(lines)
 
 
-def make(module, real, defines=()):
+def make(module: str, real: str, defines: tuple[str, ...] = ()) -> FFI:
     ffi = FFI()
     casadi_fn = "typedef int (*usps_casadi_fn)(const usps_real** arg, usps_real** res, int* iw, usps_real* w, int mem);"
     ffi.cdef(f"typedef {real} usps_real;\n{casadi_fn}\n" + cdef_blocks() + "\n" + casadi_cdef())
     ffi.set_source(
         module,
-        '#include "usps_sim.h"\n#include "usps_actuators.h"\n#include "usps_estimators.h"\n#include "usps_dynamics.h"\n#include "usps_packed.h"\n',
+        "".join(f'#include "{h}"\n' for h in ("usps_sim.h", "usps_actuators.h", "usps_estimators.h", "usps_dynamics.h",
+                                               "usps_packed.h")),
         sources=[str(s.relative_to(ROOT)) for s in SOURCES],
         include_dirs=[str(GENERATED.relative_to(ROOT)), str(CSRC.relative_to(ROOT))],
         define_macros=[(d, None) for d in defines],

@@ -4,48 +4,57 @@
 The C calls release the GIL (cffi does so for every call), so batches can run on several threads.
 """
 
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Sequence
+from types import ModuleType
+from typing import Any
+
 import numpy as np
+import numpy.typing as npt
 
 from usps import spec
 from usps.settings.config import Gains, Params, SimConfig
+from usps.settings.trajectory import Waypoints
 from usps.validate import UspsError, short
 
+CData = Any  # a cffi pointer or struct: cffi has no static types
+Outputs = dict[str, np.ndarray]
 
-def _module(precision):
-    if precision == "double":
-        from usps import _cusps as m
-    elif precision == "single":
-        from usps import _cusps_single as m
-    else:
+
+def _module(precision: str) -> ModuleType:
+    names = {"double": "usps._cusps", "single": "usps._cusps_single"}
+    if precision not in names:
         raise UspsError("precision", "must be 'double' or 'single'")
-    return m
+    return importlib.import_module(names[precision])
 
 
 class CError(RuntimeError):
     """A status code other than USPS_OK from the generated C."""
 
-    def __init__(self, status, where=""):
+    def __init__(self, status: int, where: str = "") -> None:
         self.status = status
         self.name = spec.STATUS[status][0] if 0 <= status < len(spec.STATUS) else str(status)
         super().__init__(f"{where}: {self.name}: {status_message(status)}")
 
 
-def status_message(status):
+def status_message(status: int) -> str:
     return spec.STATUS[status][1] if 0 <= status < len(spec.STATUS) else "unknown status"
 
 
 class Lib:
-    def __init__(self, precision="double"):
+    def __init__(self, precision: str = "double") -> None:
         m = _module(precision)
         self.ffi, self.lib = m.ffi, m.lib
         self.dtype = np.float64 if precision == "double" else np.float32
         self.precision = precision
-        self._casadi = {}
-        self._tables = {}
+        self._casadi: dict[str, tuple[list[tuple[int, int]], list[tuple[int, int]]]] = {}
+        self._tables: dict[Waypoints, CData] = {}
 
     # --- CasADi-convention functions (dynamics) ---------------------------------------
 
-    def _casadi_signature(self, name):
+    def _casadi_signature(self, name: str) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
         sig = self._casadi.get(name)
         if sig is None:
             lib = self.lib
@@ -56,7 +65,7 @@ class Lib:
             self._casadi[name] = sig
         return sig
 
-    def call(self, name, *inputs):
+    def call(self, name: str, *inputs: npt.ArrayLike) -> Any:
         """Evaluate a generated CasADi function; dense outputs, column-major in C, returned as NumPy."""
         shapes_in, shapes_out = self._casadi_signature(name)
         if len(inputs) != len(shapes_in):
@@ -73,7 +82,7 @@ class Lib:
         out = [o.reshape((c, r)).T if c > 1 else o for o, (r, c) in zip(outs, shapes_out)]
         return out[0] if len(out) == 1 else out
 
-    def packed(self, name):
+    def packed(self, name: str) -> Callable[[np.ndarray], np.ndarray]:
         """A fast single-state caller: f(z) with all inputs packed into one contiguous array z.
 
         One buffer conversion and one C call (csrc/usps_packed.c) per evaluation, no allocation. The
@@ -93,18 +102,17 @@ class Lib:
         view = out if c == 1 else out.reshape((c, r)).T
         from_buffer, call_packed, n_args, dtype = ffi.from_buffer, self.lib.usps_call_packed, len(sizes), self.dtype
 
-        def call(z):
+        def call(z: np.ndarray) -> np.ndarray:
             if z.size != n_in or z.dtype != dtype:
                 raise UspsError(name, f"packed input must be a {self.precision} array of {n_in} entries")
             call_packed(fn, from_buffer("usps_real[]", z), offsets, n_args, out_c)
             return view
 
-        call.n_in = n_in
         return call
 
     # --- structs ----------------------------------------------------------------------
 
-    def params(self, p: Params):
+    def params(self, p: Params) -> CData:
         """A usps_params struct of a validated Params."""
         s = self.ffi.new("usps_params*")
         for name in spec.PARAMS:
@@ -112,7 +120,7 @@ class Lib:
         s.J = list(p.J)
         return s
 
-    def gains(self, k: Gains):
+    def gains(self, k: Gains) -> CData:
         """A usps_gains struct of validated Gains."""
         s = self.ffi.new("usps_gains*")
         s.controller = k.equation
@@ -123,7 +131,7 @@ class Lib:
         s.compensate = int(k.compensate)
         return s
 
-    def reference(self, qd_derivs, psi=(0.0, 0.0, 0.0)):
+    def reference(self, qd_derivs: npt.ArrayLike, psi: npt.ArrayLike = (0.0, 0.0, 0.0)) -> CData:
         """A usps_reference struct; qd_derivs: 5×3 (q_d and its derivatives to 4th order), psi: 3."""
         qd = _array("qd", qd_derivs, (len(spec.REFERENCE), 3), np.float64)
         psi = _array("psi", psi, (len(spec.REFERENCE_YAW),), np.float64)
@@ -134,10 +142,8 @@ class Lib:
             setattr(s, name, float(v))
         return s
 
-    def trajectory(self, t):
+    def trajectory(self, t: Any) -> CData:
         """A usps_trajectory struct of a validated Trajectory (sinusoid family) or Waypoints."""
-        from usps.settings.trajectory import Waypoints
-
         s = self.ffi.new("usps_trajectory*")
         if isinstance(t, Waypoints):
             s.waypoints = self._waypoints(t)
@@ -148,7 +154,7 @@ class Lib:
             setattr(s, name, getattr(t, name))
         return s
 
-    def _waypoints(self, w):
+    def _waypoints(self, w: Waypoints) -> CData:
         """The usps_waypoints table of a Waypoints, kept alive here while the struct that points to it is used
         (the last _KEEP distinct references)."""
         table = self._tables.get(w)
@@ -166,7 +172,7 @@ class Lib:
             self._tables[w] = table
         return table
 
-    def reference_at(self, traj, t: float):
+    def reference_at(self, traj: Any, t: float) -> tuple[np.ndarray, np.ndarray]:
         """q_d and its 4 derivatives (5×3) and (ψ_c, ψ̇_c, ψ̈_c) at time t, by the generated evaluator."""
         r = self.ffi.new("usps_reference*")
         status = self.lib.usps_trajectory_eval(self.trajectory(traj), float(t), r)
@@ -175,7 +181,7 @@ class Lib:
         qd = np.array([list(getattr(r, name)) for name in spec.REFERENCE], dtype=float)
         return qd, np.array([getattr(r, name) for name in spec.REFERENCE_YAW], dtype=float)
 
-    def sim_config(self, cfg: SimConfig):
+    def sim_config(self, cfg: SimConfig) -> CData:
         """A usps_sim_config struct of a validated SimConfig."""
         s = self.ffi.new("usps_sim_config*")
         s.params = self.params(cfg.params)[0]
@@ -190,7 +196,7 @@ class Lib:
         self._flight(s.flight, cfg)
         return s
 
-    def _flight(self, f, cfg: SimConfig):
+    def _flight(self, f: CData, cfg: SimConfig) -> None:
         """The usps_flight fields of a validated SimConfig (left zero, the ideal loop, where it sets nothing):
         each on table's settings that C takes as they are (spec.SETTINGS' c), then the derived fields
         (spec.FLIGHT_DERIVED)."""
@@ -226,8 +232,9 @@ class Lib:
     def _state_size(self, gains: Gains) -> int:
         return spec.N_PAYLOAD_STATE if gains.has_payload else spec.N_UAV_STATE
 
-    def control(self, params: Params, gains: Gains, x, qd_derivs, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0),
-                d=(0.0, 0.0, 0.0)):
+    def control(self, params: Params, gains: Gains, x: npt.ArrayLike, qd_derivs: npt.ArrayLike,
+                psi: npt.ArrayLike = (0.0, 0.0, 0.0), chibar: npt.ArrayLike = (0.0, 0.0, 0.0),
+                d: npt.ArrayLike = (0.0, 0.0, 0.0)) -> tuple[int, Outputs]:
         """One controller step on the plant state x; returns (status, {output name: array}).
 
         The argument order of ``reference.control``. qd_derivs: q_d and its 4 derivatives (5×3);
@@ -248,15 +255,16 @@ class Lib:
                                                buf("usps_real[]", d), out)
         return status, self._unpack(out, "usps_control")
 
-    def _control_fields(self, struct="usps_control"):
+    def _control_fields(self, struct: str = "usps_control") -> list[tuple[str, int]]:
         return [(f[0], f[1].type.length if f[1].type.kind == "array" else 1) for f in self.ffi.typeof(struct).fields]
 
-    def _unpack(self, obj, struct):
+    def _unpack(self, obj: CData, struct: str) -> Outputs:
         return {name: np.array(self.ffi.unpack(getattr(obj, name), n) if n > 1 else [getattr(obj, name)], float)
                 for name, n in self._control_fields(struct)}
 
-    def command(self, params: Params, gains: Gains, x, qd_derivs, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0),
-                d=(0.0, 0.0, 0.0)):
+    def command(self, params: Params, gains: Gains, x: npt.ArrayLike, qd_derivs: npt.ArrayLike,
+                psi: npt.ArrayLike = (0.0, 0.0, 0.0), chibar: npt.ArrayLike = (0.0, 0.0, 0.0),
+                d: npt.ArrayLike = (0.0, 0.0, 0.0)) -> tuple[int, Outputs]:
         """The position loop alone (usps_command_*): (status, {Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar})."""
         ffi, buf = self.ffi, self.ffi.from_buffer
         _require(params, Params, "params")
@@ -273,7 +281,8 @@ class Lib:
                                                buf("usps_real[]", d), out)
         return status, self._unpack(out, "usps_command")
 
-    def attitude(self, params: Params, gains: Gains, Theta, omega, command: dict):
+    def attitude(self, params: Params, gains: Gains, Theta: npt.ArrayLike, omega: npt.ArrayLike,
+                 command: dict) -> tuple[int, Outputs]:
         """The attitude loop alone (usps_attitude) on the latest position-loop command (a dict as command()
         returns): (status, {tau_hat, tau})."""
         _require(params, Params, "params")
@@ -295,17 +304,17 @@ class Lib:
                                         f("usps_real[]", omega), cmd, out)
         return status, self._unpack(out, "usps_torque")
 
-    def integrator_step(self, chibar, dchibar, dt: float, limit=None):
+    def integrator_step(self, chibar: npt.ArrayLike, dchibar: npt.ArrayLike, dt: float,
+                        limit: npt.ArrayLike | None = None) -> tuple[int, np.ndarray]:
         """usps_integrator_step: (status, chibar after one step of dt, clamped to ±limit per axis)."""
-        chibar = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype).copy()
-        dchibar = _array("dchibar", dchibar, (spec.N_CHIBAR,), self.dtype)
+        after = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype).copy()
+        rate = _array("dchibar", dchibar, (spec.N_CHIBAR,), self.dtype)
         f = self.ffi.from_buffer
         lim = self.ffi.NULL if limit is None else f("usps_real[]", _array("limit", limit, (spec.N_CHIBAR,), self.dtype))
-        status = self.lib.usps_integrator_step(f("usps_real[]", chibar), f("usps_real[]", dchibar), _number("dt", dt),
-                                               lim)
-        return status, chibar.astype(float)
+        status = self.lib.usps_integrator_step(f("usps_real[]", after), f("usps_real[]", rate), _number("dt", dt), lim)
+        return status, after.astype(float)
 
-    def derivative(self, cfg: SimConfig, t: float, x):
+    def derivative(self, cfg: SimConfig, t: float, x: npt.ArrayLike) -> tuple[int, np.ndarray, np.ndarray]:
         """usps_sim_derivative: (status, x', log row) at the simulator state x (plant, then χ̄)."""
         _require(cfg, SimConfig, "cfg")
         s = self.sim_config(cfg)
@@ -317,7 +326,8 @@ class Lib:
                                               f("usps_real[]", log))
         return status, xdot.astype(float), log.astype(float)
 
-    def run(self, cfg: SimConfig, x0, dt: float, n_steps: int, every: int = 1):
+    def run(self, cfg: SimConfig, x0: npt.ArrayLike, dt: float, n_steps: int,
+            every: int = 1) -> tuple[int, int, np.ndarray, np.ndarray]:
         """usps_sim_run: returns (status, stop_step, x_log[n_samples, n_x], aux_log[n_samples, N_LOG]).
 
         A run that leaves the model's domain is an outcome (its status is returned, with the samples before
@@ -339,7 +349,8 @@ class Lib:
         n = n_samples[0]
         return status, stop_step[0], x_log[:n].astype(float), aux_log[:n].astype(float)
 
-    def batch(self, cfgs, x0, dt: float, n_steps: int, settle_tol: float = 0.02) -> dict:
+    def batch(self, cfgs: Sequence[SimConfig], x0: npt.ArrayLike, dt: float, n_steps: int,
+              settle_tol: float = 0.02) -> dict[str, np.ndarray]:
         """usps_sim_batch over the rows of x0 with one config or one per row; returns a dict of arrays.
 
         Per-run outcomes are in "status"; arguments the C refuses before integrating raise CError.
@@ -361,7 +372,8 @@ class Lib:
         arr = self.ffi.new("usps_sim_config[]", len(cfgs))
         for i, c in enumerate(cfgs):
             arr[i] = self.sim_config(c)[0]
-        out = {"x_final": np.zeros((n_runs, n_x), dtype=self.dtype), "status": np.zeros(n_runs, dtype=np.intc),
+        out: dict[str, np.ndarray] = {"x_final": np.zeros((n_runs, n_x), dtype=self.dtype),
+                                      "status": np.zeros(n_runs, dtype=np.intc),
                "stop_step": np.zeros(n_runs, dtype=np.intc), "max_swing": np.zeros(n_runs, dtype=self.dtype),
                "min_tension": np.zeros(n_runs, dtype=self.dtype), "t_settle": np.zeros(n_runs, dtype=self.dtype)}
         f = self.ffi.from_buffer
@@ -376,14 +388,14 @@ class Lib:
 
     # --- actuator layer ---------------------------------------------------------------
 
-    def quad(self, arm_length: float, yaw_coefficient: float, rotor_thrust_max: float):
+    def quad(self, arm_length: float, yaw_coefficient: float, rotor_thrust_max: float) -> CData:
         """A usps_quad struct (m, m, N); the C checks it (usps_quad_check)."""
         s = self.ffi.new("usps_quad*")
         for name, v in zip(spec.QUAD, (arm_length, yaw_coefficient, rotor_thrust_max)):
             setattr(s, name, _number(name, v))
         return s
 
-    def allocate(self, quad, F: float, tau):
+    def allocate(self, quad: CData, F: float, tau: npt.ArrayLike) -> tuple[int, dict[str, Any]]:
         """usps_allocate: (status, {"thrust", "normalized", "F", "tau", "saturated"})."""
         out = self.ffi.new("usps_rotors*")
         tau = _array("tau", tau, (3,), self.dtype)
@@ -393,7 +405,7 @@ class Lib:
                         "normalized": np.array(self.ffi.unpack(out.normalized, n), float), "F": float(out.F),
                         "tau": np.array(self.ffi.unpack(out.tau, 3), float), "saturated": int(out.saturated)}
 
-    def wrench_of(self, quad, thrust):
+    def wrench_of(self, quad: CData, thrust: npt.ArrayLike) -> tuple[int, float, np.ndarray]:
         """usps_wrench_of: (status, F, tau[3]) of rotor thrusts."""
         thrust = _array("thrust", thrust, (spec.N_ROTORS,), self.dtype)
         F, tau = self.ffi.new("usps_real*"), np.zeros(3, dtype=self.dtype)
@@ -409,12 +421,12 @@ _CALL_ERRORS = {spec.STATUS_CODE[n] for n in ("USPS_E_NULL", "USPS_E_PARAM", "US
 _KEEP = 256  # waypoint tables kept alive per Lib
 
 
-def _require(value, cls, name):
+def _require(value: object, cls: type, name: str) -> None:
     if not isinstance(value, cls):
         raise UspsError(name, f"must be a {cls.__name__}, got {type(value).__name__}")
 
 
-def as_array(name, value, dtype=np.float64):
+def as_array(name: str, value: object, dtype: npt.DTypeLike = np.float64) -> np.ndarray:
     """Any array-like of real numbers as a C-contiguous array of dtype, or UspsError naming the argument.
 
     Object, string and boolean arrays are refused rather than converted (None would become NaN)."""
@@ -427,7 +439,7 @@ def as_array(name, value, dtype=np.float64):
         raise UspsError(name, f"must be an array of real numbers, got {short(value)}") from None
 
 
-def _array(name, value, shape, dtype):
+def _array(name: str, value: object, shape: tuple[int, ...] | None, dtype: npt.DTypeLike) -> np.ndarray:
     """value as a C-contiguous array of dtype with exactly this shape (None: any), or UspsError."""
     a = as_array(name, value, dtype)
     if shape is not None and a.shape != shape:
@@ -435,19 +447,19 @@ def _array(name, value, shape, dtype):
     return a
 
 
-def _number(name, value):
+def _number(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise UspsError(name, f"must be a number, got {type(value).__name__}")
     return float(value)
 
 
-def _count(name, value, minimum):
+def _count(name: str, value: object, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not minimum <= value < 2**31:
         raise UspsError(name, f"must be a whole number in [{minimum}, 2^31)")
     return int(value)
 
 
-_LIBS = {}
+_LIBS: dict[str, Lib] = {}
 
 
 def lib(precision: str = "double") -> Lib:

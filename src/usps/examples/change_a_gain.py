@@ -8,7 +8,7 @@ from usps import sim
 from usps.analysis import metrics
 
 
-def compare(kc1_values=(2.0, 4.0), duration=30.0):
+def compare(kc1_values: tuple[float, ...] = (2.0, 4.0), duration: float = 30.0) -> dict[float, tuple[float, float]]:
     """{k_c1: (settling time of the slowest axis (s), max swing (deg))}."""
     out = {}
     for kc1 in kc1_values:

@@ -15,13 +15,14 @@ from usps.settings.trajectory import Waypoints
 ROUTE = Waypoints([[-0.5, 0.0, 1.5], [0.5, 0.5, 2.0], [1.5, 0.0, 2.0]], times=[0.0, 8.0, 16.0])
 
 
-def fly(duration=30.0, control_hz=100.0, plant_hz=1000.0):
+def fly(duration: float = 30.0, control_hz: float = 100.0,
+        plant_hz: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
     """The final plant state and the tracking error |q - q_d| at every control tick."""
     ctrl = usps.Controller("fig2a", "nested-sat", trajectory=ROUTE)
     L = bindings.lib()
     p, J, no_disturbance = ctrl.config.params.vector, ctrl.config.params.J, [0.0, 0.0, 0.0]
 
-    def plant(x, F, tau):
+    def plant(x: np.ndarray, F: float, tau: np.ndarray) -> np.ndarray:
         return L.call("usps_plant_payload", x, [F], tau, no_disturbance, p, J)
 
     x = np.zeros(spec.N_PAYLOAD_STATE)

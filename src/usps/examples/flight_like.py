@@ -14,7 +14,7 @@ from usps.settings import scenarios
 from usps.settings.flight import Estimator, Loop, Noise
 
 
-def final_errors(duration=40.0):
+def final_errors(duration: float = 40.0) -> tuple[float, ...]:
     """(final |q - q_d| without, with the observer) in m."""
     sc = scenarios.load("fig2a")
     cfg = sc.config("pd")

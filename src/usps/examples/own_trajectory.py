@@ -14,7 +14,7 @@ from usps.settings.trajectory import Waypoints
 ROUTE = Waypoints([[-0.5, 0.0, 1.5], [0.5, 1.0, 2.0], [1.5, 0.5, 2.5]], speed=0.25)
 
 
-def fly():
+def fly() -> tuple[sim.Result, float, float]:
     """The run, and its largest and final tracking error (m)."""
     r = sim.simulate("fig2a", "pd", trajectory=ROUTE, duration=float(ROUTE.knots[-1]) + 30.0)
     e = np.linalg.norm(r.position - r.qd, axis=1)

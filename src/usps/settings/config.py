@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -21,8 +22,8 @@ __all__ = ["Gains", "Params", "SimConfig", "Trajectory", "UspsError", "check_sta
            "suggest"]
 
 
-_P = spec.PAPER_PARAMS
-_K = spec.PAPER_GAINS
+_P: dict[str, Any] = spec.PAPER_PARAMS
+_K: dict[str, Any] = spec.PAPER_GAINS
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,7 @@ class Params:
     g: float = _P["g"]
     J: tuple = _P["J"]
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "m_q", positive("m_q", self.m_q))
         m_p = finite("m_p", self.m_p)
         if m_p < 0:
@@ -77,7 +78,7 @@ class Gains:
     sat_level: float = _K["sat_level"]
     compensate: bool = False  # F_c cancels the disturbance it is given (F_c - m d): a disturbance observer's estimate
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if isinstance(self.equation, bool) or not isinstance(self.equation, numbers.Integral) or \
                 int(self.equation) not in spec.BY_EQUATION:
             raise UspsError("controller", f"must be one of the paper's equations "
@@ -97,7 +98,7 @@ class Gains:
         object.__setattr__(self, "compensate", bool(self.compensate))
 
     @classmethod
-    def for_controller(cls, family: str, name: str, **overrides) -> "Gains":
+    def for_controller(cls, family: str, name: str, **overrides: Any) -> Gains:
         """The gains of a controller by scenario family and name, defaults from the spec, then overrides."""
         names = spec.controllers_of(family)
         if not isinstance(name, str) or name not in names:
@@ -110,7 +111,7 @@ class Gains:
     def has_payload(self) -> bool:
         return spec.controller(self.equation).has_payload
 
-    def replace(self, **kw) -> "Gains":
+    def replace(self, **kw: Any) -> Gains:
         return replace(self, **kw)
 
 
@@ -126,14 +127,14 @@ class Trajectory:
     psi0: float = 0.0
     psi_rate: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             checked = triple(f.name, v, finite) if isinstance(f.default, tuple) else finite(f.name, v)
             object.__setattr__(self, f.name, checked)
 
 
-def _limit(name, v):
+def _limit(name: str, v: object) -> float:
     v = finite(name, v)
     if v < 0:
         raise UspsError(name, "must be >= 0 (0: no limit)")
@@ -201,7 +202,7 @@ RATE_ALIASES = {"dqx": "vqx", "dqy": "vqy", "dqz": "vqz"}
 EULER_RATES = ("dphi", "dtheta", "dpsi")
 
 
-def initial_state(config, **values):
+def initial_state(config: SimConfig, **values: object) -> np.ndarray:
     """The simulation state vector from named entries (others 0, SI units, radians), checked against the
     model's domain. Names: the plant's state names, dqx/dqy/dqz, and Euler rates dphi/dtheta/dpsi."""
     names = config.state_names
@@ -228,7 +229,7 @@ def initial_state(config, **values):
     return x
 
 
-def check_state(names, x):
+def check_state(names: tuple[str, ...], x: np.ndarray) -> None:
     for name in ("g1", "g2"):
         if name in names and not abs(x[names.index(name)]) < math.pi / 2:
             raise UspsError(name, "outside (-pi/2, pi/2) (Assumption 1)")

@@ -51,7 +51,7 @@ _PY_TYPES = {"real": float, "int": int, "seed": int, "bool": bool, "vector": tup
 def _table(table: str) -> Any:
     """The frozen dataclass of one table's rows: fields in their declared order, checked in __post_init__."""
     rows = spec.settings_of(table)
-    specs = []
+    specs: list[tuple[str, type] | tuple[str, type, Any]] = []
     for s in rows:
         if s.default is spec.REQUIRED:
             specs.append((s.key, _PY_TYPES[s.kind]))
@@ -177,7 +177,8 @@ def settings_markdown() -> str:
         default = "required" if s.default is spec.REQUIRED else f"{s.default!r}"
         rows.append(f"| `{s.name}` | {s.unit} | {default} | {s.rule} | {s.doc} |")
     return ("# Settings\n\nEvery key of a scenario's tables, generated from `usps.spec` (`SETTINGS`, `PARAM_DOCS`, "
-            "`GAIN_DOCS`; do not edit by hand: `pytest --update-generated -k settings_table` rewrites it). A key is set "
+            "`GAIN_DOCS`; do not edit by hand: `pytest --update-generated -k settings_table` rewrites it). A key is "
+            "set "
             "by the same name in TOML (`[table] key = ...`), on the CLI (`--param key=...`, or `--param table.key=...` "
             "where two tables share a key), as a keyword of `usps.simulate` and `usps.Controller` (`key=...`, or "
             "`table={key: ...}`) and in `usps sweep --vary`. The flight-like tables are off unless present: the "

@@ -1,18 +1,23 @@
-"""Scenarios: the paper's cases as TOML files (src/usps/settings/scenarios/*.toml), and user TOML files of the same form."""
+"""Scenarios: the paper's cases as TOML files (src/usps/settings/scenarios/*.toml), and user TOML files of the same
+form; and every setting's one name (resolve, override)."""
 
 from __future__ import annotations
 
 import os
 import pathlib
 from dataclasses import dataclass, field
+from typing import Any, NoReturn
 
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
 
+import numpy as np
+
 from usps import spec
 from usps.settings.config import Gains, Params, SimConfig, Trajectory, initial_state
+from usps.settings.trajectory import Waypoints
 from usps.validate import UspsError, short, suggest
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
@@ -43,11 +48,13 @@ def resolve(name: str) -> tuple[str, str]:
         raise UspsError("setting", f"names are strings, got {short(name)}")
     table, dot, key = name.partition(".")
     if dot:
-        keys = [s.key for s in spec.settings_of(table)] if table in spec.SETTING_TABLES else \
-            list(PARAM_NAMES) if table == "params" else list(GAIN_NAMES) if table == "gains" else None
+        keys: list[str] | None = ([s.key for s in spec.settings_of(table)] if table in spec.SETTING_TABLES else
+                                  list(PARAM_NAMES) if table == "params" else
+                                  list(GAIN_NAMES) if table == "gains" else None)
         if keys is None:
-            tables = ("params", "gains") + spec.SETTING_TABLES
-            raise UspsError(name, f"{table} is not a table of settings{suggest(table, tables)}; known: {', '.join(tables)}")
+            known = ("params", "gains") + spec.SETTING_TABLES
+            raise UspsError(name, f"{table} is not a table of settings{suggest(table, known)}; "
+                                  f"known: {', '.join(known)}")
         if key not in keys:
             raise UspsError(name, f"is not a key of [{table}]{suggest(key, keys)}; known: {', '.join(keys)}")
         return table, key
@@ -64,8 +71,8 @@ def resolve(name: str) -> tuple[str, str]:
         raise UspsError(name, "is a key of " + " and ".join(f"[{t}]" for t in tables) + ": say "
                         + " or ".join(f"{t}.{name}" for t in tables) + " (in Python: "
                         + " or ".join(f"{t}={{{name!r}: ...}}" for t in tables) + ")")
-    known = list(dict.fromkeys(PARAM_NAMES + GAIN_NAMES + TOP_SETTINGS + tuple(sorted(_SETTING_KEYS))))
-    raise UspsError(name, f"is not a setting{suggest(name, known)}; known: {', '.join(known)}")
+    names = list(dict.fromkeys(PARAM_NAMES + GAIN_NAMES + TOP_SETTINGS + tuple(sorted(_SETTING_KEYS))))
+    raise UspsError(name, f"is not a setting{suggest(name, names)}; known: {', '.join(names)}")
 
 
 def is_setting_key(name: str) -> bool:
@@ -73,12 +80,14 @@ def is_setting_key(name: str) -> bool:
     return name in _SETTING_KEYS
 
 
-def override(sc: "Scenario", values: dict) -> "Scenario":
+def override(sc: Scenario, values: dict) -> Scenario:
     """The scenario with settings replaced by their names (as resolve() reads them); a flight-like table, or
     controller_model, may also be given whole as a dict of its keys. Checked when the scenario is configured."""
     import dataclasses
 
-    params, gains, flight = dict(sc.params), dict(sc.gains), {t: dict(v) for t, v in sc.flight.items()}
+    params: dict[str, Any] = dict(sc.params)
+    gains: dict[str, Any] = dict(sc.gains)
+    flight = {t: dict(v) for t, v in sc.flight.items()}
     top: dict = {}
     for name, value in values.items():
         if name in FLIGHT_TABLES and isinstance(value, dict):
@@ -98,7 +107,8 @@ def override(sc: "Scenario", values: dict) -> "Scenario":
 
 def split_overrides(values: dict) -> tuple:
     """Parameter and gain overrides by name as (params, gains); any other name is refused, with a suggestion."""
-    params, gains = {}, {}
+    params: dict[str, Any] = {}
+    gains: dict[str, Any] = {}
     for k, v in values.items():
         table, key = resolve(k)
         if table not in ("params", "gains"):
@@ -151,7 +161,8 @@ class Scenario:
                 J[i] = p.pop(name)
         for name in p:
             if name not in PARAM_NAMES:
-                raise UspsError(name, f"is not a parameter{suggest(name, PARAM_NAMES)}; known: {', '.join(PARAM_NAMES)}")
+                raise UspsError(name, f"is not a parameter{suggest(name, PARAM_NAMES)}; "
+                                      f"known: {', '.join(PARAM_NAMES)}")
         g = {**self.gains, **(gains or {})}
         for name in g:
             if name not in GAIN_NAMES:
@@ -176,15 +187,14 @@ class Scenario:
                 out[table] = flight.build(table, values)
         return out
 
-    def reference(self):
+    def reference(self) -> Trajectory | Waypoints:
         """The scenario's reference: Waypoints when [trajectory] has waypoints, else the sinusoid family."""
         tr = self.trajectory
         if "waypoints" in tr:
-            from usps.settings.trajectory import Waypoints
-
             for name in tr:
                 if name not in WAYPOINT_NAMES:
-                    raise UspsError(f"trajectory.{name}", f"does not go with waypoints; known: {', '.join(WAYPOINT_NAMES)}")
+                    raise UspsError(f"trajectory.{name}",
+                                    f"does not go with waypoints; known: {', '.join(WAYPOINT_NAMES)}")
             try:
                 return Waypoints(tr["waypoints"], times=tr.get("times"), speed=tr.get("speed"), yaw=tr.get("yaw"))
             except UspsError as e:
@@ -195,7 +205,7 @@ class Scenario:
                                                       f"{', '.join(TRAJECTORY_NAMES + WAYPOINT_NAMES)}")
         return Trajectory(**tr)
 
-    def initial_state(self, config: SimConfig, init: dict | None = None):
+    def initial_state(self, config: SimConfig, init: dict | None = None) -> np.ndarray:
         """Simulation state vector from the scenario's [initial] table and --init overrides (SI, radians)."""
         return initial_state(config, **{**self.initial, **(init or {})})
 
@@ -207,7 +217,8 @@ def model_params(plant: Params, values: dict) -> Params:
     J = list(plant.J)
     for k, v in values.items():
         if k not in known:
-            raise UspsError(f"controller_model.{k}", f"is not a parameter{suggest(k, known)}; known: {', '.join(known)}")
+            raise UspsError(f"controller_model.{k}",
+                            f"is not a parameter{suggest(k, known)}; known: {', '.join(known)}")
         if k == "J":
             J = list(v) if isinstance(v, (tuple, list)) else [v] * 3
         elif k in spec.INERTIA:
@@ -220,7 +231,7 @@ def model_params(plant: Params, values: dict) -> Params:
         raise UspsError(f"controller_model.{e.field}", e.rule) from None
 
 
-def _number(where, v):
+def _number(where: str, v: object) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise UspsError(where, f"must be a number, got {short(v)}")
     try:
@@ -229,7 +240,7 @@ def _number(where, v):
         raise UspsError(where, "must be a number in the range of a double") from None
 
 
-def _vector(where, v):
+def _vector(where: str, v: object) -> tuple[float, ...]:
     if isinstance(v, (int, float)) and not isinstance(v, bool):
         return (_number(where, v),) * 3
     if not isinstance(v, list) or len(v) != 3:
@@ -237,7 +248,7 @@ def _vector(where, v):
     return tuple(_number(f"{where}[{i}]", e) for i, e in enumerate(v))
 
 
-def _flight_value(where, v):
+def _flight_value(where: str, v: object) -> object:
     """A value of a flight-like table: a number, a vector, a name (turbulence, layout) or a whole number (seeds,
     delay periods; kept whole so a seed is not rounded through a float)."""
     if isinstance(v, (str, bool)):  # names, and switches (estimator.compensate), checked by their table
@@ -249,7 +260,7 @@ def _flight_value(where, v):
     return _number(where, v)
 
 
-def _waypoint_field(where, key, v):
+def _waypoint_field(where: str, key: str, v: object) -> object:
     """waypoints: a list of [x, y, z]; times, yaw: lists of numbers; speed: a number (checked by Waypoints)."""
     if key == "speed":
         return _number(where, v)
@@ -261,7 +272,7 @@ def _waypoint_field(where, key, v):
     return tuple(_number(f"{where}[{i}]", e) for i, e in enumerate(v))
 
 
-def _not_a_point(where, v):
+def _not_a_point(where: str, v: object) -> NoReturn:
     raise UspsError(where, f"must be a list of 3 numbers [x, y, z], got {short(v)}")
 
 
@@ -329,7 +340,7 @@ def from_dict(name: str, data: dict) -> Scenario:
 MAX_SCENARIO_BYTES = 1 << 20
 
 
-def load(name_or_path) -> Scenario:
+def load(name_or_path: str | os.PathLike[str]) -> Scenario:
     """A built-in scenario by name, or a TOML file by path (UTF-8, a BOM allowed)."""
     if not isinstance(name_or_path, (str, os.PathLike)):
         raise UspsError("scenario", f"must be a scenario name or a TOML path, got {short(name_or_path)}")
@@ -338,7 +349,8 @@ def load(name_or_path) -> Scenario:
         path = BUILTIN_DIR / f"{name_or_path}.toml"
     elif not path.exists():
         raise UspsError("scenario", f"{short(name_or_path)} is neither a built-in scenario "
-                                    f"({', '.join(builtin_names())}) nor a TOML file{suggest(name_or_path, builtin_names())}")
+                                    f"({', '.join(builtin_names())}) nor a TOML file"
+                                    f"{suggest(name_or_path, builtin_names())}")
     if not path.is_file():
         raise UspsError("scenario", f"{short(str(path))} is not a regular file")
     if path.stat().st_size > MAX_SCENARIO_BYTES:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -26,7 +27,7 @@ DEGREE = spec.WAYPOINT_DEGREE  # position: minimum crackle, C⁴ continuity impo
 YAW_DEGREE = spec.YAW_DEGREE  # ψ_c: minimum jerk, C² imposed
 
 
-def _derivative_row(degree, order, tau):
+def _derivative_row(degree: int, order: int, tau: float) -> np.ndarray:
     """d^order/dτ^order of (1, τ, …, τ^degree) at τ."""
     row = np.zeros(degree + 1)
     for k in range(order, degree + 1):
@@ -34,7 +35,7 @@ def _derivative_row(degree, order, tau):
     return row
 
 
-def _cost(degree, order):
+def _cost(degree: int, order: int) -> np.ndarray:
     """∫₀¹ (d^order q/dτ^order)² dτ as a quadratic form in the coefficients."""
     H = np.zeros((degree + 1, degree + 1))
     for k in range(order, degree + 1):
@@ -43,16 +44,18 @@ def _cost(degree, order):
     return H
 
 
-def quadratic_program(values, durations, degree, continuity):
+def quadratic_program(values: np.ndarray, durations: np.ndarray, degree: int,
+                      continuity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The QP of min_derivative_spline as (H, A, b): minimise cᵀ H c subject to A c = b, c the coefficients
     of every segment in normalised time. H and the rows of A are scaled to unit size (the minimiser is the
     same), which keeps the KKT system well conditioned for segments of very different lengths."""
     n, size = len(durations), degree + 1
     order = (degree + 1) // 2
     H = np.zeros((n * size, n * size))
-    rows, rhs = [], []
+    rows: list[np.ndarray] = []
+    rhs: list[float] = []
 
-    def constraint(entries, value):
+    def constraint(entries: list[tuple[int, np.ndarray]], value: float) -> None:
         row = np.zeros(n * size)
         for seg, vec in entries:
             row[seg * size:(seg + 1) * size] += vec
@@ -74,7 +77,7 @@ def quadratic_program(values, durations, degree, continuity):
     return H / np.abs(H).max(), np.array(rows), np.array(rhs)
 
 
-def min_derivative_spline(values, durations, degree, continuity):
+def min_derivative_spline(values: np.ndarray, durations: np.ndarray, degree: int, continuity: int) -> np.ndarray:
     """Coefficients (n_segments × (degree + 1)) in normalised time of the spline through ``values`` that
     minimises ∫ (q^((degree+1)/2))² dt with derivatives 1…continuity continuous inside and zero at both ends:
     the KKT system of the equality-constrained QP, solved by SciPy's symmetric (LDLᵀ) solver."""
@@ -87,7 +90,7 @@ def min_derivative_spline(values, durations, degree, continuity):
     return sol[:len(H)].reshape(len(durations), degree + 1)
 
 
-def _points(points):
+def _points(points: object) -> np.ndarray:
     try:
         p = np.array(points, dtype=float)
     except (TypeError, ValueError):
@@ -109,15 +112,15 @@ class Waypoints:
     segment times allocated from a cruise ``speed`` (m/s: each segment takes its length / speed, at least
     0.5 s); optional ``yaw`` (rad) per waypoint for ψ_c."""
 
-    points: tuple
-    times: tuple = None
-    speed: float = None
-    yaw: tuple = None
-    knots: tuple = field(init=False)
+    points: Any
+    times: Any = None
+    speed: Any = None
+    yaw: Any = None
+    knots: np.ndarray = field(init=False)
     coefficients: np.ndarray = field(init=False, repr=False, compare=False)  # (segments, 3 axes, DEGREE + 1)
     yaw_coefficients: np.ndarray = field(init=False, repr=False, compare=False)  # (segments, YAW_DEGREE + 1)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         p = _points(self.points)
         if (self.times is None) == (self.speed is None):
             raise UspsError("times", "or speed: give exactly one of them")
@@ -170,7 +173,7 @@ class Waypoints:
         return evaluate(self.knots, self.yaw_coefficients[:, None, :], t, 3)[:, 0]
 
 
-def evaluate(knots, coefficients, t, n_derivatives):
+def evaluate(knots: np.ndarray, coefficients: np.ndarray, t: float, n_derivatives: int) -> np.ndarray:
     """Rows 0…n_derivatives−1 of the derivatives at t of a normalised-time piecewise polynomial; constant
     (derivatives 0) before the first and after the last knot."""
     knots = np.asarray(knots)

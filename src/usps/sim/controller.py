@@ -9,13 +9,17 @@ from __future__ import annotations
 
 import dataclasses
 import numbers
+import os
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from usps import spec
 from usps.core import bindings
 from usps.settings import scenarios
-from usps.settings.config import SimConfig
+from usps.settings.config import SimConfig, Trajectory
+from usps.settings.trajectory import Waypoints
 from usps.validate import UspsError, short
 
 
@@ -31,8 +35,8 @@ class Controller:
     The PID integrator of (31) lives here: it advances by the time between steps; ``reset()`` clears it.
     """
 
-    def __init__(self, scenario, controller: str | None = None, *, trajectory=None, precision: str = "double",
-                 **overrides):
+    def __init__(self, scenario: str | os.PathLike[str] | scenarios.Scenario, controller: str | None = None, *,
+                 trajectory: Trajectory | Waypoints | None = None, precision: str = "double", **overrides: Any) -> None:
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
         for name in overrides:  # the names simulate() takes; those of the flight-like loop are the loop's
             table, _ = scenarios.resolve(name) if name not in scenarios.FLIGHT_TABLES else (name, "")
@@ -66,7 +70,7 @@ class Controller:
         self._step = c.usps_control_payload_prechecked if payload else c.usps_control_uav_prechecked
         self._t_last = None
 
-    def step(self, t: float, x, d=None):
+    def step(self, t: float, x: npt.ArrayLike, d: npt.ArrayLike | None = None) -> tuple[float, np.ndarray]:
         """(F, tau) at time t (s) for the measured plant state x. d: the disturbance acceleration on the UAV
         (m/s², 3) the command derivatives should account for; None: the scenario's known disturbance."""
         self._copy_in("x", x, self._x, f"{len(self._x)} numbers ({', '.join(self.state_names)})")
@@ -89,7 +93,7 @@ class Controller:
         return float(self._out.F), self._tau.astype(float)
 
     @staticmethod
-    def _copy_in(name, value, into, what):
+    def _copy_in(name: str, value: object, into: np.ndarray, what: str) -> None:
         """value into the C-visible buffer, exactly its shape (no broadcasting of a scalar or a short list)."""
         a = np.asarray(value)
         if a.shape != into.shape or a.dtype.kind not in "iuf":

@@ -6,11 +6,20 @@ small hand-written Taylor-mode forward AD (:class:`Jet`, second order in time), 
 differences.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from usps import spec
+
+# The functions below run alike on floats, NumPy arrays and Jets (values with two time derivatives): duck-typed,
+# as the reference's forward-mode AD needs. Config: a SimConfig, read by attribute (this module imports only spec).
+Num = Any
+Config = Any
 
 # --- second-order Taylor jets in time: x(t) = c0 + c1 t + c2 t² -------------------------------
 
@@ -18,112 +27,113 @@ from usps import spec
 class Jet:
     __slots__ = ("c0", "c1", "c2")
 
-    def __init__(self, c0, c1=0.0, c2=0.0):
+    def __init__(self, c0: Num, c1: Num = 0.0, c2: Num = 0.0) -> None:
         self.c0, self.c1, self.c2 = c0, c1, c2
 
-    def __add__(self, o):
+    def __add__(self, o: Num) -> Jet:
         if isinstance(o, Jet):
             return Jet(self.c0 + o.c0, self.c1 + o.c1, self.c2 + o.c2)
         return Jet(self.c0 + o, self.c1, self.c2)
 
     __radd__ = __add__
 
-    def __neg__(self):
+    def __neg__(self) -> Jet:
         return Jet(-self.c0, -self.c1, -self.c2)
 
-    def __sub__(self, o):
+    def __sub__(self, o: Num) -> Jet:
         return self + (-o)
 
-    def __rsub__(self, o):
+    def __rsub__(self, o: Num) -> Jet:
         return (-self) + o
 
-    def __mul__(self, o):
+    def __mul__(self, o: Num) -> Jet:
         if isinstance(o, Jet):
-            return Jet(self.c0 * o.c0, self.c0 * o.c1 + self.c1 * o.c0, self.c0 * o.c2 + self.c1 * o.c1 + self.c2 * o.c0)
+            return Jet(self.c0 * o.c0, self.c0 * o.c1 + self.c1 * o.c0,
+                       self.c0 * o.c2 + self.c1 * o.c1 + self.c2 * o.c0)
         return Jet(self.c0 * o, self.c1 * o, self.c2 * o)
 
     __rmul__ = __mul__
 
-    def __truediv__(self, o):
+    def __truediv__(self, o: Num) -> Jet:
         return self * reciprocal(o) if isinstance(o, Jet) else self * (1.0 / o)
 
-    def __rtruediv__(self, o):
+    def __rtruediv__(self, o: Num) -> Jet:
         return reciprocal(self) * o
 
-    def __pow__(self, n):
+    def __pow__(self, n: int) -> Jet:
         assert n == 2
         return self * self
 
     @property
-    def rate(self):
+    def rate(self) -> Num:
         return self.c1
 
     @property
-    def accel(self):
+    def accel(self) -> Num:
         return 2.0 * self.c2
 
 
-def _chain(x, f, d1, d2):
+def _chain(x: Num, f: Num, d1: Num, d2: Num) -> Num:
     """f(x) for a jet x from f(x0), f'(x0), f''(x0)."""
     return Jet(f, d1 * x.c1, d1 * x.c2 + 0.5 * d2 * x.c1 * x.c1)
 
 
-def reciprocal(x):
+def reciprocal(x: Num) -> Num:
     if isinstance(x, Jet):
         r = 1.0 / x.c0
         return _chain(x, r, -r * r, 2.0 * r * r * r)
     return 1.0 / x
 
 
-def sin(x):
+def sin(x: Num) -> Num:
     if isinstance(x, Jet):
         s, c = math.sin(x.c0), math.cos(x.c0)
         return _chain(x, s, c, -s)
     return math.sin(x)
 
 
-def cos(x):
+def cos(x: Num) -> Num:
     if isinstance(x, Jet):
         s, c = math.sin(x.c0), math.cos(x.c0)
         return _chain(x, c, -s, -c)
     return math.cos(x)
 
 
-def sqrt(x):
+def sqrt(x: Num) -> Num:
     if isinstance(x, Jet):
         r = math.sqrt(x.c0)
         return _chain(x, r, 0.5 / r, -0.25 / (r * x.c0))
     return math.sqrt(x)
 
 
-def tanh(x):
+def tanh(x: Num) -> Num:
     if isinstance(x, Jet):
         t = math.tanh(x.c0)
         return _chain(x, t, 1.0 - t * t, -2.0 * t * (1.0 - t * t))
     return math.tanh(x)
 
 
-def asin(x):
+def asin(x: Num) -> Num:
     if isinstance(x, Jet):
         u = 1.0 - x.c0 * x.c0
         return _chain(x, math.asin(x.c0), 1.0 / math.sqrt(u), x.c0 / (u * math.sqrt(u)))
     return math.asin(x)
 
 
-def atan(x):
+def atan(x: Num) -> Num:
     if isinstance(x, Jet):
         u = 1.0 + x.c0 * x.c0
         return _chain(x, math.atan(x.c0), 1.0 / u, -2.0 * x.c0 / (u * u))
     return math.atan(x)
 
 
-def value(x):
+def value(x: Num) -> Num:
     return x.c0 if isinstance(x, Jet) else x
 
 
 # --- the translational dynamics (2), corrected ----------------------------------------------
 
-def mass_matrix(xi1, P):
+def mass_matrix(xi1: Num, P: Any) -> Num:
     """(2) M; the paper's entries are right (PAPER_CHECK.md)."""
     m_q, m_p, l, _ = P
     s1, c1, s2, c2 = sin(xi1[3]), cos(xi1[3]), sin(xi1[4]), cos(xi1[4])
@@ -137,7 +147,7 @@ def mass_matrix(xi1, P):
     ]
 
 
-def coriolis_matrix(xi1, xi2, P):
+def coriolis_matrix(xi1: Num, xi2: Num, P: Any) -> Num:
     """(2) C, with c_45 = -m_p l² γ̇₁ c₂ s₂ (the paper prints c_y)."""
     _, m_p, l, _ = P
     s1, c1, s2, c2 = sin(xi1[3]), cos(xi1[3]), sin(xi1[4]), cos(xi1[4])
@@ -152,31 +162,31 @@ def coriolis_matrix(xi1, xi2, P):
     ]
 
 
-def gravity_vector(xi1, P):
+def gravity_vector(xi1: Num, P: Any) -> Num:
     """(2) G with G₃ = (m_q + m_p) g (the paper prints 0)."""
     m_q, m_p, l, g = P
     s1, c1, s2, c2 = sin(xi1[3]), cos(xi1[3]), sin(xi1[4]), cos(xi1[4])
     return [0.0, 0.0, (m_q + m_p) * g, m_p * g * l * s1 * c2, m_p * g * l * c1 * s2]
 
 
-def _coefficient(e, k):
+def _coefficient(e: Num, k: int) -> Num:
     if isinstance(e, Jet):
         return (e.c0, e.c1, e.c2)[k]
     return e if k == 0 else 0.0
 
 
-def _coefficients(entries):
+def _coefficients(entries: Num) -> Num:
     """Taylor coefficient arrays (c0, c1, c2) of a vector or matrix (nested list) of jets and floats."""
     if isinstance(entries[0], list):
         return [np.array([[_coefficient(e, k) for e in row] for row in entries]) for k in range(3)]
     return [np.array([_coefficient(e, k) for e in entries]) for k in range(3)]
 
 
-def matvec(A, x):
+def matvec(A: Num, x: Num) -> Num:
     return [sum((A[i][j] * x[j] for j in range(len(x))), 0.0) for i in range(len(A))]
 
 
-def accelerations(xi1, xi2, force, P):
+def accelerations(xi1: Num, xi2: Num, force: Num, P: Any) -> Num:
     """ξ̇₂ from M ξ̇₂ = u − C ξ₂ − G with numpy.linalg.solve (on each Taylor coefficient for jets)."""
     Cx = matvec(coriolis_matrix(xi1, xi2, P), xi2)
     G = gravity_vector(xi1, P)
@@ -192,13 +202,13 @@ def accelerations(xi1, xi2, force, P):
     return [Jet(a0[i], a1[i], a2[i]) for i in range(5)]
 
 
-def payload_position(xi1, P):
+def payload_position(xi1: Num, P: Any) -> Num:
     l = P[2]
     s1, c1, s2, c2 = sin(xi1[3]), cos(xi1[3]), sin(xi1[4]), cos(xi1[4])
     return [xi1[0] + l * s1 * c2, xi1[1] + l * s2, xi1[2] - l * c1 * c2]
 
 
-def tension(xi1, xi2, force, P):
+def tension(xi1: Num, xi2: Num, force: Num, P: Any) -> Num:
     """Payload Newton equation along the tether: T = m_p (p̈ + g e_z)·(q − p)/l, p̈ by a jet of ξ₁."""
     acc = accelerations(xi1, xi2, force, P)
     jet = [Jet(xi1[k], xi2[k], 0.5 * acc[k]) for k in range(5)]
@@ -208,7 +218,7 @@ def tension(xi1, xi2, force, P):
     return P[1] * (pdd[0] * n[0] + pdd[1] * n[1] + (pdd[2] + P[3]) * n[2])
 
 
-def energy(xi1, xi2, P):
+def energy(xi1: Num, xi2: Num, P: Any) -> Num:
     M = np.array(mass_matrix(xi1, P), float)
     v = np.asarray(xi2, float)
     m_q, m_p, l, g = P
@@ -217,14 +227,14 @@ def energy(xi1, xi2, P):
 
 # --- attitude (3), (5) -------------------------------------------------------------------
 
-def thrust_direction(Theta):
+def thrust_direction(Theta: Num) -> Num:
     """(5) R e_z for R = R_z(ψ) R_y(θ) R_x(φ)."""
     ph, th, ps = Theta
     return [cos(ph) * sin(th) * cos(ps) + sin(ph) * sin(ps), cos(ph) * sin(th) * sin(ps) - sin(ph) * cos(ps),
             cos(ph) * cos(th)]
 
 
-def euler_rates(Theta):
+def euler_rates(Theta: Num) -> Num:
     """Π with Θ̇ = Π ω (the inverse of the matrix (3) prints)."""
     ph, th = Theta[0], Theta[1]
     t, c = math.tan(th), math.cos(th)
@@ -232,31 +242,31 @@ def euler_rates(Theta):
                      [0.0, math.sin(ph) / c, math.cos(ph) / c]])
 
 
-def body_rates(Theta):
+def body_rates(Theta: Num) -> Num:
     """W with ω = W Θ̇ (the matrix (3) prints)."""
     ph, th = Theta[0], Theta[1]
     return [[1.0, 0.0, -sin(th)], [0.0, cos(ph), sin(ph) * cos(th)], [0.0, -sin(ph), cos(ph) * cos(th)]]
 
 
-def rigid_body(w, tau, J):
+def rigid_body(w: Num, tau: Num, J: Num) -> Num:
     J = np.asarray(J, float)
     return (np.asarray(tau, float) - np.cross(w, J * w)) / J
 
 
 # --- controllers ---------------------------------------------------------------------------
 
-def saturation(kind, level):
-    def tanh_sat(s):
+def saturation(kind: str, level: float) -> Callable[[Num], Num]:
+    def tanh_sat(s: Num) -> Num:
         return level * tanh(s / level)
 
-    def algebraic_sat(s):
+    def algebraic_sat(s: Num) -> Num:
         u = s / level
         return level * u / sqrt(1.0 + u * u)
 
     return {"tanh": tanh_sat, "algebraic": algebraic_sat}[kind]
 
 
-def payload_force(eq, K, sigma, q, qdot, qd, P):
+def payload_force(eq: int, K: Num, sigma: Num, q: Num, qdot: Num, qd: Num, P: Any) -> Num:
     """(18)-(21)."""
     m_t_g = (P[0] + P[1]) * P[3]
     out = []
@@ -275,7 +285,7 @@ def payload_force(eq, K, sigma, q, qdot, qd, P):
     return out
 
 
-def uav_force(eq, K, sigma, q, qdot, chibar, qd, dqd, ddqd, P):
+def uav_force(eq: int, K: Num, sigma: Num, q: Num, qdot: Num, chibar: Num, qd: Num, dqd: Num, ddqd: Num, P: Any) -> Num:
     """(27) F_c = μ(χ) + m_q g e_z + m_q q̈_d with μ from (28)-(31)."""
     out = []
     for i in range(3):
@@ -293,7 +303,7 @@ def uav_force(eq, K, sigma, q, qdot, chibar, qd, dqd, ddqd, P):
     return out
 
 
-def attitude_command(Fc, psi):
+def attitude_command(Fc: Num, psi: Num) -> Num:
     """(6), (7)."""
     F = sqrt(Fc[0] * Fc[0] + Fc[1] * Fc[1] + Fc[2] * Fc[2])
     phi_c = asin((Fc[0] * sin(psi) - Fc[1] * cos(psi)) / F)
@@ -301,17 +311,17 @@ def attitude_command(Fc, psi):
     return F, [phi_c, theta_c, psi]
 
 
-def sig(x, a):
+def sig(x: Num, a: Num) -> Num:
     return np.sign(x) * np.abs(x) ** a
 
 
-def homogeneous_pd(e, edot, K):
+def homogeneous_pd(e: Num, edot: Num, K: Num) -> Num:
     """(17)."""
     a = K.alpha
     return -np.asarray(K.ktau1) * sig(e, a) - np.asarray(K.ktau2) * sig(edot, 2 * a / (1 + a))
 
 
-def input_transformation(Theta, Thetadot, ddtheta_c, tau_hat, J):
+def input_transformation(Theta: Num, Thetadot: Num, ddtheta_c: Num, tau_hat: Num, J: Num) -> Num:
     """(9) corrected: τ = ω × Jω + J Ẇ Θ̇ + J W (Θ̈_c + τ̂); Ẇ by a jet of Θ."""
     Wj = body_rates([Jet(Theta[k], Thetadot[k]) for k in range(3)])
     W = np.array([[value(e) for e in row] for row in Wj])
@@ -321,12 +331,13 @@ def input_transformation(Theta, Thetadot, ddtheta_c, tau_hat, J):
     return np.cross(w, J * w) + J * (Wdot @ Thetadot) + J * (W @ (ddtheta_c + tau_hat))
 
 
-def reference_at(traj, t):
+def reference_at(traj: Any, t: float) -> Num:
     """q_d and 4 derivatives (5×3), ψ_c, ψ̇_c, ψ̈_c of q_d = c + a cos(ω t + φ) + v t, ψ_c = ψ₀ + ψ̇ t, or of
     a waypoint reference (its coefficient table, evaluated here in NumPy)."""
     if hasattr(traj, "knots"):
         return traj.eval(t), tuple(traj.yaw_at(t))
-    c, a, w, ph, v = (np.asarray(getattr(traj, n), float) for n in ("center", "amplitude", "omega", "phase", "velocity"))
+    c, a, w, ph, v = (np.asarray(getattr(traj, n), float)
+                      for n in ("center", "amplitude", "omega", "phase", "velocity"))
     arg = w * t + ph
     qd = np.array([c + a * np.cos(arg) + v * t, -a * w * np.sin(arg) + v, -a * w**2 * np.cos(arg),
                    a * w**3 * np.sin(arg), a * w**4 * np.cos(arg)])
@@ -335,13 +346,21 @@ def reference_at(traj, t):
 
 class Commands:
     __slots__ = ("Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar")
+    Fc: Num
+    F: Num
+    theta_c: Num
+    dtheta_c: Num
+    ddtheta_c: Num
+    tau_hat: Num
+    tau: Num
+    dchibar: Num
 
 
 FEEDFORWARD = ("rate", "accel")
 
 
-def control(params, gains, x, qd, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0), d=(0.0, 0.0, 0.0),
-            feedforward=FEEDFORWARD):
+def control(params: Any, gains: Any, x: Num, qd: Num, psi: Num = (0.0, 0.0, 0.0), chibar: Num = (0.0, 0.0, 0.0),
+            d: Num = (0.0, 0.0, 0.0), feedforward: tuple[str, ...] = FEEDFORWARD) -> Num:
     """The whole cascade step on the plant state x (16 with payload, 12 without); the argument order of
     ``bindings.Lib.control``. qd: q_d and its 4 derivatives (5×3); psi: ψ_c, ψ̇_c, ψ̈_c.
 
@@ -358,24 +377,24 @@ def control(params, gains, x, qd, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0), d
     q, qdot, Theta, w = (x[blocks[name]] for name in ("q", "v", "Theta", "omega"))
     Thetadot = euler_rates(Theta) @ w
 
-    def force(qj, vj, cb, t_order):
+    def force(qj: Num, vj: Num, cb: Num, t_order: int) -> Num:
         """F_c on jets of order t_order of the reference too."""
-        def ref_jet(k):
+        def ref_jet(k: int) -> Num:
             return [Jet(qd[k][i], qd[k + 1][i], 0.5 * qd[k + 2][i]) if t_order else qd[k][i] for i in range(3)]
 
         if payload:
             return compensate(payload_force(eq, K, sigma, qj, vj, ref_jet(0), P))
         return compensate(uav_force(eq, K, sigma, qj, vj, cb, ref_jet(0), ref_jet(1), ref_jet(2), P))
 
-    def compensate(Fc):
+    def compensate(Fc: Num) -> Num:
         """With K.compensate the force cancels the disturbance it is told: F_c − m d."""
         m = P[0] + P[1] if payload else P[0]
         return [Fc[i] - m * d[i] for i in range(3)] if K.compensate else Fc
 
-    def psi_jet():
+    def psi_jet() -> Num:
         return Jet(psi[0], psi[1], 0.5 * psi[2])
 
-    def translational_accel(xi1, xi2, F, Th):
+    def translational_accel(xi1: Num, xi2: Num, F: Num, Th: Num) -> Num:
         e = thrust_direction(Th)
         if payload:
             a = accelerations(xi1, xi2, [F * e[0], F * e[1], F * e[2]], P)
@@ -428,7 +447,7 @@ def control(params, gains, x, qd, psi=(0.0, 0.0, 0.0), chibar=(0.0, 0.0, 0.0), d
 
 # --- closed loop and RK4 -----------------------------------------------------------------
 
-def closed_loop(cfg, t, x, feedforward=FEEDFORWARD):
+def closed_loop(cfg: Config, t: float, x: Num, feedforward: tuple[str, ...] = FEEDFORWARD) -> Num:
     """x' of plant + χ̄ (the simulator's state layout), and the commands."""
     P = cfg.params.vector
     J = np.asarray(cfg.params.J, float)
@@ -453,7 +472,7 @@ def closed_loop(cfg, t, x, feedforward=FEEDFORWARD):
     return xdot, c, F, tau
 
 
-def rk4_step(f, t, x, dt):
+def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, x: Num, dt: float) -> np.ndarray:
     k1 = f(t, x)
     k2 = f(t + dt / 2, x + dt / 2 * k1)
     k3 = f(t + dt / 2, x + dt / 2 * k2)
@@ -461,7 +480,8 @@ def rk4_step(f, t, x, dt):
     return x + dt / 6 * (k1 + 2 * (k2 + k3) + k4)
 
 
-def simulate(cfg, x0, dt, n_steps, every=1, feedforward=FEEDFORWARD):
+def simulate(cfg: Config, x0: Num, dt: float, n_steps: int, every: int = 1,
+             feedforward: tuple[str, ...] = FEEDFORWARD) -> Num:
     """RK4 with the controller evaluated at every stage; returns the sampled states (n_samples × n_x).
 
     Stops early (shorter result) if the state leaves the model's domain or stops being finite.
@@ -469,7 +489,7 @@ def simulate(cfg, x0, dt, n_steps, every=1, feedforward=FEEDFORWARD):
     x = np.array(x0, float)
     out = [x.copy()]
 
-    def f(t, y):
+    def f(t: float, y: Num) -> Num:
         return closed_loop(cfg, t, y, feedforward)[0]
 
     swing = [i for i, n in enumerate(cfg.state_names) if n in ("g1", "g2")]
@@ -489,20 +509,21 @@ def simulate(cfg, x0, dt, n_steps, every=1, feedforward=FEEDFORWARD):
 
 # --- the flight-like loop (usps.settings.flight), from its description in usps_sim.h, not from usps_sim.c ------
 
-def payload_jacobian(xi1, P):
+def payload_jacobian(xi1: Num, P: Any) -> Num:
     """∂p/∂ξ₁ (3×5) of p = q + l (s₁c₂, s₂, −c₁c₂), by hand."""
     l = P[2]
     s1, c1, s2, c2 = math.sin(xi1[3]), math.cos(xi1[3]), math.sin(xi1[4]), math.cos(xi1[4])
-    return np.array([[1.0, 0, 0, l * c1 * c2, -l * s1 * s2], [0, 1.0, 0, 0, l * c2], [0, 0, 1.0, l * s1 * c2, l * c1 * s2]])
+    return np.array([[1.0, 0, 0, l * c1 * c2, -l * s1 * s2], [0, 1.0, 0, 0, l * c2],
+                     [0, 0, 1.0, l * s1 * c2, l * c1 * s2]])
 
 
-def drag(v_rel, c):
+def drag(v_rel: Num, c: Num) -> Num:
     """Quadratic drag −c |v_rel| v_rel, c = ½ ρ C_d A."""
     v_rel = np.asarray(v_rel, float)
     return -c * np.linalg.norm(v_rel) * v_rel
 
 
-def drag_forces(xi1, xi2, wind, coefficients, P):
+def drag_forces(xi1: Num, xi2: Num, wind: Num, coefficients: Num, P: Any) -> Num:
     """(f_q, f_p, Q): drag on the UAV, on the payload, and their generalised force by virtual work."""
     Jp = payload_jacobian(xi1, P)
     xi2 = np.asarray(xi2, float)
@@ -511,7 +532,7 @@ def drag_forces(xi1, xi2, wind, coefficients, P):
     return f_q, f_p, np.concatenate([f_q, [0.0, 0.0]]) + Jp.T @ f_p
 
 
-def payload_acceleration_with(xi1, xi2, force, P, Q):
+def payload_acceleration_with(xi1: Num, xi2: Num, force: Num, P: Any, Q: Num) -> Num:
     """ξ̇₂ with an extra generalised force Q: M ξ̇₂ = u + Q − C ξ₂ − G."""
     M = np.array(mass_matrix(xi1, P), float)
     rhs = np.array(force + [0.0, 0.0]) - np.array(matvec(coriolis_matrix(xi1, xi2, P), xi2)) - \
@@ -519,7 +540,7 @@ def payload_acceleration_with(xi1, xi2, force, P, Q):
     return np.linalg.solve(M, rhs)
 
 
-def tension_with_drag(xi1, xi2, force, wind, coefficients, P):
+def tension_with_drag(xi1: Num, xi2: Num, force: Num, wind: Num, coefficients: Num, P: Any) -> Num:
     """T = n·(m_p (p̈ + g e_z) − f_p) from the payload's Newton equation with its drag."""
     _, f_p, Q = drag_forces(xi1, xi2, wind, coefficients, P)
     acc = payload_acceleration_with(xi1, xi2, force, P, Q)
@@ -530,13 +551,13 @@ def tension_with_drag(xi1, xi2, force, wind, coefficients, P):
     return float(n @ (P[1] * (pdd + np.array([0, 0, P[3]])) - f_p))
 
 
-def philox_normals(seed, stream, counter):
+def philox_normals(seed: int, stream: int, counter: tuple[int, ...]) -> list[float]:
     """Four normals of the flight loop from numpy.random.Philox (Random123's Philox4x64-10) at counter[4]."""
     value = sum(int(c) << (64 * i) for i, c in enumerate(counter))
     # numpy advances its counter before each block
     g = np.random.Philox(counter=(value - 1) % 2**256, key=int(seed) + (int(stream) << 64))
     r = [int(v) for v in g.random_raw(4)]
-    z = []
+    z: list[float] = []
     for a, b in ((r[0], r[1]), (r[2], r[3])):
         u1 = ((a >> 11) + 1) * 2.0**-53
         u2 = (b >> 11) * 2.0**-53
@@ -548,7 +569,7 @@ def philox_normals(seed, stream, counter):
 class DrydenGusts:
     """The Dryden shaping filters (MIL-HDBK-1797 low altitude), discretised by Van Loan's method."""
 
-    def __init__(self, wind, dt, seed, stream):
+    def __init__(self, wind: Num, dt: float, seed: int, stream: int) -> None:
         from scipy.linalg import cholesky, expm, solve_continuous_lyapunov
 
         ft = min(max(wind.altitude, spec.DRYDEN_MIN_ALTITUDE), 304.8) / 0.3048
@@ -579,26 +600,28 @@ class DrydenGusts:
         self.xu = z[0]
         self.x = [f[2] @ np.array(z[1 + 2 * k:3 + 2 * k]) for k, f in enumerate(self.filters)]
 
-    def advance(self, step):
-        z = philox_normals(self.seed, self.stream, (1, step, 0, 0)) + philox_normals(self.seed, self.stream, (1, step, 1, 0))
+    def advance(self, step: int) -> None:
+        z = (philox_normals(self.seed, self.stream, (1, step, 0, 0))
+             + philox_normals(self.seed, self.stream, (1, step, 1, 0)))
         self.xu = self.a * self.xu + self.s * z[0]
-        self.x = [f[0] @ x + f[1] @ np.array(z[1 + 2 * k:3 + 2 * k]) for k, (f, x) in enumerate(zip(self.filters, self.x))]
+        self.x = [f[0] @ x + f[1] @ np.array(z[1 + 2 * k:3 + 2 * k])
+                  for k, (f, x) in enumerate(zip(self.filters, self.x))]
 
-    def wind(self):
+    def wind(self) -> Num:
         u = self.sigma[0] * self.xu
         v, w = (self.sigma[1 + k] * (f[3] @ x) for k, (f, x) in enumerate(zip(self.filters, self.x)))
         e = self.along
         return self.mean + np.array([u * e[0] - v * e[1], u * e[1] + v * e[0], w])
 
 
-def mixer(arm_length, yaw_coefficient):
+def mixer(arm_length: Num, yaw_coefficient: Num) -> Num:
     """B with (F, τ) = B T for the rotor table of usps.spec (quad-X)."""
     a = arm_length / math.sqrt(2)
     return np.array([[1.0] * spec.N_ROTORS, [a * r.y for r in spec.ROTORS], [-a * r.x for r in spec.ROTORS],
                      [-r.spin * yaw_coefficient for r in spec.ROTORS]])
 
 
-def model_acceleration(params, payload, x, F):
+def model_acceleration(params: Any, payload: bool, x: Num, F: Num) -> Num:
     """The controller's model of q̈ at plant state x with thrust F along R e_z (no disturbance)."""
     P = params.vector
     blocks = spec.state_slices(payload)
@@ -612,23 +635,23 @@ class Observer:
     """The disturbance observer, per tick: the low-pass at rate L of the residual between the measured
     acceleration (finite difference of the measured velocity) and the model's, written from its description."""
 
-    def __init__(self, bandwidth, h):
+    def __init__(self, bandwidth: float, h: float) -> None:
         self.beta = 1.0 - math.exp(-bandwidth * h)
         self.h = h
         self.dhat = np.zeros(3)
-        self.last = None
+        self.last: tuple[np.ndarray, np.ndarray] | None = None
 
-    def update(self, v):
+    def update(self, v: Num) -> Num:
         if self.last is not None:
             v_prev, a_prev = self.last
             self.dhat = self.dhat + self.beta * ((v - v_prev) / self.h - a_prev - self.dhat)
         return self.dhat
 
-    def predict(self, v, a):
+    def predict(self, v: Num, a: Num) -> None:
         self.last = (np.array(v, float), np.array(a, float))
 
 
-def wrap(e):
+def wrap(e: Num) -> Num:
     """An angle difference in (−π, π]."""
     return -((-e + math.pi) % (2 * math.pi) - math.pi)
 
@@ -636,14 +659,14 @@ def wrap(e):
 class CommandFilter:
     """θ̈_f = ω²(θ_c − θ_f) − 2ω θ̇_f per axis, the command held over each period, advanced by scipy's expm."""
 
-    def __init__(self, bandwidth, h):
+    def __init__(self, bandwidth: float, h: float) -> None:
         from scipy.linalg import expm
 
         self.w = bandwidth
         self.Phi = expm(np.array([[0.0, 1.0], [-bandwidth**2, -2 * bandwidth]]) * h)
-        self.state = None
+        self.state: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
-    def step(self, theta_c):
+    def step(self, theta_c: Num) -> Num:
         theta_c = np.asarray(theta_c, float)
         if self.state is None:
             self.state = (theta_c.copy(), np.zeros(3), theta_c.copy())
@@ -660,7 +683,7 @@ class CommandFilter:
         return theta, rate, accel
 
 
-def simulate_flight(cfg, x0, dt, n_steps):
+def simulate_flight(cfg: Config, x0: Num, dt: float, n_steps: int) -> Num:
     """The flight-like loop of a SimConfig, step by step: returns the states after every step (n_steps + 1 × n_x)
     and the rotor thrusts and wind at each of them. Allocation here is the exact inverse B⁻¹: configure rotors that
     never saturate (it raises otherwise)."""
@@ -678,7 +701,8 @@ def simulate_flight(cfg, x0, dt, n_steps):
     act = cfg.actuators
     B = mixer(act.arm_length, act.yaw_coefficient) if act is not None else None
     lag = act is not None and act.motor_time_constant > 0
-    gusts = DrydenGusts(cfg.wind, dt, cfg.wind.seed, cfg.stream) if cfg.wind is not None and cfg.wind.sigma > 0 else None
+    turbulent = cfg.wind is not None and cfg.wind.sigma > 0
+    gusts = DrydenGusts(cfg.wind, dt, cfg.wind.seed, cfg.stream) if turbulent else None
     mean_wind = np.asarray(cfg.wind.mean, float) if cfg.wind is not None else np.zeros(3)
     sigmas = np.array(cfg.noise.sigmas(payload)[:n_plant]) if cfg.noise is not None else np.zeros(n_plant)
 
@@ -690,7 +714,7 @@ def simulate_flight(cfg, x0, dt, n_steps):
     if cfg.commands is not None and cfg.commands.filtered:
         cfilter = CommandFilter(cfg.commands.filter_bandwidth, period)
 
-    def command(t, seen, chibar):
+    def command(t: float, seen: Num, chibar: Num) -> Num:
         qd, psi = reference_at(cfg.trajectory, t)
         c = control(believed, gains, seen, qd, psi, chibar, told)
         if cfilter is not None:  # the attitude loop on the filtered command, no model derivatives
@@ -711,7 +735,7 @@ def simulate_flight(cfg, x0, dt, n_steps):
                 raise ValueError("the reference allocates without saturation: a rotor left [0, rotor_thrust_max]")
         return F, tau, rotors, c.dchibar
 
-    def xdot(t, y, held, wind):
+    def xdot(t: float, y: Num, held: Num, wind: Num) -> Num:
         x = y[:n_plant]
         if held is None:
             F, tau, rotors, dchibar = command(t, x, y[n_plant:n_plant + 3])
@@ -753,7 +777,8 @@ def simulate_flight(cfg, x0, dt, n_steps):
             k = step // ticks
             z = sum((philox_normals(cfg.noise.seed, cfg.stream, (0, k, b, 0)) for b in range((n_plant + 3) // 4)), []) \
                 if cfg.noise is not None and cfg.noise.on else [0.0] * n_plant
-            seen = y[:n_plant] + sigmas * np.array(z[:n_plant]) if cfg.noise is not None and cfg.noise.on else y[:n_plant]
+            noisy = cfg.noise is not None and cfg.noise.on
+            seen = y[:n_plant] + sigmas * np.array(z[:n_plant]) if noisy else y[:n_plant]
             if observer is not None:
                 told = observer.update(seen[blocks["v"]])
             queue.append(command(t, seen, y[n_plant:n_plant + 3]))
@@ -767,9 +792,13 @@ def simulate_flight(cfg, x0, dt, n_steps):
             y[n_plant + 3:] = (held or command(0.0, y[:n_plant], y[n_plant:n_plant + 3]))[2]
         states.append(y[:n_plant + 3].copy())
         if B is not None:
-            rotor_log.append(y[n_plant + 3:].copy() if lag else (held or command(t, y[:n_plant], y[n_plant:n_plant + 3]))[2])
+            rotor_log.append(y[n_plant + 3:].copy() if lag else
+                             (held or command(t, y[:n_plant], y[n_plant:n_plant + 3]))[2])
         wind_log.append(np.array(wind, float))
         if step == n_steps:
             break
-        y = rk4_step(lambda s, v: xdot(s, v, held, wind), t, y, dt)
+        def flow(s: float, v: np.ndarray, held: Num = held, wind: Num = wind) -> np.ndarray:
+            return xdot(s, v, held, wind)
+
+        y = rk4_step(flow, t, y, dt)
     return np.array(states), np.array(rotor_log), np.array(wind_log)

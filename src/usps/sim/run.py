@@ -9,16 +9,18 @@ import math
 import numbers
 import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from usps import files, spec
 from usps._version import __version__
 from usps.core import bindings
 from usps.settings import flight, scenarios
-from usps.settings.config import SimConfig, check_state, initial_state
+from usps.settings.config import SimConfig, Trajectory, check_state, initial_state
+from usps.settings.trajectory import Waypoints
 from usps.validate import UspsError, short
-
 
 LOG_SLICES = spec.log_slices()
 
@@ -65,14 +67,14 @@ class Result:
         return self.x[:, spec.state_slices(self.config.gains.has_payload)["q"]]
 
     @property
-    def qd(self):
+    def qd(self) -> np.ndarray:
         return self.log("qd")
 
     @property
-    def tension(self):
+    def tension(self) -> np.ndarray:
         return self.log("tension")[:, 0]
 
-    def columns(self):
+    def columns(self) -> dict[str, np.ndarray]:
         """The CSV columns: time, state (plant), reference, thrust, torque, commands, tension, status."""
         cols = {"t": self.t}
         for i, name in enumerate(self.state_names):
@@ -126,7 +128,7 @@ class Result:
                 self.config.gains.equation, "saturation": self.config.gains.saturation, "status": self.status_name,
                 "stop_time_s": self.stop_time, "flight": flight.describe(self.config), "columns": self.units()}
 
-    def to_csv(self, path):
+    def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write the columns as CSV, and beside it PATH.json with every column's unit, the scenario and the
         package version; each file appears only when complete."""
         cols = self.columns()
@@ -138,7 +140,7 @@ class Result:
         # after the CSV: a failed CSV write leaves both the previous CSV and its description
         files.write_text(str(path) + ".json", json.dumps(self.metadata(), indent=1) + "\n")
 
-    def to_parquet(self, path):
+    def to_parquet(self, path: str | os.PathLike[str]) -> None:
         """Write the CSV's columns as Parquet, with every column's unit as field metadata and the run's metadata
         (scenario, controller, status, version) in the schema; the file appears only when complete."""
         import pyarrow as pa
@@ -152,7 +154,7 @@ class Result:
         with files.atomic_path(path) as tmp:
             pq.write_table(table, tmp)
 
-    def to_npz(self, path):
+    def to_npz(self, path: str | os.PathLike[str]) -> None:
         """Write the arrays as .npz; the file appears only when complete."""
         with files.atomic_open(path, "wb") as f:
             np.savez(f, t=self.t, x=self.x, aux=self.aux, state_names=np.array(self.state_names),
@@ -162,7 +164,7 @@ class Result:
                      status=self.status, stop_time=self.stop_time, metadata=json.dumps(self.metadata()))
 
 
-def _positive_time(name, v):
+def _positive_time(name: str, v: object) -> float:
     if isinstance(v, bool) or not isinstance(v, numbers.Real):
         raise UspsError(name, f"must be a number, got {short(v)}")
     try:
@@ -180,7 +182,7 @@ MAX_STEPS = 2**31 - 1
 MAX_SAMPLE_BYTES = 2 << 30
 
 
-def steps(duration, dt) -> int:
+def steps(duration: object, dt: object) -> int:
     """The fixed-step count of a run, refused (naming dt) when it is zero or beyond what the C can count."""
     duration, dt = _positive_time("duration", duration), _positive_time("dt", dt)
     ratio = duration / dt
@@ -196,11 +198,11 @@ def steps(duration, dt) -> int:
 STEP_LIMIT = 0.5
 
 
-def fastest_modes(cfg: SimConfig) -> dict:
+def fastest_modes(cfg: SimConfig) -> dict[str, float]:
     """|λ| (rad/s) of the model's fastest known modes: the attitude loop (17) and the position loop taken with
     α = 1, the tether pendulum, and the flight-like loop's motor lag and command filter."""
 
-    def pd(k1, k2):  # s² + k2 s + k1
+    def pd(k1: float, k2: float) -> float:  # s² + k2 s + k1
         return max(abs(r) for r in np.roots([1.0, k2, k1]))
 
     k, p = cfg.gains, cfg.params
@@ -217,19 +219,20 @@ def fastest_modes(cfg: SimConfig) -> dict:
 def check_step_size(cfg: SimConfig, dt: float) -> None:
     """Refuses a step too large for the model's fastest mode, naming dt."""
     modes = fastest_modes(cfg)
-    name = max(modes, key=modes.get)
+    name = max(modes, key=lambda m: modes[m])
     if dt * modes[name] > STEP_LIMIT:
         raise UspsError("dt", f"= {dt:g} s is too large for the model's fastest mode ({name}, {modes[name]:.3g} "
                               f"rad/s): at most {STEP_LIMIT / modes[name]:.3g} s")
 
 
-def plan(duration, dt, sample_dt, n_x) -> tuple:
+def plan(duration: object, dt: object, sample_dt: object, n_x: int) -> tuple[int, int]:
     """(n_steps, every) of a sampled run, with the memory of its samples bounded before allocation."""
     n_steps = steps(duration, dt)
-    sample_dt = _positive_time("sample_dt", sample_dt)
-    if sample_dt > float(duration):
-        raise UspsError("sample_dt", f"must not exceed the duration ({float(duration):g} s)")
-    every = max(1, int(round(sample_dt / float(dt))))
+    length, step, sample = _positive_time("duration", duration), _positive_time("dt", dt), \
+        _positive_time("sample_dt", sample_dt)
+    if sample > length:
+        raise UspsError("sample_dt", f"must not exceed the duration ({length:g} s)")
+    every = max(1, int(round(sample / step)))
     n_bytes = (n_steps // every + 1) * (n_x + spec.N_LOG) * 8
     if n_bytes > MAX_SAMPLE_BYTES:
         raise UspsError("duration", f"with this sample_dt keeps {n_bytes / 2**30:.1f} GiB of samples "
@@ -237,10 +240,11 @@ def plan(duration, dt, sample_dt, n_x) -> tuple:
     return n_steps, every
 
 
-def simulate(scenario, controller: str | None = None, *, x0=None, saturation: str | None = None,
-             duration: float | None = None, dt: float | None = None, sample_dt: float = 0.01,
-             params: dict | None = None, gains: dict | None = None, init: dict | None = None,
-             trajectory=None, precision: str = "double", **settings) -> Result:
+def simulate(scenario: str | os.PathLike[str] | scenarios.Scenario | SimConfig, controller: str | None = None, *,
+             x0: npt.ArrayLike | dict | None = None, saturation: str | None = None, duration: float | None = None,
+             dt: float | None = None, sample_dt: float = 0.01, params: dict | None = None, gains: dict | None = None,
+             init: dict | None = None, trajectory: Trajectory | Waypoints | None = None, precision: str = "double",
+             **settings: Any) -> Result:
     """Run a closed loop through the generated C simulator.
 
     scenario: a built-in name, a TOML path or a Scenario (controller, saturation, params, gains and init
