@@ -4,6 +4,8 @@ The spec the derivation reads (``usps.spec``) is imported from this checkout's `
 installed copy: what generated/ is made from must be the source tree its input hash covers.
 """
 
+from __future__ import annotations
+
 import pathlib
 import sys
 

@@ -9,19 +9,22 @@
 `--stale` only compares the input hash stamped in generated/ with the current one.
 """
 
+from __future__ import annotations
+
 import argparse
 import json
 import pathlib
 import re
 import sys
 import time
+from typing import Any
 
 from derive import provenance
 
 GENERATED = provenance.ROOT / "generated"
 
 
-def render(template, **context):
+def render(template: str, **context: Any) -> str:
     import jinja2
 
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(provenance.DERIVE / "templates"),
@@ -29,7 +32,7 @@ def render(template, **context):
     return env.get_template(template).render(**context)
 
 
-def paper_outputs():
+def paper_outputs() -> dict[str, str]:
     import sympy as sp
 
     from derive import check, model
@@ -57,7 +60,7 @@ DYNAMICS_SOURCE = ("derive/dynamics.py, derive/actuators.py, derive/aero.py, der
                    "derive/model.py")
 
 
-def dynamics_outputs():
+def dynamics_outputs() -> dict[str, str]:
     """One file per dynamics function (usps_<name>.c/.h, documented), and usps_dynamics.h including every header."""
     from derive import actuators, aero, codegen, dynamics, estimators, wind
 
@@ -71,20 +74,20 @@ def dynamics_outputs():
     return files
 
 
-def precision_header():
+def precision_header() -> dict[str, str]:
     from derive import codegen, fastmath
 
     return {name: render(name + ".j2", banner=provenance.c_banner(f"derive/templates/{name}.j2"), math=codegen._MATH,
                          **fastmath.context()) for name in ("usps_real.h", "usps_math.c")}
 
 
-def c_api_context():
+def c_api_context() -> Any:
     """What the C templates need, all of it read from spec.py and the kernels themselves."""
     from derive import controllers
     from usps import spec
 
     by_key = controllers.kernels()
-    by_equation = {}
+    by_equation: dict[int, list[tuple[str, str, str, str]]] = {}
     for (equation, saturation), (step, command, position) in by_key.items():
         by_equation.setdefault(equation, []).append((saturation, step.name(), command.name(), position.name()))
     table = [{"enum": "USPS_CTRL_" + c.enum, "equation": c.equation, "payload": c.has_payload,
@@ -116,7 +119,7 @@ _C_TYPES = {"real": "usps_real", "int": "int", "seed": "uint64_t", "bool": "int"
             "choice": "int"}
 
 
-def flight_fields():
+def flight_fields() -> list[tuple[str, str, str]]:
     """usps_flight's fields (C type, name, doc) from spec.SETTINGS (the ones C takes as they are) and
     spec.FLIGHT_DERIVED, in spec.FLIGHT_ORDER."""
     from usps import spec
@@ -132,7 +135,7 @@ def flight_fields():
             for ctype, name, doc in out]
 
 
-def flight_checks():
+def flight_checks() -> tuple[list[str], list[str]]:
     """What C can check of each field a setting fills as it is, whatever the table: finite, and its range where
     a zero field (the table off) is inside it; the rules of an on table stay with the C that implements it."""
     from usps import spec
@@ -157,7 +160,7 @@ def flight_checks():
     return finite, ranges
 
 
-def controller_outputs():
+def controller_outputs() -> dict[str, str]:
     from derive import codegen, controllers
 
     by_key, inner, ctx = c_api_context()
@@ -186,13 +189,13 @@ def controller_outputs():
     return files
 
 
-def runtime_outputs():
+def runtime_outputs() -> dict[str, str]:
     """The hand-written runtime (csrc/runtime/), copied in so that generated/ alone builds the firmware."""
     return {p.name: provenance.c_banner(f"{p.relative_to(provenance.ROOT).as_posix()}, copied") + p.read_text()
             for p in provenance.runtime_files()}
 
 
-def build_all():
+def build_all() -> dict[str, str]:
     files = {}
     for step in (paper_outputs, precision_header, dynamics_outputs, controller_outputs, runtime_outputs):
         t0 = time.perf_counter()
@@ -201,7 +204,7 @@ def build_all():
     return files
 
 
-def main(argv=None):
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m derive")
     ap.add_argument("--out", type=pathlib.Path, default=GENERATED, help="output folder (default generated/)")
     ap.add_argument("--stale", action="store_true", help="exit 1 if the output folder was made from other inputs")
@@ -233,7 +236,7 @@ def main(argv=None):
     return 0
 
 
-def generated_files(folder):
+def generated_files(folder: pathlib.Path) -> list[pathlib.Path]:
     """The files of a generated/ folder: every one carries the input hash in its banner."""
     return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix in {".c", ".h", ".md", ".json"})
 

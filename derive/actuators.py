@@ -6,12 +6,15 @@ effectiveness matrix B maps T to (F, τ); its inverse, the allocation, is derive
 The saturation (which part of the wrench is given up first) is logic, in templates/usps_actuators.c.j2.
 """
 
+from __future__ import annotations
+
 from functools import cache
 
 import casadi as ca
 import sympy as sp
 
 from derive.codegen import SympyToCasadi, documented
+from derive.types import Function, Sym
 from usps import spec
 
 arm, k_yaw = sp.symbols("arm_length yaw_coefficient", positive=True)
@@ -20,7 +23,7 @@ wrench = sp.Matrix(sp.symbols("F tau_x tau_y tau_z", real=True))
 
 
 @cache
-def effectiveness():
+def effectiveness() -> Sym:
     """B with (F, τx, τy, τz) = B T."""
     d = arm / sp.sqrt(2)
     cols = []
@@ -32,19 +35,19 @@ def effectiveness():
 
 
 @cache
-def allocation():
+def allocation() -> Sym:
     """B⁻¹, simplified: T = B⁻¹ (F, τ)."""
     Binv = effectiveness().inv().applyfunc(sp.simplify)
     assert (Binv * effectiveness() - sp.eye(spec.N_ROTORS)).applyfunc(sp.simplify) == sp.zeros(spec.N_ROTORS)
     return Binv
 
 
-def functions():
+def functions() -> list[tuple[Function, str]]:
     """[(function, doc)] of every generated entry point of this module."""
     return documented(mixer_functions)
 
 
-def mixer_functions():
+def mixer_functions() -> list[Function]:
     """usps_mix: (F, τ) → the rotor thrusts of the collective, roll/pitch and yaw parts; usps_unmix: T → (F, τ)."""
     w, g, t = ca.SX.sym("wrench", 4), ca.SX.sym("geometry", 2), ca.SX.sym("T", spec.N_ROTORS)
     conv = SympyToCasadi({**dict(zip(wrench, ca.vertsplit(w))), arm: g[0], k_yaw: g[1],

@@ -9,36 +9,40 @@ only removes energy (tests/test_flight.py checks both identities on the generate
 Nothing here changes (2) itself: ξ̇₂ gains M⁻¹ Q, M⁻¹ from the derivation's block elimination.
 """
 
+from __future__ import annotations
+
 from functools import cache
+from typing import Any
 
 import casadi as ca
 import sympy as sp
 
 from derive import dynamics, model
-from derive.codegen import documented
+from derive.codegen import SympyToCasadi, documented
+from derive.types import SX, Function
 from usps import spec
 
 wind = sp.Matrix(sp.symbols("w_x w_y w_z", real=True))
 c_q, c_p = sp.symbols("c_q c_p", nonnegative=True)  # ½ ρ C_d A of UAV and payload, kg/m
 
 
-def drag(v_rel, c):
+def drag(v_rel: SX, c: int) -> Any:
     """Quadratic drag on an air-relative velocity: −c |v_rel| v_rel."""
     return -c * sp.sqrt((v_rel.T * v_rel)[0]) * v_rel
 
 
-def payload_velocity():
+def payload_velocity() -> Any:
     """ṗ = (∂p/∂ξ₁) ξ₂."""
     return model.payload_jacobian() * model.xi2
 
 
-def forces():
+def forces() -> Any:
     """(f_q, f_p): the drag on the UAV and on the payload (N, inertial)."""
     return drag(model.v - wind, c_q), drag(payload_velocity() - wind, c_p)
 
 
 @cache
-def generalised_force():
+def generalised_force() -> Any:
     """Q = (∂q/∂ξ₁)ᵀ f_q + (∂p/∂ξ₁)ᵀ f_p, the drag's generalised force on ξ₁ (5)."""
     f_q, f_p = forces()
     return model.q.jacobian(model.xi1).T * f_q + model.payload_jacobian().T * f_p
@@ -50,13 +54,13 @@ w_sx = ca.SX.sym("wind", 3)
 aero_sx = ca.SX.sym("aero", 2)  # (c_q, c_p)
 
 
-def _converter():
+def _converter() -> SympyToCasadi:
     conv = dynamics.converter()
     conv.memo.update({**{wind[k]: w_sx[k] for k in range(3)}, c_q: aero_sx[0], c_p: aero_sx[1]})
     return conv
 
 
-def _payload_terms(xi1, xi2, force, params):
+def _payload_terms(xi1: SX, xi2: SX, force: SX, params: SX) -> Any:
     """(ξ̇₂ with drag, f_p) at SX arguments."""
     conv = _converter()
     Q = conv(generalised_force())
@@ -68,14 +72,14 @@ def _payload_terms(xi1, xi2, force, params):
     return ca.substitute(acc, inner, outer), ca.substitute(f_p, inner, outer)
 
 
-def drag_force():
+def drag_force() -> Function:
     """usps_drag_Q: Q(ξ₁, ξ₂, w, (c_q, c_p), p), for the virtual-work test."""
     Q = _converter()(generalised_force())
     return dynamics._function("usps_drag_Q", [dynamics.xi1, dynamics.xi2, w_sx, aero_sx, dynamics.p],
                               ["xi1", "xi2", "wind", "aero", "p"], [Q], ["Q"])
 
 
-def _plant(name, x, blocks, rates, acc):
+def _plant(name: str, x: SX, blocks: dict[str, slice], rates: SX, acc: SX) -> Function:
     """ẋ = (rates, acc, Π ω, ω̇) at the plant state x, with the inputs of the plants of dynamics.py plus the air."""
     Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
     xdot = ca.vertcat(rates, acc, dynamics.attitude_sx(Theta)["Pi"] @ w,
@@ -85,11 +89,11 @@ def _plant(name, x, blocks, rates, acc):
         ["x", "F", "tau", "d", "wind", "aero", "p", "J"], [xdot], ["xdot"])
 
 
-def _thrust(x, blocks):
+def _thrust(x: SX, blocks: dict[str, slice]) -> Any:
     return dynamics.thrust * dynamics.attitude_sx(x[blocks["Theta"]])["R"][:, 2]
 
 
-def payload_plant():
+def payload_plant() -> Function:
     """ẋ of the 16-state plant of dynamics.payload_plant with the drag's M⁻¹ Q added to ξ̇₂."""
     x, blocks = dynamics.x_payload, spec.PAYLOAD
     acc, _ = _payload_terms(x[blocks["xi1"]], x[blocks["xi2"]], _thrust(x, blocks), dynamics.p)
@@ -97,7 +101,7 @@ def payload_plant():
     return _plant("usps_plant_payload_aero", x, blocks, x[blocks["xi2"]], acc)
 
 
-def uav_plant():
+def uav_plant() -> Function:
     """ẋ of the 12-state UAV with its drag f_q / m_q added to q̈ (no payload: c_p unused)."""
     x, blocks, p = dynamics.x_uav, spec.UAV, dynamics.p
     f_q = ca.substitute(_converter()(forces()[0]), dynamics.xi2, ca.vertcat(x[blocks["v"]], 0, 0))
@@ -105,7 +109,7 @@ def uav_plant():
     return _plant("usps_plant_uav_aero", x, blocks, x[blocks["v"]], acc)
 
 
-def tether_tension():
+def tether_tension() -> Function:
     """T from the payload's Newton equation with its drag: m_p p̈ = T n − m_p g e_z + f_p, along n."""
     xi1, xi2, F, p = dynamics.xi1, dynamics.xi2, dynamics.F, dynamics.p
     acc, f_p = _payload_terms(xi1, xi2, F, p)
@@ -118,6 +122,6 @@ def tether_tension():
                               ["xi1", "xi2", "F", "wind", "aero", "p"], [T0 - ca.dot(n, f_p)], ["T"])
 
 
-def functions():
+def functions() -> list[tuple[Function, str]]:
     """[(function, doc)] of every generated entry point of this module."""
     return documented(drag_force, payload_plant, uav_plant, tether_tension)

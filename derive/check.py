@@ -7,11 +7,15 @@ explanations below only add the *why* and are refused if they disagree with
 the computed status.
 """
 
+from __future__ import annotations
+
 import random
+from typing import Any
 
 import sympy as sp
 
 from derive import equations, model, paper
+from derive.types import Sym
 
 # Human explanations of errata, keyed by item.  They never decide a status.
 WHY = {
@@ -30,7 +34,7 @@ WHY = {
 }
 
 
-def _numerically_nonzero(expr, points=4, seed=7):
+def _numerically_nonzero(expr: Sym, points: int = 4, seed: int = 7) -> bool:
     """Evaluate at random points: a non-zero value proves the expression is not identically zero."""
     symbols = sorted(expr.free_symbols, key=str)
     if not symbols:
@@ -51,16 +55,16 @@ LATEX_NAMES = {model.g1: r"\gamma_1", model.g2: r"\gamma_2", model.dg1: r"\dot\g
                model.Thetadot[2]: r"\dot\psi"}
 
 
-def latex(expr):
+def latex(expr: Sym) -> str:
     return sp.latex(expr, symbol_names=LATEX_NAMES)
 
 
-def _str(expr):
+def _str(expr: Sym) -> str:
     """One-line SymPy text (matrices as nested lists), for JSON and Markdown table cells."""
     return sp.sstr(expr.tolist() if isinstance(expr, sp.MatrixBase) else expr)
 
 
-def _is_zero(expr):
+def _is_zero(expr: Sym) -> bool:
     """Identically zero: cheap numeric refutation first, a symbolic proof only when it survives."""
     expr = sp.expand(expr)
     if expr == 0:
@@ -70,7 +74,8 @@ def _is_zero(expr):
     return sp.simplify(sp.trigsimp(expr)) == 0
 
 
-def _judge(item, equation, printed, derived, printed_latex, derived_latex, how="printed", extra_note=""):
+def _judge(item: str, equation: str, printed: Sym, derived: Sym, printed_latex: str, derived_latex: str,
+           how: str = "printed", extra_note: str = "") -> dict[str, Any]:
     ok = _is_zero(printed - derived) if not isinstance(printed, bool) else printed
     status = "match" if ok else "erratum"
     notes = []
@@ -99,7 +104,7 @@ def _judge(item, equation, printed, derived, printed_latex, derived_latex, how="
     }
 
 
-def judge_matrix(name, printed_entries, derived):
+def judge_matrix(name: str, printed_entries: dict, derived: Sym) -> Any:
     out = []
     for (i, j), e in sorted(printed_entries.items()):
         d = derived[i - 1, j - 1]
@@ -107,13 +112,13 @@ def judge_matrix(name, printed_entries, derived):
     return out
 
 
-def judge_gravity():
+def judge_gravity() -> Any:
     derived = model.gravity_vector()
     return [_judge(f"G[{i}]", "2", e["expr"], derived[i - 1], e["latex"], latex(derived[i - 1]))
             for i, e in sorted(paper.gravity_vector_entries().items())]
 
 
-def judge_euler_rates():
+def judge_euler_rates() -> Any:
     """(3): each entry of Π, then the relation Θ̇ = Π ω as a whole."""
     printed, derived = paper.euler_rate_matrix(), model.euler_rate_matrix()
     out = [
@@ -130,7 +135,7 @@ def judge_euler_rates():
     return out
 
 
-def judge_thrust_direction():
+def judge_thrust_direction() -> Any:
     """(5): R_c e_z against the third column of the derived R = R_z R_y R_x at Θ_c."""
     angles = sp.Matrix([paper.phi_c, paper.theta_c, paper.psi_c])
     printed, derived = paper.thrust_direction(), model.thrust_direction(angles)
@@ -138,7 +143,7 @@ def judge_thrust_direction():
     return [_judge("eq5", "5", holds, derived, paper.THRUST_DIRECTION_LATEX, latex(derived))]
 
 
-def judge_thrust_magnitude():
+def judge_thrust_magnitude() -> Any:
     """(6): F = ‖F_c‖ follows from F_c = F R_c e_z iff ‖R_c e_z‖ = 1 (F ≥ 0)."""
     angles = sp.Matrix([paper.phi_c, paper.theta_c, paper.psi_c])
     d = model.thrust_direction(angles)
@@ -149,7 +154,7 @@ def judge_thrust_magnitude():
                    extra_note="Derived: ||R_c e_z||^2 simplifies to 1 for the R of (3).")]
 
 
-def judge_attitude_extraction(samples=200, seed=1):
+def judge_attitude_extraction(samples: int = 200, seed: int = 1) -> Any:
     """(7), by substituting F_c = F R_c e_z from (5) back into it.
 
     The arguments of asin and atan must reduce to sin φ_c and tan θ_c exactly; the
@@ -183,7 +188,7 @@ def judge_attitude_extraction(samples=200, seed=1):
     )]
 
 
-def emitted_attitude_extraction_is_printed():
+def emitted_attitude_extraction_is_printed() -> bool:
     """The (6), (7) the kernels emit, at a generic F_c, against the printed (7) with F = ||F_c||."""
     Fc = sp.Matrix(sp.symbols("F_cx F_cy F_cz", real=True))
     F, angles = equations.attitude_command(equations.SYMPY, Fc, paper.psi_c)
@@ -192,7 +197,7 @@ def emitted_attitude_extraction_is_printed():
         _is_zero(F - sp.sqrt(Fc[0]**2 + Fc[1]**2 + Fc[2]**2))
 
 
-def rotational_residual(tau):
+def rotational_residual(tau: Sym) -> Any:
     """J W (ë_Θ − τ̂) after substituting τ into J ω̇ + ω × Jω = τ, ω = W Θ̇, W = Π⁻¹ (derived).
 
     Θ̈ = d/dt(Π ω) = Π ω̇ + Π̇ ω; the residual is mapped through the invertible J W
@@ -211,7 +216,7 @@ THETA_C_DDOT = sp.Matrix(sp.symbols("ddphi_c ddtheta_c ddpsi_c", real=True))
 TAU_HAT = sp.Matrix(sp.symbols("tauh_phi tauh_theta tauh_psi", real=True))
 
 
-def judge_input_transformation():
+def judge_input_transformation() -> Any:
     """(9), by substitution into the rotational dynamics: it must yield ë_Θ = τ̂ exactly."""
     printed_tau = paper.input_transformation(model.euler_rate_matrix(), model.Thetadot, model.J, THETA_C_DDOT,
                                              TAU_HAT)
@@ -231,7 +236,7 @@ def judge_input_transformation():
     )]
 
 
-def paper_check():
+def paper_check() -> list[dict[str, Any]]:
     """Every judged item, in the paper's order."""
     items = []
     items += judge_matrix("M", paper.mass_matrix_entries(), model.mass_matrix())

@@ -5,15 +5,19 @@ CasADi's C into code that is exact double *or* true single precision
 depending on ``USPS_SINGLE_PRECISION`` (see ``templates/usps_real.h.j2``).
 """
 
+from __future__ import annotations
+
 import collections
 import re
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import sympy as sp
 
 from derive import provenance
+from derive.types import SX, Function, Sym
 
 # --- SymPy → CasADi ------------------------------------------------------------------
 
@@ -24,7 +28,7 @@ _UNARY = {
 }
 
 
-def reciprocal(x):
+def reciprocal(x: SX) -> SX:
     """1/x that later products keep as a multiplication.
 
     CasADi rewrites a*(1/x) into a/x, so every use of a shared denominator would cost a division;
@@ -36,10 +40,10 @@ def reciprocal(x):
 class SympyToCasadi:
     """Structural conversion with memoisation, so equal SymPy sub-trees become one SX node."""
 
-    def __init__(self, mapping):
+    def __init__(self, mapping: dict) -> None:
         self.memo = dict(mapping)
 
-    def __call__(self, expr):
+    def __call__(self, expr: Sym) -> SX:
         if isinstance(expr, sp.MatrixBase):
             return ca.vertcat(*[ca.horzcat(*[self(expr[i, j]) for j in range(expr.cols)])
                                 for i in range(expr.rows)])
@@ -51,7 +55,7 @@ class SympyToCasadi:
         self.memo[expr] = out
         return out
 
-    def _convert(self, e):
+    def _convert(self, e: Sym) -> SX:
         if e.is_Integer or e.is_Float:
             return ca.SX(float(e))
         if e.is_Rational:
@@ -110,7 +114,7 @@ _OP_CLASSES = {
 }
 
 
-def op_counts(f):
+def op_counts(f: Function) -> dict[str, int]:
     """Arithmetic operations of an SX function by class (inputs, outputs and constants excluded)."""
     counts = {k: 0 for k in _OP_CLASSES}
     for k in range(f.n_instructions()):
@@ -123,7 +127,7 @@ def op_counts(f):
     return counts
 
 
-def describe_ops(counts):
+def describe_ops(counts: dict[str, int]) -> str:
     parts = ", ".join(f"{counts[k]} {k}" for k in _OP_CLASSES if counts[k])
     return f"{counts['total']} ops ({parts})"
 
@@ -138,7 +142,7 @@ _LITERAL_RE = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?)(?![\w.])")
 _WORK_SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
 
 
-def portable_c(code):
+def portable_c(code: str) -> str:
     """CasADi C → code whose precision is set by usps_real.h (the one precision switch).
 
     * floating literals become USPS_R(x), which appends the f suffix in single precision;
@@ -165,7 +169,7 @@ def portable_c(code):
     return "\n".join(out) + "\n"
 
 
-def unguarded(code):
+def unguarded(code: str) -> str:
     """Drop CasADi's NULL tests of each argument and result pointer (arg[i]? arg[i][k] : 0, if (res[i]!=0)):
     for the kernels, which only usps_controller.c calls, always with every pointer valid."""
     code = re.sub(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0", r"arg[\1][\2]", code)
@@ -175,7 +179,7 @@ def unguarded(code):
 _SIGN_RE = re.compile(r"^\s*(a\d+)=casadi_sign\((a\d+)\);$")
 
 
-def signed_power(code):
+def signed_power(code: str) -> str:
     """sig^a(v) = sign(v)|v|^a (17) as CasADi prints it,
         s=casadi_sign(v); v=casadi_fabs(v); …; v=usps_pow(v,e); s=(s*v);
     → s=usps_sig_pow(v,e) where the power stood. In double usps_sig_pow is those operations (usps_real.h,
@@ -184,7 +188,7 @@ def signed_power(code):
     Refuses (AssertionError) any other power: the kernels' only powers are those of sig^a, and the fast
     power is defined for them alone."""
     lines = code.splitlines()
-    drop = set()
+    drop: set[int] = set()
     for i, line in enumerate(lines):
         m = _SIGN_RE.match(line)
         if not m:
@@ -204,7 +208,7 @@ def signed_power(code):
     return _unused_helpers_dropped("\n".join(out) + "\n")
 
 
-def _unused_helpers_dropped(code):
+def _unused_helpers_dropped(code: str) -> str:
     """Drop CasADi's static helper functions (casadi_sign, casadi_fabs, …) nothing calls any more
     (-Wunused-function clean)."""
     lines = code.splitlines()
@@ -220,7 +224,7 @@ def _unused_helpers_dropped(code):
 _OUTPUT_RE = re.compile(r"^(\s*)res\[\d+\]\[\d+\]=(a\d+);$")
 
 
-def finite_outputs(code):
+def finite_outputs(code: str) -> str:
     """The kernel's return value: 0 iff every output it wrote is finite, from the zero sum z += v * 0 taken as
     each value is stored (NaN and inf make it NaN), while the value is still in a register; the caller then
     reads none of them back to check. The outputs themselves are unchanged."""
@@ -243,7 +247,7 @@ def finite_outputs(code):
 _POINTER_RE = re.compile(r"\b(arg|res)\[(\d+)\]\[")
 
 
-def hoisted_pointers(code):
+def hoisted_pointers(code: str) -> str:
     """arg[i][k] and res[i][k] → usps_argi[k], usps_resi[k], the pointers read once at the top of the
     function: for all the compiler knows a math call could change arg[] and res[], so the kernel reloaded
     each pointer after every call; locals stay in registers. The same loads and stores of values."""
@@ -267,10 +271,12 @@ _ASSIGN_RE = re.compile(r"^\s*(a\d+)=")
 _FUNCTION_RE = re.compile(r"^static int casadi_f\d+\(.*\) \{$")
 
 
-def _trig_groups(lines):
+def _trig_groups(lines: list[str]) -> list[tuple[int, int, list[int]]]:
     """[(first, second, tans)]: line indices of sin(v) and cos(v) (either order) with v unchanged from the
     first to the second, and of the tan(v) after them while v is still unchanged."""
-    groups, open_, done = [], {}, {}
+    groups: list[tuple[int, int, list[int]]] = []
+    open_: dict[str, tuple[int, str]] = {}
+    done: dict[str, tuple[int, int, list[int]]] = {}
     for i, line in enumerate(lines):
         if _FUNCTION_RE.match(line):
             open_, done = {}, {}
@@ -292,22 +298,28 @@ def _trig_groups(lines):
     return sorted(groups)
 
 
-def fused_sincos(code):
+def _matched(pattern: re.Pattern[str], line: str) -> re.Match[str]:
+    m = pattern.match(line)
+    assert m, f"{pattern.pattern} no longer matches {line!r}"
+    return m
+
+
+def fused_sincos(code: str) -> str:
     """sin(v) and cos(v) of one CasADi variable → one usps_sincos(v, &s, &c) where the first stood, and
     tan(v) after them → usps_tan_sc(v, s, c).
 
     In double precision usps_sincos and usps_tan_sc are the separate libm calls (bit for bit the same
     results); in single precision one argument reduction serves both, and tan is s/c (usps_real.h)."""
     lines = code.splitlines()
-    names = {}
+    names: dict[int, list[str]] = {}
     for k, (first, second, tans) in enumerate(_trig_groups(lines)):
         s, c = f"usps_s{k}", f"usps_c{k}"
         for i in (first, second):
-            indent, target, fn, v = _TRIG_RE.match(lines[i]).groups()
+            indent, target, fn, v = _matched(_TRIG_RE, lines[i]).groups()
             fused = f"{indent}{target}={s if fn == 'sin' else c};"
             lines[i] = f"{indent}usps_sincos({v}, &{s}, &{c});\n{fused}" if i == first else fused
         for i in tans:
-            indent, target, _, v = _TRIG_RE.match(lines[i]).groups()
+            indent, target, _, v = _matched(_TRIG_RE, lines[i]).groups()
             lines[i] = f"{indent}{target}=usps_tan_sc({v}, {s}, {c});"
         # declared at the top of the function that holds them
         top = max(j for j in range(first) if _FUNCTION_RE.match(lines[j]))
@@ -321,13 +333,13 @@ _MUL_RE = re.compile(r"^(\s*)(a\d+)=(?:\((a\d+)\*(a\d+)\)|casadi_sq\((a\d+)\));$
 _ADD_RE = re.compile(r"^(\s*)(a\d+)=\((a\d+)([+-])(a\d+)\);$")
 
 
-def _reads(line, v):
+def _reads(line: str, v: str) -> bool:
     """Whether a statement reads v (an assignment's own target is not a read)."""
     rhs = line.split("=", 1)[1] if _ASSIGN_RE.match(line) else line
     return v in re.findall(r"\ba\d+\b", rhs)
 
 
-def _next_mention(lines, v, start):
+def _next_mention(lines: list[str], v: str, start: int) -> int | None:
     """The first line from start on, within the function, that mentions v (None if none does)."""
     for k in range(start, len(lines)):
         if _FUNCTION_RE.match(lines[k]) or lines[k].startswith("}"):
@@ -337,13 +349,13 @@ def _next_mention(lines, v, start):
     return None
 
 
-def _dead_after(lines, v, start):
+def _dead_after(lines: list[str], v: str, start: int) -> bool:
     """Whether v's value is never read from start on: next mentioned (if at all) by an overwrite."""
     k = _next_mention(lines, v, start)
     return k is None or ((_ASSIGN_RE.match(lines[k]) or [None, None])[1] == v and not _reads(lines[k], v))
 
 
-def fused_multiply_add(code):
+def fused_multiply_add(code: str) -> str:
     """t=(x*y); … u=(t±v) → u=usps_fma(±x, y, ∓v) where that add is t's only use (and x, y are unchanged
     in between): one rounding fewer in single precision (a Cortex-M4F vfma), and in double the same
     multiply then add, bit for bit (usps_real.h). What -ffp-contract=fast would do, without the flag.
@@ -362,7 +374,7 @@ def fused_multiply_add(code):
         x, y = (sq, sq) if sq else (x, y)
         j = _next_mention(lines, t, i + 1)
         add = _ADD_RE.match(lines[j]) if j is not None else None
-        if not add or [add.group(3), add.group(5)].count(t) != 1:
+        if j is None or not add or [add.group(3), add.group(5)].count(t) != 1:
             continue
         if any(assigned[k] in (x, y) for k in range(i + 1, j)):
             continue
@@ -378,7 +390,7 @@ def fused_multiply_add(code):
     return _declared_only_used("\n".join(line for i, line in enumerate(lines) if i not in dead) + "\n")
 
 
-def _declared_only_used(code):
+def _declared_only_used(code: str) -> str:
     """Drop work variables no statement mentions any more from CasADi's declarations (-Wunused clean)."""
     used = collections.Counter(re.findall(r"\ba\d+\b", code))
     out = []
@@ -432,7 +444,7 @@ def apply_passes(code: str, kernel: bool) -> str:
     return code
 
 
-def documented(*builders):
+def documented(*builders: Callable[[], Any]) -> list[tuple[Function, str]]:
     """[(function, doc)] of zero-argument builders: each generated function's documentation is the docstring of
     the Python function that builds it (one source for both)."""
     import inspect
@@ -441,11 +453,11 @@ def documented(*builders):
     for build in builders:
         made = build()
         for f in made if isinstance(made, (list, tuple)) else [made]:
-            out.append((f, inspect.getdoc(build)))
+            out.append((f, inspect.getdoc(build) or ""))
     return out
 
 
-def function_doc(f, doc):
+def function_doc(f: Function, doc: str) -> str:
     """A generated dynamics function's header docstring: what it computes, then its inputs and outputs with their
     sizes (column-major, as CasADi stores them)."""
     from usps import spec
@@ -455,7 +467,7 @@ def function_doc(f, doc):
     layouts.update({("xdot", n): tuple(f"d{name}/dt" for name in names) for (key, n), names in layouts.items()
                     if key == "x"})
 
-    def line(name, r, c):
+    def line(name: str, r: int, c: int) -> str:
         entries = layouts.get((name, r)) if c == 1 else None
         size = f"{name}[{r}]" if c == 1 else f"{name}[{r}x{c}]"
         return f"  {size:<12} {', '.join(entries)}" if entries else f"  {size}"
@@ -467,7 +479,7 @@ def function_doc(f, doc):
     return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines) + " */\n"
 
 
-def casadi_c(functions, basename, prefix):
+def casadi_c(functions: list[Function], basename: str, prefix: str) -> tuple[str, str]:
     """(C, header) exactly as CasADi prints them, before any pass."""
     import os
     import tempfile
@@ -489,7 +501,8 @@ def casadi_c(functions, basename, prefix):
             os.chdir(cwd)
 
 
-def generate(functions, basename, prefix, source, doc="", kernel=False):
+def generate(functions: list[Function], basename: str, prefix: str, source: str, doc: str = "",
+             kernel: bool = False) -> dict[str, str]:
     """Emit ``basename``.c/.h for CasADi functions, through PASSES; returns {filename: text}.
 
     doc: the header's docstring (what the functions compute, their inputs and outputs); the header

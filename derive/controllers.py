@@ -7,11 +7,16 @@ them to the kernel's inputs and takes Θ̇_c and Θ̈_c as exact total time deri
 along the closed-loop flow, by CasADi forward-mode AD (jtimes), never finite differences.
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 import casadi as ca
 
 from derive import dynamics
 from derive import equations as eq
 from derive.equations import CASADI as b
+from derive.types import SX, Function
 from usps import spec
 
 p, Jd = dynamics.p, dynamics.Jd
@@ -22,7 +27,7 @@ ref = ca.SX.sym("r", spec.N_REFERENCE)
 gains = ca.SX.sym("k", spec.N_GAINS)
 
 
-def gain(name):
+def gain(name: str) -> SX:
     if name in spec.GAIN_VECTORS:
         i = 3 * spec.GAIN_VECTORS.index(name)
         return gains[i:i + 3]
@@ -30,21 +35,21 @@ def gain(name):
     return gains[3 * len(spec.GAIN_VECTORS) + scalars.index(name)]
 
 
-def reference(name):
+def reference(name: str) -> SX:
     if name in spec.REFERENCE:
         i = 3 * spec.REFERENCE.index(name)
         return ref[i:i + 3]
     return ref[3 * len(spec.REFERENCE) + spec.REFERENCE_YAW.index(name)]
 
 
-def reference_rate():
+def reference_rate() -> SX:
     """d/dt of the reference vector: each derivative shifts up one slot; q_d⁽⁵⁾ and ψ_c⁽³⁾ never enter."""
     zero3 = ca.SX.zeros(3)
     return ca.vertcat(reference("dqd"), reference("ddqd"), reference("d3qd"), reference("d4qd"), zero3,
                       reference("dpsi_c"), reference("ddpsi_c"), 0)
 
 
-def gain_table():
+def gain_table() -> Any:
     """The gains of the equations, as slices of the gain input k."""
     return {name: gain(name) for name in spec.GAIN_VECTORS + spec.GAIN_SCALARS + spec.GAIN_FLAGS}
 
@@ -53,7 +58,7 @@ def gain_table():
 # The position loop (outer: F_c, F, Θ_c, Θ̇_c, Θ̈_c) and the attitude loop (inner: τ̂, τ) are separate
 # kernels, so firmware can run them at different rates; one control step is their composition.
 
-def command_kernel(family, equation, saturation):
+def command_kernel(family: str, equation: int, saturation: str) -> Function:
     """The outer loop of one controller: family 'payload' (16-state plant) or 'uav' (12-state plant)."""
     k = gain_table()
     sigma = eq.saturation(b, saturation, k["sat_level"])
@@ -94,7 +99,7 @@ def command_kernel(family, equation, saturation):
                        ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT)
 
 
-def position_kernel(command, family, equation, saturation):
+def position_kernel(command: Function, family: str, equation: int, saturation: str) -> Function:
     """The position loop without Θ_c's derivatives (returned as 0): for a command filter that makes its own
     (derive/estimators.py). The same expressions as the command kernel's F_c, F, Θ_c and χ̄̇, without the AD."""
     x = dynamics.x_payload if family == "payload" else dynamics.x_uav
@@ -105,7 +110,7 @@ def position_kernel(command, family, equation, saturation):
                        ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT)
 
 
-def step_kernel(command, attitude, family, equation, saturation):
+def step_kernel(command: Function, attitude: Function, family: str, equation: int, saturation: str) -> Function:
     """One whole step: the two loops above composed symbolically, so their shared terms (the trigonometry of
     Θ, Θ̇ = Π ω) are computed once. Each output is the same expression as in the loops, so the same bits."""
     blocks = spec.state_slices(family == "payload")
@@ -117,7 +122,7 @@ def step_kernel(command, attitude, family, equation, saturation):
                        ["x", "chibar", "r", "d", "p", "J", "k"], COMMAND_OUT + TORQUE_OUT)
 
 
-def attitude_kernel():
+def attitude_kernel() -> Function:
     """The inner loop, the same for every controller: (10) e_Θ, (17) τ̂ and the corrected (9) τ."""
     k = gain_table()
     Theta, w = ca.SX.sym("Theta", 3), ca.SX.sym("omega", 3)
@@ -138,23 +143,23 @@ TORQUE_OUT = ["tau_hat", "tau"]
 ATTITUDE_KERNEL = "usps_attitude_step"
 
 
-def _suffix(equation, saturation):
+def _suffix(equation: int, saturation: str) -> str:
     return f"{equation}" + (f"_{saturation}" if spec.controller(equation).saturated else "")
 
 
-def kernel_name(family, equation, saturation):
+def kernel_name(family: str, equation: int, saturation: str) -> str:
     return f"usps_ctrl_{family}_{_suffix(equation, saturation)}"
 
 
-def command_name(family, equation, saturation):
+def command_name(family: str, equation: int, saturation: str) -> str:
     return f"usps_cmd_{family}_{_suffix(equation, saturation)}"
 
 
-def position_name(family, equation, saturation):
+def position_name(family: str, equation: int, saturation: str) -> str:
     return f"usps_pos_{family}_{_suffix(equation, saturation)}"
 
 
-def kernels():
+def kernels() -> dict[tuple[int, str], tuple[Function, Function, Function]]:
     """{(equation, saturation): (whole-step kernel, position-loop kernel, position loop without derivatives)}
     for every controller × saturation (the unsaturated ones once); the attitude loop is attitude_kernel()."""
     attitude = attitude_kernel()
@@ -167,11 +172,11 @@ def kernels():
     return out
 
 
-def _entries(names, width=3):
+def _entries(names: tuple[str, ...], width: int = 3) -> str:
     return ", ".join(f"{n}[{width}]" if width > 1 else n for n in names)
 
 
-def _doc(lines, f, inputs, outputs_of):
+def _doc(lines: list[str], f: Function, inputs: list[tuple[str, str]], outputs_of: str) -> str:
     io = ["", "Inputs:", *(f"  {name:<12} {what}" for name, what in inputs), f"Outputs ({outputs_of}, in order):",
           "  " + ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}]" if f.size1_out(i) > 1 else f.name_out(i)
                            for i in range(f.n_out()))]
@@ -182,7 +187,7 @@ GAINS_DOC = (f"k[{spec.N_GAINS}]", f"gains: {_entries(spec.GAIN_VECTORS)}, {_ent
                                     f"{_entries(spec.GAIN_FLAGS, 1)} (0 or 1)")
 
 
-def kernel_doc(f, equation, saturation, whole_step, derivatives=True):
+def kernel_doc(f: Function, equation: int, saturation: str, whole_step: bool, derivatives: bool = True) -> str:
     """The docstring of one kernel's header (whole step, or position loop): equations, inputs, outputs, layout."""
     c = spec.controller(equation)
     plant = spec.PAYLOAD_STATE if c.has_payload else spec.UAV_STATE
@@ -215,7 +220,7 @@ def kernel_doc(f, equation, saturation, whole_step, derivatives=True):
     return _doc(lines, f, inputs, "usps_command's fields")
 
 
-def attitude_doc(f):
+def attitude_doc(f: Function) -> str:
     """The docstring of the inner-loop kernel's header."""
     inputs = [("Theta[3]", "attitude phi, theta, psi (R = Rz(psi) Ry(theta) Rx(phi))"),
               ("omega[3]", "body angular velocity"),

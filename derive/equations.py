@@ -11,13 +11,15 @@ Vectors are 3×1 (SymPy Matrix or CasADi SX). The paper's diagonal gain matrices
 
 from __future__ import annotations
 
+from derive.types import Backend, Function, Value
+
 
 class _Sympy:
     """SymPy: entrywise products and maps spelled out (Matrix * Matrix is a matrix product)."""
 
     name = "sympy"
 
-    def __init__(self):
+    def __init__(self) -> None:
         import sympy as sp
 
         self.sp = sp
@@ -27,26 +29,26 @@ class _Sympy:
         self.ceil = sp.ceiling
         self.pi = sp.pi
 
-    def vec(self, *entries):
+    def vec(self, *entries: Value) -> Value:
         return self.sp.Matrix(entries)
 
-    def mul(self, a, b):
+    def mul(self, a: Value, b: Backend) -> Value:
         if isinstance(a, self.sp.MatrixBase) and isinstance(b, self.sp.MatrixBase):
             return a.multiply_elementwise(b)
         return a * b
 
-    def div(self, a, b):
+    def div(self, a: Value, b: Backend) -> Value:
         if isinstance(a, self.sp.MatrixBase) and isinstance(b, self.sp.MatrixBase):
             return self.sp.Matrix([x / y for x, y in zip(a, b)])
         return a / b
 
-    def map(self, f, x):
+    def map(self, f: Function, x: Value) -> Value:
         return x.applyfunc(f) if isinstance(x, self.sp.MatrixBase) else f(x)
 
-    def cross(self, a, b):
+    def cross(self, a: Value, b: Backend) -> Value:
         return a.cross(b)
 
-    def norm(self, v):
+    def norm(self, v: Value) -> Value:
         return self.sp.sqrt(sum(e**2 for e in v))
 
 
@@ -55,7 +57,7 @@ class _Casadi:
 
     name = "casadi"
 
-    def __init__(self):
+    def __init__(self) -> None:
         import casadi as ca
 
         self.ca = ca
@@ -63,22 +65,22 @@ class _Casadi:
             setattr(self, fn, getattr(ca, fn))
         self.pi = 3.141592653589793
 
-    def vec(self, *entries):
+    def vec(self, *entries: Value) -> Value:
         return self.ca.vertcat(*entries)
 
-    def mul(self, a, b):
+    def mul(self, a: Value, b: Backend) -> Value:
         return a * b
 
-    def div(self, a, b):
+    def div(self, a: Value, b: Backend) -> Value:
         return a / b
 
-    def map(self, f, x):
+    def map(self, f: Function, x: Value) -> Value:
         return f(x)
 
-    def cross(self, a, b):
+    def cross(self, a: Value, b: Backend) -> Value:
         return self.ca.cross(a, b)
 
-    def norm(self, v):
+    def norm(self, v: Value) -> Value:
         return self.ca.norm_2(v)
 
 
@@ -88,11 +90,11 @@ CASADI = _Casadi()
 
 # --- saturations (Section II-A): smooth, strictly increasing, C², bounded derivatives -------------
 
-def tanh_sat(b, s):
+def tanh_sat(b: Backend, s: Value) -> Value:
     return b.tanh(s)
 
 
-def algebraic_sat(b, s):
+def algebraic_sat(b: Backend, s: Value) -> Value:
     """s / sqrt(1 + s²): C^∞, |σ| < 1, σ'(0) = 1 like tanh, slower tails."""
     return s / b.sqrt(1 + s * s)
 
@@ -100,20 +102,21 @@ def algebraic_sat(b, s):
 SATURATION = {"tanh": tanh_sat, "algebraic": algebraic_sat}
 
 
-def saturation(b, kind, d0):
+def saturation(b: Backend, kind: str, d0: Value) -> Value:
     """σ scaled to the level d₀ = sat_level: d₀ σ(s/d₀), so |σ| ≤ d₀ and σ'(0) = 1."""
     sigma = SATURATION[kind]
     return lambda s: b.map(lambda u: d0 * sigma(b, u / d0), s)
 
 
-def sig(b, x, a):
+def sig(b: Backend, x: Value, a: Value) -> Value:
     """sig^a(x) = sign(x)|x|^a, entrywise (Section II-A)."""
     return b.map(lambda u: b.sign(u) * b.fabs(u) ** a, x)
 
 
 # --- translational force controllers for the slung payload, (18)–(21) ------------------------
 
-def payload_force(b, equation, sigma, q_tilde, qdot, k, m_t, g):
+def payload_force(b: Backend, equation: int, sigma: Value, q_tilde: Value, qdot: Value, k: Value, m_t: Value,
+                  g: Value) -> Value:
     """F_c of (18)–(21); k: {"kc1", "kc2", "kc3"} as 3-vectors."""
     k1, k2, k3 = k["kc1"], k["kc2"], k["kc3"]
     gravity = m_t * g * b.vec(0, 0, 1)
@@ -130,7 +133,8 @@ def payload_force(b, equation, sigma, q_tilde, qdot, k, m_t, g):
 
 # --- UAV tracking, (27)–(31) --------------------------------------------------------------------
 
-def uav_force(b, equation, sigma, chi1, chi2, chibar, k, m_q, g, ddqd):
+def uav_force(b: Backend, equation: int, sigma: Value, chi1: Value, chi2: Value, chibar: Value, k: Value, m_q: Value,
+              g: Value, ddqd: Value) -> Value:
     """(27) F_c = μ(χ) + m_q g e_z + m_q q̈_d, χ = (q − q_d, q̇ − q̇_d)."""
     k1, k2, k3 = k["kc1"], k["kc2"], k["kc3"]
     if equation == 28:  # (28) μ = K χ with K = −[diag(k_c1) diag(k_c2)]
@@ -146,20 +150,20 @@ def uav_force(b, equation, sigma, chi1, chi2, chibar, k, m_q, g, ddqd):
     return mu + m_q * g * b.vec(0, 0, 1) + m_q * ddqd
 
 
-def compensated(b, Fc, m, switch, d):
+def compensated(b: Backend, Fc: Value, m: Value, switch: Value, d: Value) -> Value:
     """F_c − switch·m·d: with switch = 1 the force cancels the disturbance acceleration d it is given (a
     disturbance observer's estimate); switch = 0 is the paper's F_c, the same bits (x − 0 = x)."""
     return Fc - m * (switch * d)
 
 
-def integrator_rate(b, equation, chi1):
+def integrator_rate(b: Backend, equation: int, chi1: Value) -> Value:
     """(31) χ̄̇ = χ₁; the other controllers carry no integrator."""
     return chi1 if equation == 31 else b.vec(0, 0, 0)
 
 
 # --- attitude extraction (5)–(7) --------------------------------------------------------------
 
-def attitude_command(b, Fc, psi_c):
+def attitude_command(b: Backend, Fc: Value, psi_c: Value) -> Value:
     """(6) F = ‖F_c‖, (7) φ_c = asin[(F_cx s_ψ − F_cy c_ψ)/F], θ_c = atan[(F_cx c_ψ + F_cy s_ψ)/F_cz]."""
     F = b.norm(Fc)
     phi_c = b.asin((Fc[0] * b.sin(psi_c) - Fc[1] * b.cos(psi_c)) / F)
@@ -169,23 +173,24 @@ def attitude_command(b, Fc, psi_c):
 
 # --- attitude loop: (17) and the corrected (9) ------------------------------------------------
 
-def wrap_angle(b, a):
+def wrap_angle(b: Backend, a: Value) -> Value:
     """a mapped to (−π, π]: the same angle, the short way round. Exact (a − 0) inside (−π, π]."""
     return a - 2 * b.pi * b.ceil((a - b.pi) * (0.5 / b.pi))
 
 
-def attitude_error(b, Theta, theta_c):
+def attitude_error(b: Backend, Theta: Value, theta_c: Value) -> Value:
     """e_Θ = Θ − Θ_c of (10), with the heading error wrapped: ψ and ψ_c are headings modulo 2π, and
     without the wrap a command across ±π would turn the UAV the long way (φ, θ stay inside (−π/2, π/2))."""
     e = Theta - theta_c
     return b.vec(e[0], e[1], wrap_angle(b, e[2]))
 
-def homogeneous_pd(b, e, edot, ktau1, ktau2, alpha):
+def homogeneous_pd(b: Backend, e: Value, edot: Value, ktau1: Value, ktau2: Value, alpha: Value) -> Value:
     """(17) τ̂ = −k_τ1 sig^α(e_Θ) − k_τ2 sig^{2α/(1+α)}(ė_Θ)."""
     return b.mul(-ktau1, sig(b, e, alpha)) - b.mul(ktau2, sig(b, edot, 2 * alpha / (1 + alpha)))
 
 
-def input_transformation(b, W, Wdot, Thetadot, J, ddtheta_c, tau_hat):
+def input_transformation(b: Backend, W: Value, Wdot: Value, Thetadot: Value, J: Value, ddtheta_c: Value,
+                         tau_hat: Value) -> Value:
     """(9) as derived: τ = ω × Jω + J Ẇ Θ̇ + J W (Θ̈_c + τ̂), ω = W Θ̇, W = Π⁻¹; J = diag(J)."""
     w = W @ Thetadot
     return b.cross(w, b.mul(J, w)) + b.mul(J, Wdot @ Thetadot) + b.mul(J, W @ (ddtheta_c + tau_hat))
@@ -193,11 +198,11 @@ def input_transformation(b, W, Wdot, Thetadot, J, ddtheta_c, tau_hat):
 
 # --- the payload-free UAV (23) and the rigid body ------------------------------------------------
 
-def uav_acceleration(b, thrust, m_q, g, d):
+def uav_acceleration(b: Backend, thrust: Value, m_q: Value, g: Value, d: Value) -> Value:
     """(23) q̈ = F R e_z / m_q − g e_z, plus the disturbance acceleration d; thrust = F R e_z."""
     return thrust / m_q - b.vec(0, 0, g) + d
 
 
-def body_acceleration(b, w, tau, J):
+def body_acceleration(b: Backend, w: Value, tau: Value, J: Value) -> Value:
     """Euler's equation J ω̇ + ω × Jω = τ solved for ω̇; J = diag(J)."""
     return b.div(tau - b.cross(w, b.mul(J, w)), J)

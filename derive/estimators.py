@@ -36,7 +36,10 @@ the attitude loop's rate of change of noise (the filter is the only smoothing Θ
 grows as ω²), and ω h < 1; 20–40 rad/s at 100–250 Hz.
 """
 
+from __future__ import annotations
+
 from functools import cache
+from typing import Any
 
 import casadi as ca
 import sympy as sp
@@ -45,6 +48,7 @@ from derive import dynamics
 from derive import equations as eq
 from derive.codegen import SympyToCasadi, documented
 from derive.equations import CASADI as b
+from derive.types import SX, Function, Sym
 from usps import spec
 
 L, h, omega, t = sp.symbols("L h omega t", positive=True)
@@ -52,7 +56,7 @@ L, h, omega, t = sp.symbols("L h omega t", positive=True)
 
 # --- the disturbance observer ------------------------------------------------------------------
 
-def observer_error_rate():
+def observer_error_rate() -> Sym:
     """ė for the continuous NDO along v̇ = a + d (a, d arbitrary functions of time); should be −L e + ḋ."""
     a, d, v, z = (sp.Function(n)(t) for n in ("a", "d", "v", "z"))
     zdot = -L * z - L * (L * v + a)
@@ -62,12 +66,12 @@ def observer_error_rate():
     return sp.simplify(sp.diff(d, t) - dhat_rate), e, sp.diff(d, t)
 
 
-def observer_update(dhat, v, v_next, a, h_=h, L_=L):
+def observer_update(dhat: Any, v: str, v_next: Any, a: Any, h_: Sym = h, L_: Sym = L) -> Sym:
     """One period of the observer (the exact solution for a, d constant over the period)."""
     return dhat + (1 - sp.exp(-L_ * h_)) * ((v_next - v) / h_ - a - dhat)
 
 
-def observer_error_recursion():
+def observer_error_recursion() -> Sym:
     """(e⁺, e) over one period with v⁺ = v + h (a + d): e⁺ should be e^{−L h} e."""
     dhat, v, a, d = sp.symbols("dhat v a d", real=True)
     e_next = d - observer_update(dhat, v, v + h * (a + d), a)
@@ -77,20 +81,20 @@ def observer_error_recursion():
 # --- the command filter -----------------------------------------------------------------------
 
 @cache
-def filter_matrix():
+def filter_matrix() -> Sym:
     A = sp.Matrix([[0, 1], [-omega**2, -2 * omega]])
     return A
 
 
 @cache
-def filter_transition():
+def filter_transition() -> Sym:
     """e^{A h} of the critically damped filter, closed form."""
     return (filter_matrix() * h).exp().applyfunc(sp.simplify)
 
 
 # --- CasADi -----------------------------------------------------------------------------------
 
-def _model_acceleration(family, x, F, p):
+def _model_acceleration(family: str, x: Any, F: Any, p: Any) -> SX:
     """The controller's model of q̈ at the plant state x with thrust F along the actual R e_z (no d)."""
     blocks = spec.state_slices(family == "payload")
     att = dynamics.attitude_sx(x[blocks["Theta"]])
@@ -100,7 +104,7 @@ def _model_acceleration(family, x, F, p):
     return eq.uav_acceleration(b, thrust, p[0], p[3], ca.SX.zeros(3))
 
 
-def observer_functions():
+def observer_functions() -> list[Function]:
     """usps_dob_update(v, v_prev, a_prev, dhat, h, L) → dhat⁺: one period of the observer on the measured
     velocity; usps_model_accel_{family}(x, F, p) → a: the model's q̈ at the measured state and the thrust applied
     over the coming period, kept by the caller for the next update."""
@@ -119,7 +123,7 @@ def observer_functions():
     return out
 
 
-def filter_function():
+def filter_function() -> Function:
     """usps_cmdfilter_step(theta_f, rate, old, new, h, omega) → (theta_f⁺, rate⁺, accel⁺): one period of the filter
     on all three axes, the input `old` held over it, the acceleration taken against the new input; the heading
     errors wrapped as in (10)."""
@@ -136,6 +140,6 @@ def filter_function():
                        ["theta_f", "rate", "old", "new", "h", "omega"], ["theta_next", "rate_next", "accel_next"])
 
 
-def functions():
+def functions() -> list[tuple[Function, str]]:
     """[(function, doc)] of every generated entry point of this module."""
     return documented(observer_functions, filter_function)

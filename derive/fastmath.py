@@ -14,18 +14,23 @@ not the fit, sets the error; the bounds each function then meets are measured in
   log2 m     = (2/ln 2) atanh(t), t = (m − 1)/(m + 1), m ∈ [1/√2, √2]
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
 import mpmath as mp
 
 TOLERANCE = mp.mpf(2) ** -26
 TANH_SMALL = mp.mpf("0.625")
 
 
-def _quotient(f, leading):
+def _quotient(f: Callable[[Any], Any], leading: Any) -> Callable[[Any], Any]:
     """g(z) = (f(√z) − √z)/(z √z), with its limit at z = 0."""
     return lambda z: (f(mp.sqrt(z)) - mp.sqrt(z)) / (z * mp.sqrt(z)) if z > 0 else leading
 
 
-def fit(g, interval, weight):
+def fit(g: Callable[[Any], Any], interval: list[Any], weight: Any) -> list[Any]:
     """Coefficients (highest order first) of the lowest-degree Chebyshev fit of g whose error times weight
     is below TOLERANCE on interval."""
     with mp.workdps(40):
@@ -36,7 +41,7 @@ def fit(g, interval, weight):
     raise ValueError("no fit below the tolerance")
 
 
-def polynomials():
+def polynomials() -> Any:
     """{name: coefficients}, highest order first (mpmath.polyval's order)."""
     with mp.workdps(40):
         quarter_pi_sq = (mp.pi / 4) ** 2
@@ -59,13 +64,13 @@ def polynomials():
         }
 
 
-def float_literal(value):
+def float_literal(value: float) -> str:
     """A C float literal that rounds to the nearest float of the exact value (9 significant digits)."""
     text = f"{float(value):.9g}"
     return (text if any(ch in text for ch in ".e") else text + ".0") + "f"
 
 
-def split(value, parts):
+def split(value: float, parts: int) -> Any:
     """value as a sum of `parts` floats, each the float nearest to what the previous ones leave."""
     import numpy as np
 
@@ -77,7 +82,7 @@ def split(value, parts):
     return out
 
 
-def context():
+def context() -> dict[str, Any]:
     """What templates/usps_math.c.j2 renders: coefficients as float literals, constant term first (its horner)."""
     with mp.workdps(40):
         return {"poly": {name: [float_literal(c) for c in reversed(cs)] for name, cs in polynomials().items()},

@@ -5,9 +5,14 @@ judged against the derivation in ``derive/check.py``.  Each entry keeps the
 LaTeX as printed next to its literal SymPy reading.
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 import sympy as sp
 
 from derive.model import Theta, dg1, dg2, g, g1, g2, l, m_p, m_q
+from derive.types import Sym
 
 s1, c1, s2, c2 = sp.sin(g1), sp.cos(g1), sp.sin(g2), sp.cos(g2)
 phi, theta, psi = Theta
@@ -16,7 +21,7 @@ phi_c, theta_c, psi_c = sp.symbols("phi_c theta_c psi_c", real=True)
 c_y = sp.Symbol("c_y", real=True)
 
 
-def _entry(latex, expr, how="printed"):
+def _entry(latex: str, expr: Sym, how: str = "printed") -> dict[str, Any]:
     return {"latex": latex, "expr": sp.sympify(expr), "how": how}
 
 
@@ -40,7 +45,7 @@ _M_UPPER = {
 }
 
 
-def mass_matrix_entries():
+def mass_matrix_entries() -> Any:
     """(2) every entry of M, 1-based, the lower triangle through m_ij = m_ji."""
     out = {}
     for i in range(1, 6):
@@ -53,7 +58,7 @@ def mass_matrix_entries():
     return out
 
 
-def coriolis_matrix_entries():
+def coriolis_matrix_entries() -> Any:
     """(2) every entry of C: [c_ij]_{5x3} = 0, then the ten entries of columns 4 and 5."""
     printed = {
         (1, 4): _entry(r"-m_p l (\dot\gamma_1 s_1 c_2 + \dot\gamma_2 c_1 s_2)", -m_p * l * (dg1 * s1 * c2 + dg2 * c1 * s2)),
@@ -73,7 +78,7 @@ def coriolis_matrix_entries():
     return printed
 
 
-def gravity_vector_entries():
+def gravity_vector_entries() -> Any:
     """(2) G = [0, 0, 0, m_p g l s_1 c_2, m_p g l c_1 s_2]^T."""
     return {
         1: _entry(r"0", 0),
@@ -84,7 +89,7 @@ def gravity_vector_entries():
     }
 
 
-def euler_rate_matrix():
+def euler_rate_matrix() -> Any:
     """(3) Π(Θ) as printed, with the relation Θ̇ = Π(Θ) ω."""
     sphi, cphi, sth, cth = sp.sin(phi), sp.cos(phi), sp.sin(theta), sp.cos(theta)
     return sp.Matrix([[1, 0, -sth], [0, cphi, cth * sphi], [0, -sphi, cth * cphi]])
@@ -96,7 +101,7 @@ EULER_RATE_LATEX = (
 )
 
 
-def thrust_direction():
+def thrust_direction() -> Any:
     """(5) R_c e_z as printed."""
     sph, cph, sth, cth, sps, cps = (sp.sin(phi_c), sp.cos(phi_c), sp.sin(theta_c), sp.cos(theta_c), sp.sin(psi_c),
                                     sp.cos(psi_c))
@@ -111,7 +116,7 @@ THRUST_DIRECTION_LATEX = (
 THRUST_MAGNITUDE_LATEX = r"F = \|F_c\|"
 
 
-def attitude_extraction(Fc, F, psi_cmd):
+def attitude_extraction(Fc: Sym, F: Sym, psi_cmd: Sym) -> Any:
     """(7) φ_c = asin[(F_cx s_ψc − F_cy c_ψc)/F], θ_c = atan[(F_cx c_ψc + F_cy s_ψc)/F_cz]."""
     phi_cmd = sp.asin((Fc[0] * sp.sin(psi_cmd) - Fc[1] * sp.cos(psi_cmd)) / F)
     theta_cmd = sp.atan((Fc[0] * sp.cos(psi_cmd) + Fc[1] * sp.sin(psi_cmd)) / Fc[2])
@@ -124,7 +129,7 @@ ATTITUDE_EXTRACTION_LATEX = (
 )
 
 
-def input_transformation(Pi, Thetadot, J, theta_c_ddot, tau_hat):
+def input_transformation(Pi: Sym, Thetadot: Sym, J: Sym, theta_c_ddot: Sym, tau_hat: Sym) -> Any:
     """(9) τ = (Π⁻¹Θ̇) × (JΠ⁻¹Θ̇) + JΠ⁻¹Θ̇ + JΠ⁻¹Θ̈_c + JΠ⁻¹τ̂, as printed."""
     Pinv = Pi.inv()
     w = Pinv * Thetadot

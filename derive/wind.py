@@ -14,6 +14,8 @@ the gusts are stationary from t = 0. Φ, the integrand of Q and P are derived he
 h ≪ T, the quadrature is a sum of positive terms and exact to rounding for h ≤ T).
 """
 
+from __future__ import annotations
+
 from functools import cache
 
 import casadi as ca
@@ -21,13 +23,14 @@ import numpy as np
 import sympy as sp
 
 from derive.codegen import SympyToCasadi, documented
+from derive.types import Function, Sym
 
 h, T, tau = sp.symbols("h T tau", positive=True)
 N_QUADRATURE = 8
 
 
 @cache
-def second_order():
+def second_order() -> Sym:
     """(A, b, c) of the second-order Dryden form."""
     A = sp.Matrix([[0, 1], [-1 / T**2, -2 / T]])
     b = sp.Matrix([0, 1 / T**2])
@@ -36,14 +39,14 @@ def second_order():
 
 
 @cache
-def transition():
+def transition() -> Sym:
     """e^{A τ} in closed form (a double pole at −1/T)."""
     A, _, _ = second_order()
     return (A * tau).exp().applyfunc(sp.simplify)
 
 
 @cache
-def stationary_covariance():
+def stationary_covariance() -> Sym:
     """P with A P + P Aᵀ + b bᵀ = 0, solved symbolically."""
     A, b, _ = second_order()
     p11, p12, p22 = sp.symbols("p11 p12 p22")
@@ -52,18 +55,18 @@ def stationary_covariance():
     return P.subs(sol).applyfunc(sp.simplify)
 
 
-def output_variance():
+def output_variance() -> Sym:
     """cᵀ P c: 1, so σ is the gust's standard deviation (proved in tests/test_derivation.py)."""
     _, _, c = second_order()
     return sp.simplify((c.T * stationary_covariance() * c)[0])
 
 
-def functions():
+def functions() -> list[tuple[Function, str]]:
     """[(function, doc)] of every generated entry point of this module."""
     return documented(dryden_function)
 
 
-def dryden_function():
+def dryden_function() -> Function:
     """usps_dryden(h, T) → (phi1, sd1, Phi[2×2], Q[2×2], P[2×2], c[2])."""
     h_sx, T_sx = ca.SX.sym("h"), ca.SX.sym("T")
     conv = SympyToCasadi({h: h_sx, T: T_sx})
