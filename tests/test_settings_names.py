@@ -87,5 +87,5 @@ def test_settings_table_in_the_docs_is_the_spec(request):
     text = path.read_text()
     assert text == flight.settings_markdown(), "docs/settings.md is stale: pytest --update-generated -k settings_table"
     assert all(f"`{s.name}`" in text for s in spec.SETTINGS)
-    assert set(spec.GAIN_DOCS) == set(spec.GAIN_VECTORS + spec.GAIN_SCALARS + spec.GAIN_FLAGS)
-    assert set(spec.PARAM_DOCS) == set(spec.PARAMS) | {"J"}
+    assert [s.key for s in spec.settings_of("gains")] == list(spec.GAIN_VECTORS + spec.GAIN_SCALARS + spec.GAIN_FLAGS)
+    assert [s.key for s in spec.settings_of("params")] == list(spec.PARAMS) + ["J"]

@@ -61,18 +61,6 @@ PARAMS = ("m_q", "m_p", "l", "g")
 # the UAV inertia, diagonal (paper Section V uses J = diag(Jxx, Jyy, Jzz))
 INERTIA = ("Jxx", "Jyy", "Jzz")
 
-# what each parameter and gain is, for the docs' table of settings: (unit, rule, doc)
-PARAM_DOCS = {"m_q": ("kg", "> 0", "UAV mass"), "m_p": ("kg", ">= 0 (> 0 with a payload)", "payload mass"),
-              "l": ("m", "> 0", "tether length"), "g": ("m/s^2", "> 0", "gravity"),
-              "J": ("kg m^2", "> 0 each", "UAV inertia diag(Jxx, Jyy, Jzz); a number: the same on each axis")}
-GAIN_DOCS = {"kc1": ("", "> 0 each", "position gain k_c1 of (18)-(21), (29), (30); K = -[diag(kc1) diag(kc2)] of (28)"),
-             "kc2": ("", "> 0 each", "velocity gain k_c2"), "kc3": ("", "> 0 each", "inner gain k_c3 of (21), (30)"),
-             "ki": ("", "> 0 each", "integral gain of (31): K_1 = -diag(ki)"),
-             "ktau1": ("", "> 0 each", "attitude gain k_tau1 of (17)"), "ktau2": ("", "> 0 each", "k_tau2 of (17)"),
-             "alpha": ("", "in (0, 1]", "homogeneity degree of (17)"),
-             "sat_level": ("", "> 0", "the bound d_0 of sigma(s) = d_0 sat(s / d_0)"),
-             "compensate": ("", "true or false", "F_c cancels the disturbance it is told (F_c - m d)")}
-
 # paper Section V: m_q = 1.121 kg, m_p = 0.2 kg, J = diag(0.01, 0.0082, 0.0148) kg m², l = 1 m
 PAPER_PARAMS = {"m_q": 1.121, "m_p": 0.2, "l": 1.0, "g": 9.81, "J": (0.01, 0.0082, 0.0148)}
 
@@ -325,9 +313,11 @@ class Setting:
             return "a whole number in [0, 2^64)"
         if self.kind == "int":
             return f"a whole number in [{self.minimum:g}, {self.maximum:g}]"
-        low = "" if self.minimum is None else f"{'>' if self.strict else '>='} {self.minimum:g}"
-        high = "" if self.maximum is None else f"<= {self.maximum:g}"
-        return " and ".join(r for r in (low, high) if r) or "any finite number"
+        if self.minimum is not None and self.maximum is not None:
+            return f"in {'(' if self.strict else '['}{self.minimum:g}, {self.maximum:g}]"
+        if self.minimum is not None:
+            return f"{'>' if self.strict else '>='} {self.minimum:g}"
+        return "any finite number" if self.maximum is None else f"<= {self.maximum:g}"
 
 
 _RATE = ("control_rate_hz", ">0")
@@ -383,10 +373,33 @@ SETTINGS = (
 )
 SETTING_TABLES = tuple(dict.fromkeys(s.table for s in SETTINGS))
 
+# [params] and [gains]: the plant and the controller (their C structs usps_params, usps_gains come from PARAMS and
+# GAIN_*; their classes usps.settings.config.Params, Gains check these rows)
+_GAIN_DOCS = {"kc1": "position gain k_c1 of (18)-(21), (29), (30); K = -[diag(kc1) diag(kc2)] of (28)",
+              "kc2": "velocity gain k_c2", "kc3": "inner gain k_c3 of (21), (30)",
+              "ki": "integral gain of (31): K_1 = -diag(ki)", "ktau1": "attitude gain k_tau1 of (17)",
+              "ktau2": "attitude gain k_tau2 of (17)"}
+MODEL_SETTINGS = (
+    Setting("params", "m_q", "real", "kg", PAPER_PARAMS["m_q"], "UAV mass", minimum=0.0, strict=True),
+    Setting("params", "m_p", "real", "kg", PAPER_PARAMS["m_p"], "payload mass (> 0 with a payload controller)",
+            minimum=0.0),
+    Setting("params", "l", "real", "m", PAPER_PARAMS["l"], "tether length", minimum=0.0, strict=True),
+    Setting("params", "g", "real", "m/s^2", PAPER_PARAMS["g"], "gravity", minimum=0.0, strict=True),
+    Setting("params", "J", "vector", "kg m^2", PAPER_PARAMS["J"], "UAV inertia diag(Jxx, Jyy, Jzz) (a number: the "
+            "same on each axis; Jxx, Jyy, Jzz set one axis)", minimum=0.0, strict=True),
+    *(Setting("gains", name, "vector", "", PAPER_GAINS[name], doc, minimum=0.0, strict=True)
+      for name, doc in _GAIN_DOCS.items()),
+    Setting("gains", "alpha", "real", "", PAPER_GAINS["alpha"], "homogeneity degree of (17)", minimum=0.0, strict=True,
+            maximum=1.0),
+    Setting("gains", "sat_level", "real", "", PAPER_GAINS["sat_level"], "the bound d_0 of sigma(s) = d_0 sat(s / d_0)",
+            minimum=0.0, strict=True),
+    Setting("gains", "compensate", "bool", "", False, "F_c cancels the disturbance it is told (F_c - m d)"),
+)
+
 
 def settings_of(table: str) -> tuple:
-    """The rows of one scenario table, in their declared order."""
-    return tuple(s for s in SETTINGS if s.table == table)
+    """The rows of one scenario table (params, gains or a flight-like one), in their declared order."""
+    return tuple(s for s in MODEL_SETTINGS + SETTINGS if s.table == table)
 
 
 # the fields of usps_flight that no setting fills as it is: the bindings derive them from the tables

@@ -16,7 +16,7 @@ import numpy as np
 from usps import spec
 from usps.settings import flight
 from usps.settings.trajectory import Waypoints
-from usps.validate import UspsError, finite, positive, require, seed, short, suggest, triple
+from usps.validate import UspsError, finite, require, seed, short, suggest, triple
 
 __all__ = ["Gains", "Params", "SimConfig", "Trajectory", "UspsError", "check_state", "initial_state", "short",
            "suggest"]
@@ -37,15 +37,8 @@ class Params:
     J: tuple = _P["J"]
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "m_q", positive("m_q", self.m_q))
-        m_p = finite("m_p", self.m_p)
-        if m_p < 0:
-            raise UspsError("m_p", "must be >= 0")
-        object.__setattr__(self, "m_p", m_p)
-        object.__setattr__(self, "l", positive("l", self.l))
-        object.__setattr__(self, "g", positive("g", self.g))
-        J = triple("J", self.J, positive)
-        object.__setattr__(self, "J", J)
+        for s in spec.settings_of("params"):  # their rows in spec.MODEL_SETTINGS, errors named by the bare key
+            object.__setattr__(self, s.key, flight.check_value(s, getattr(self, s.key), s.key))
 
     def require_payload(self) -> None:
         if not self.m_p > 0:
@@ -86,13 +79,9 @@ class Gains:
         object.__setattr__(self, "equation", int(self.equation))
         if not isinstance(self.saturation, str) or self.saturation not in spec.SATURATIONS:
             raise UspsError("saturation", f"must be one of {', '.join(spec.SATURATIONS)}")
-        for name in spec.GAIN_VECTORS:
-            object.__setattr__(self, name, triple(name, getattr(self, name), positive))
-        alpha = finite("alpha", self.alpha)
-        if not 0 < alpha <= 1:
-            raise UspsError("alpha", "must be in (0, 1]")
-        object.__setattr__(self, "alpha", alpha)
-        object.__setattr__(self, "sat_level", positive("sat_level", self.sat_level))
+        for s in spec.settings_of("gains"):  # their rows in spec.MODEL_SETTINGS, errors named by the bare key
+            if s.kind != "bool":
+                object.__setattr__(self, s.key, flight.check_value(s, getattr(self, s.key), s.key))
         if self.compensate not in (0, 1):  # bool, or the spec's 0 / 1
             raise UspsError("compensate", f"must be true or false, got {short(self.compensate)}")
         object.__setattr__(self, "compensate", bool(self.compensate))

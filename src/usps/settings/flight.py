@@ -17,9 +17,9 @@ from usps import spec
 from usps.validate import UspsError, choice, finite, seed, suggest, switch, triple, whole
 
 
-def check_value(s: spec.Setting, value: object) -> Any:
-    """One setting's value checked by its kind and range, or UspsError naming `table.key`."""
-    name = s.name
+def check_value(s: spec.Setting, value: object, name: str | None = None) -> Any:
+    """One setting's value checked by its kind and range, or UspsError naming `table.key` (or `name`)."""
+    name = s.name if name is None else name
     if s.kind == "choice":
         return choice(name, value, s.choices)
     if s.kind == "bool":
@@ -34,10 +34,9 @@ def check_value(s: spec.Setting, value: object) -> Any:
 
 
 def _in_range(s: spec.Setting, name: str, v: float) -> float:
-    if s.minimum is not None and not (v > s.minimum if s.strict else v >= s.minimum):
-        raise UspsError(name, f"must be {'>' if s.strict else '>='} {s.minimum:g}")
-    if s.maximum is not None and v > s.maximum:
-        raise UspsError(name, f"must be <= {s.maximum:g} {s.unit}".rstrip())
+    low = s.minimum is None or (v > s.minimum if s.strict else v >= s.minimum)
+    if not low or (s.maximum is not None and v > s.maximum):
+        raise UspsError(name, f"must be {s.rule}")
     return v
 
 
@@ -169,15 +168,11 @@ def keys_doc(table: str) -> str:
 def settings_markdown() -> str:
     """The docs' table of every setting (docs/settings.md), from the spec."""
     rows = ["| name | unit | default | rule | what it is |", "|---|---|---|---|---|"]
-    for name, (unit, rule, doc) in spec.PARAM_DOCS.items():
-        rows.append(f"| `params.{name}` | {unit} | {spec.PAPER_PARAMS[name]!r} | {rule} | {doc} |")
-    for name, (unit, rule, doc) in spec.GAIN_DOCS.items():
-        rows.append(f"| `gains.{name}` | {unit} | {spec.PAPER_GAINS[name]!r} | {rule} | {doc} |")
-    for s in spec.SETTINGS:
+    for s in spec.MODEL_SETTINGS + spec.SETTINGS:
         default = "required" if s.default is spec.REQUIRED else f"{s.default!r}"
         rows.append(f"| `{s.name}` | {s.unit} | {default} | {s.rule} | {s.doc} |")
-    return ("# Settings\n\nEvery key of a scenario's tables, generated from `usps.spec` (`SETTINGS`, `PARAM_DOCS`, "
-            "`GAIN_DOCS`; do not edit by hand: `pytest --update-generated -k settings_table` rewrites it). A key is "
+    return ("# Settings\n\nEvery key of a scenario's tables, generated from `usps.spec` (`MODEL_SETTINGS`, "
+            "`SETTINGS`; do not edit by hand: `pytest --update-generated -k settings_table` rewrites it). A key is "
             "set "
             "by the same name in TOML (`[table] key = ...`), on the CLI (`--param key=...`, or `--param table.key=...` "
             "where two tables share a key), as a keyword of `usps.simulate` and `usps.Controller` (`key=...`, or "
