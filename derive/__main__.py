@@ -153,7 +153,8 @@ def flight_checks() -> tuple[list[str], list[str]]:
                 ranges.append(f"{field} > USPS_R({float(s.maximum)!r})")
         elif s.kind == "vector":
             finite += [f"!isfinite({field}[{i}])" for i in range(3)]
-        elif s.kind == "int":
+        elif s.kind == "int":  # an int setting has both bounds (spec.Setting)
+            assert s.minimum is not None and s.maximum is not None, s.name
             ranges.append(f"{field} < {int(s.minimum)} || {field} > {int(s.maximum)}")
         elif s.kind == "choice":
             ranges.append(f"{field} < 0 || {field} > {len(s.choices) - 1}")
