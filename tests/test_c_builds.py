@@ -16,10 +16,11 @@ COMPILERS = ["gcc", pytest.param("clang", marks=[pytest.mark.toolchain, pytest.m
 @pytest.mark.parametrize("single", [False, True], ids=["double", "single"])
 def test_strict_host_build(tmp_path, cc, single):
     flags = STRICT + ["-O2", "-c", f"-I{GENERATED}"] + (["-DUSPS_SINGLE_PRECISION"] if single else [])
-    for src in SOURCES:
-        r = subprocess.run([cc, *flags, str(GENERATED / src), "-o", str(tmp_path / (src + ".o"))],
-                           capture_output=True, text=True)
-        assert r.returncode == 0 and not r.stderr.strip(), f"{cc} {src}:\n{r.stderr}"
+    # one compiler run for every source (objects land in tmp_path); a warning names its file in stderr
+    r = subprocess.run([cc, *flags, *(str(GENERATED / src) for src in SOURCES)], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert r.returncode == 0 and not r.stderr.strip(), f"{cc}:\n{r.stderr[-4000:]}"
+    assert {p.name for p in tmp_path.glob("*.o")} == {src[:-2] + ".o" for src in SOURCES}
 
 
 def test_headers_compile_as_cpp(tmp_path):

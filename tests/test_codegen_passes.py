@@ -99,7 +99,9 @@ def test_every_pass_still_finds_what_it_rewrites_in_casadis_printed_form():
     from derive import codegen, controllers
 
     assert [p.name for p in codegen.PASSES][:3] == ["portable_c", "fused_sincos", "fused_multiply_add"]
-    step = controllers.kernels()[(18, "tanh")][0]  # sin/cos, products, sig^a, guarded pointers, outputs
+    # the (18) whole step alone: sin/cos, products, sig^a, guarded pointers, outputs
+    step = controllers.step_kernel(controllers.command_kernel("payload", 18, "tanh"), controllers.attitude_kernel(),
+                                   "payload", 18, "tanh")
     code, _ = codegen.casadi_c([step], step.name(), step.name())
     for p in codegen.PASSES:
         out = p.rewrite(code)

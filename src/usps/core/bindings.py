@@ -240,20 +240,27 @@ class Lib:
         The argument order of ``reference.control``. qd_derivs: q_d and its 4 derivatives (5×3);
         psi: (ψ_c, ψ̇_c, ψ̈_c); chibar: the PID integrator (UAV controllers); d: known disturbance on q̈.
         """
-        ffi, buf = self.ffi, self.ffi.from_buffer
+        return self._cascade("control", params, gains, x, qd_derivs, psi, chibar, d)
+
+    def _cascade(self, kind: str, params: Params, gains: Gains, x: npt.ArrayLike, qd_derivs: npt.ArrayLike,
+                 psi: npt.ArrayLike, chibar: npt.ArrayLike, d: npt.ArrayLike) -> tuple[int, Outputs]:
+        """usps_<kind>_payload or usps_<kind>_uav (kind: control, the whole step, or command, the position loop)
+        on checked arrays; the outputs of its usps_<kind> struct by name."""
+        buf = self.ffi.from_buffer
         _require(params, Params, "params")
         _require(gains, Gains, "gains")
-        x = _array("x", x, (self._state_size(gains),), self.dtype)
-        chibar = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype)
-        d = _array("d", d, (3,), self.dtype)
-        out = ffi.new("usps_control*")
+        xs = _array("x", x, (self._state_size(gains),), self.dtype)
+        cb = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype)
+        ds = _array("d", d, (3,), self.dtype)
+        out = self.ffi.new(f"usps_{kind}*")
         p, k, r = self.params(params), self.gains(gains), self.reference(qd_derivs, psi)
         if gains.has_payload:
-            status = self.lib.usps_control_payload(p, k, r, buf("usps_real[]", x), buf("usps_real[]", d), out)
+            status = getattr(self.lib, f"usps_{kind}_payload")(p, k, r, buf("usps_real[]", xs), buf("usps_real[]", ds),
+                                                               out)
         else:
-            status = self.lib.usps_control_uav(p, k, r, buf("usps_real[]", x), buf("usps_real[]", chibar),
-                                               buf("usps_real[]", d), out)
-        return status, self._unpack(out, "usps_control")
+            status = getattr(self.lib, f"usps_{kind}_uav")(p, k, r, buf("usps_real[]", xs), buf("usps_real[]", cb),
+                                                           buf("usps_real[]", ds), out)
+        return status, self._unpack(out, f"usps_{kind}")
 
     def _control_fields(self, struct: str = "usps_control") -> list[tuple[str, int]]:
         return [(f[0], f[1].type.length if f[1].type.kind == "array" else 1) for f in self.ffi.typeof(struct).fields]
@@ -266,20 +273,7 @@ class Lib:
                 psi: npt.ArrayLike = (0.0, 0.0, 0.0), chibar: npt.ArrayLike = (0.0, 0.0, 0.0),
                 d: npt.ArrayLike = (0.0, 0.0, 0.0)) -> tuple[int, Outputs]:
         """The position loop alone (usps_command_*): (status, {Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar})."""
-        ffi, buf = self.ffi, self.ffi.from_buffer
-        _require(params, Params, "params")
-        _require(gains, Gains, "gains")
-        x = _array("x", x, (self._state_size(gains),), self.dtype)
-        chibar = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype)
-        d = _array("d", d, (3,), self.dtype)
-        out = ffi.new("usps_command*")
-        p, k, r = self.params(params), self.gains(gains), self.reference(qd_derivs, psi)
-        if gains.has_payload:
-            status = self.lib.usps_command_payload(p, k, r, buf("usps_real[]", x), buf("usps_real[]", d), out)
-        else:
-            status = self.lib.usps_command_uav(p, k, r, buf("usps_real[]", x), buf("usps_real[]", chibar),
-                                               buf("usps_real[]", d), out)
-        return status, self._unpack(out, "usps_command")
+        return self._cascade("command", params, gains, x, qd_derivs, psi, chibar, d)
 
     def attitude(self, params: Params, gains: Gains, Theta: npt.ArrayLike, omega: npt.ArrayLike,
                  command: dict) -> tuple[int, Outputs]:
