@@ -54,13 +54,6 @@ def positive(name: str, value: object) -> float:
     return out
 
 
-def nonnegative(name: str, value: object) -> float:
-    out = finite(name, value)
-    if out < 0:
-        raise UspsError(name, "must be >= 0")
-    return out
-
-
 def triple(name: str, value: object, check: Callable[[str, object], float]) -> tuple[float, float, float]:
     """A number (the same on each axis) or 3 numbers (x, y, z), each checked as name[i]."""
     if isinstance(value, numbers.Real) and not isinstance(value, bool):

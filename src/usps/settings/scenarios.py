@@ -105,18 +105,6 @@ def override(sc: Scenario, values: dict) -> Scenario:
     return dataclasses.replace(sc, params=params, gains=gains, flight=flight, **top)
 
 
-def split_overrides(values: dict) -> tuple:
-    """Parameter and gain overrides by name as (params, gains); any other name is refused, with a suggestion."""
-    params: dict[str, Any] = {}
-    gains: dict[str, Any] = {}
-    for k, v in values.items():
-        table, key = resolve(k)
-        if table not in ("params", "gains"):
-            raise UspsError(k, "is not a parameter or gain")
-        (params if table == "params" else gains)[key] = v
-    return params, gains
-
-
 def builtin_names() -> list:
     """The names of the built-in scenarios (src/usps/settings/scenarios/*.toml)."""
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
