@@ -87,3 +87,26 @@ def test_controller_flies_waypoints_given_in_python():
     assert np.allclose(ctrl.reference(2.0), route.eval(2.0), rtol=0, atol=1e-12)  # C and NumPy evaluators
     res = sim.simulate("fig3a", "pd", trajectory=route, duration=20.0)
     assert res.ok and np.abs(res.position[-1] - [1, 0, 1.5]).max() < 0.01
+
+
+ROUTE = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]]
+# the bindings cache the C table of recent routes; a struct that points to one must own it past eviction
+OTHER_ROUTES = """
+for k in range(bindings._KEEP + 44):
+    bindings.lib().reference_at(usps.Waypoints([[0, 0, 0], [k + 2.0, 0, 0]], times=[0, 3]), 1.0)
+gc.collect()
+"""
+
+
+def test_a_controllers_route_outlives_the_bindings_cache():
+    import gc  # noqa: F401 (used by OTHER_ROUTES)
+
+    from usps.core import bindings  # noqa: F401
+
+    ctrl = usps.Controller("fig2a", "pd", trajectory=usps.Waypoints(ROUTE, times=[0, 2, 4]))
+    x = np.zeros(16)
+    before = ctrl.step(1.0, x)
+    exec(OTHER_ROUTES)
+    after = ctrl.step(1.0, x)
+    assert after[0] == before[0] and np.array_equal(after[1], before[1])
+    assert np.allclose(ctrl.reference(1.0), usps.Waypoints(ROUTE, times=[0, 2, 4]).eval(1.0), rtol=1e-12, atol=1e-12)

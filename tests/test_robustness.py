@@ -383,3 +383,31 @@ def test_batch_from_several_threads_equals_serial():
         t.join()
     for a, b in zip(serial, results):
         assert np.array_equal(a["x_final"], b["x_final"]) and np.array_equal(a["status"], b["status"])
+
+
+# a struct that points to a waypoint table owns it: under valgrind, no read of freed memory after the cache of
+# recent tables (made small here, so that it is cheap to evict) has dropped the controller's
+VALGRIND_ROUTE = """
+import gc
+import numpy as np
+import usps
+from usps.core import bindings
+bindings._KEEP = 2
+ctrl = usps.Controller("fig2a", "pd", trajectory=usps.Waypoints([[0, 0, 0], [1, 0, 0]], times=[0, 2]))
+sims = [bindings.lib().sim_config(usps.SimConfig(trajectory=usps.Waypoints([[0, 0, 0], [0, 1, 0]], times=[0, 2])))]
+for k in range(6):
+    bindings.lib().reference_at(usps.Waypoints([[0, 0, 0], [k + 2.0, 0, 0]], times=[0, 3]), 1.0)
+gc.collect()
+print("F", ctrl.step(1.0, np.zeros(16))[0])
+r = bindings.lib().ffi.new("usps_reference*")
+print("eval", bindings.lib().lib.usps_trajectory_eval(bindings.lib().ffi.addressof(sims[0], "traj"), 1.0, r))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.toolchain
+def test_waypoint_tables_live_as_long_as_their_structs_under_valgrind(tmp_path):
+    assert shutil.which("valgrind"), "valgrind missing: `make test` installs it"
+    r, errors = _memcheck_errors_in_usps(VALGRIND_ROUTE, tmp_path)
+    assert "F " in r.stdout and "eval 0" in r.stdout, r.stdout + r.stderr[-2000:]
+    assert errors == []

@@ -7,6 +7,7 @@ The C calls release the GIL (cffi does so for every call), so batches can run on
 from __future__ import annotations
 
 import importlib
+import weakref
 from collections.abc import Callable, Sequence
 from types import ModuleType
 from typing import Any
@@ -51,6 +52,8 @@ class Lib:
         self.precision = precision
         self._casadi: dict[str, tuple[list[tuple[int, int]], list[tuple[int, int]]]] = {}
         self._tables: dict[Waypoints, CData] = {}
+        # what a struct points to, kept alive as long as the struct: C holds pointers, cffi owns only what it made
+        self._owned: weakref.WeakKeyDictionary[CData, list[CData]] = weakref.WeakKeyDictionary()
 
     # --- CasADi-convention functions (dynamics) ---------------------------------------
 
@@ -146,7 +149,9 @@ class Lib:
         """A usps_trajectory struct of a validated Trajectory (sinusoid family) or Waypoints."""
         s = self.ffi.new("usps_trajectory*")
         if isinstance(t, Waypoints):
-            s.waypoints = self._waypoints(t)
+            table = self._waypoints(t)
+            s.waypoints = table
+            self._own(s, table)
             return s
         for name in spec.TRAJECTORY_VECTORS:
             setattr(s, name, list(getattr(t, name)))
@@ -154,9 +159,16 @@ class Lib:
             setattr(s, name, getattr(t, name))
         return s
 
+    def _own(self, owner: CData, *parts: CData) -> None:
+        """owner (a cffi struct or array) keeps parts alive, and everything they keep."""
+        kept = self._owned.setdefault(owner, [])
+        for part in parts:
+            kept.append(part)
+            kept.extend(self._owned.get(part, ()))
+
     def _waypoints(self, w: Waypoints) -> CData:
-        """The usps_waypoints table of a Waypoints, kept alive here while the struct that points to it is used
-        (the last _KEEP distinct references)."""
+        """The usps_waypoints table of a Waypoints (the last _KEEP distinct routes are cached; a struct that
+        points to one owns it, see _own)."""
         table = self._tables.get(w)
         if table is None:
             table = self.ffi.new("usps_waypoints*")
@@ -188,7 +200,9 @@ class Lib:
         s.gains = self.gains(cfg.gains)[0]
         if cfg.estimator is not None and cfg.estimator.observer:  # the observer's choice: F_c cancels d_hat or not
             s.gains.compensate = int(cfg.estimator.compensate)
-        s.traj = self.trajectory(cfg.trajectory)[0]
+        traj = self.trajectory(cfg.trajectory)
+        s.traj = traj[0]
+        self._own(s, traj)
         s.d = list(cfg.disturbance)
         s.thrust_max = cfg.thrust_max
         s.torque_max = list(cfg.torque_max)
@@ -365,7 +379,9 @@ class Lib:
             raise UspsError("cfgs", f"must hold 1 or n_runs = {n_runs} configs, got {len(cfgs)}")
         arr = self.ffi.new("usps_sim_config[]", len(cfgs))
         for i, c in enumerate(cfgs):
-            arr[i] = self.sim_config(c)[0]
+            one = self.sim_config(c)
+            arr[i] = one[0]
+            self._own(arr, one)
         out: dict[str, np.ndarray] = {"x_final": np.zeros((n_runs, n_x), dtype=self.dtype),
                                       "status": np.zeros(n_runs, dtype=np.intc),
                "stop_step": np.zeros(n_runs, dtype=np.intc), "max_swing": np.zeros(n_runs, dtype=self.dtype),
@@ -412,7 +428,7 @@ class Lib:
 _CALL_ERRORS = {spec.STATUS_CODE[n] for n in ("USPS_E_NULL", "USPS_E_PARAM", "USPS_E_GAIN", "USPS_E_CONFIG")}
 
 
-_KEEP = 256  # waypoint tables kept alive per Lib
+_KEEP = 256  # waypoint tables cached per Lib
 
 
 def _require(value: object, cls: type, name: str) -> None:
