@@ -1,11 +1,14 @@
 """usps.Controller: built once, stepped from an external loop; the same commands as the simulator."""
 
+import contextlib
+
 import numpy as np
 import pytest
 
 import usps
 from usps import sim, spec
 from usps.settings.config import UspsError
+from usps.validate import UspsWarning
 
 CASES = [(sc, c) for sc, fam in (("fig2a", "payload"), ("fig3b", "uav")) for c in spec.controllers_of(fam)]
 
@@ -110,3 +113,95 @@ def test_a_controllers_route_outlives_the_bindings_cache():
     after = ctrl.step(1.0, x)
     assert after[0] == before[0] and np.array_equal(after[1], before[1])
     assert np.allclose(ctrl.reference(1.0), usps.Waypoints(ROUTE, times=[0, 2, 4]).eval(1.0), rtol=1e-12, atol=1e-12)
+
+
+LOOP = {"loop": {"control_rate_hz": 100.0}}
+# the scenario tables the controller side of a tick reads, alone and together; (base scenario, controller, tables)
+TABLE_CASES = {
+    "controller_model": ("fig2a", "nested-sat", {**LOOP, "controller_model": {"m_p": 0.25, "l": 0.9}}),
+    "unknown_disturbance": ("fig2a", "pd", {**LOOP, "disturbance": {"constant": [0.3, -0.2, 0.1], "known": False}}),
+    "known_disturbance": ("fig3b", "pid", {**LOOP, "disturbance": {"constant": [0.3, -0.2, 0.1], "known": True}}),
+    "observer": ("fig2a", "sat-pd", {**LOOP, "estimator": {"disturbance": "observer", "bandwidth": 8.0},
+                                     "disturbance": {"constant": [0.3, 0.0, -0.2], "known": False}}),
+    "command_filter": ("fig2a", "nested-sat2", {**LOOP, "commands": {"derivatives": "filter"}}),
+    "noise": ("fig2a", "pd", {**LOOP, "noise": {"position": 0.01, "swing": 0.01, "seed": 3}}),
+    "pid_all": ("fig3b", "pid", {**LOOP, "estimator": {"disturbance": "observer"},
+                                 "commands": {"derivatives": "filter"}, "controller_model": {"m_q": 1.2},
+                                 "noise": {"velocity": 0.02},
+                                 "disturbance": {"constant": [0.1, 0.2, 0.0], "known": False}}),
+}
+COMMAND = ("Fc", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "F", "tau")
+
+
+def _scenario(base, tables):
+    import tomllib
+
+    data = tomllib.loads((usps.settings.scenarios.BUILTIN_DIR / f"{base}.toml").read_text())
+    return usps.settings.scenarios.from_dict(base, {**data, **tables})
+
+
+@pytest.mark.parametrize("case", sorted(TABLE_CASES))
+def test_the_controller_runs_the_simulators_tick_for_every_table(case):
+    """Fed what the simulator's controller measured at each tick, the Controller commands what it commanded: the same
+    controller model, disturbance, observer estimate and filtered attitude command."""
+    base, controller, tables = TABLE_CASES[case]
+    sc = _scenario(base, tables)
+    res = sim.simulate(sc, controller, duration=0.5, dt=0.01, sample_dt=0.01)
+    # the loop's own tables are the external loop's: said, not silently dropped
+    with pytest.warns(UspsWarning, match=r"\[noise\] are the simulated loop's") if "noise" in tables else \
+            contextlib.nullcontext():
+        ctrl = usps.Controller(sc, controller)
+    n = len(ctrl.state_names)
+    measured = res.log("measured")[:, :n]
+    assert ("noise" not in tables) == np.array_equal(measured, res.x[:, :n])
+    for k in range(len(res.t)):
+        F, tau = ctrl.step(res.t[k], measured[k])
+        out = ctrl.outputs
+        for name in COMMAND:
+            logged = res.log(name)[k]
+            if k == 0:  # the first tick owes nothing to the time between steps
+                assert np.array_equal(out[name], logged), (name, k)
+            else:  # later ones: the Controller's h is t_k - t_(k-1), the simulator's the exact period
+                assert np.allclose(out[name], logged, rtol=1e-9, atol=1e-12), (name, k)
+        assert F == out["F"][0] and np.array_equal(tau, out["tau"])
+    if case == "observer":  # (with a model error, as in pid_all, the estimate holds that too)
+        d = np.array(tables["disturbance"]["constant"])
+        assert np.linalg.norm(ctrl.disturbance - d) < 0.3 * np.linalg.norm(d)  # the estimate has converged a part
+
+
+def test_the_controller_is_told_the_scenarios_disturbance_only_when_known():
+    _, _, tables = TABLE_CASES["unknown_disturbance"]
+    x = np.zeros(16)
+    unknown = usps.Controller(_scenario("fig2a", tables), "pd")
+    unknown.step(0.0, x)
+    assert np.array_equal(unknown.disturbance, np.zeros(3))
+    known = usps.Controller(_scenario("fig2a", {"disturbance": {"constant": [0.3, -0.2, 0.1]}}), "pd")
+    known.step(0.0, x)
+    assert np.array_equal(known.disturbance, [0.3, -0.2, 0.1])
+    told_none = known.step(0.01, x, d=[0.0, 0.0, 0.0])[1]  # d enters the attitude command's derivatives
+    assert np.array_equal(known.disturbance, np.zeros(3))
+    assert not np.array_equal(told_none, known.step(0.02, x)[1])
+    assert np.array_equal(known.disturbance, [0.3, -0.2, 0.1])
+
+
+def test_time_does_not_go_back_into_the_integrator():
+    ctrl = usps.Controller("fig3b", "pid")
+    x = np.zeros(spec.N_UAV_STATE)
+    for t in (0.0, 1.0):
+        ctrl.step(t, x)
+    before = ctrl.integrator
+    with pytest.raises(UspsError, match="t = 0.5 s must be later than the last step's 1 s"):
+        ctrl.step(0.5, x)
+    assert np.array_equal(ctrl.integrator, before)
+    ctrl.step(1.0, x)  # the same instant again: evaluated, nothing integrated
+    assert np.array_equal(ctrl.integrator, before)
+    ctrl.reset()
+    ctrl.step(0.5, x)
+    assert np.all(ctrl.integrator == 0)
+    filtered = usps.Controller(_scenario("fig3b", {**LOOP, "commands": {"derivatives": "filter"}}), "pid")
+    filtered.step(0.0, x)
+    with pytest.raises(UspsError, match="advance once per step"):
+        filtered.step(0.0, x)
+    with pytest.raises(UspsError, match="d is estimated by the scenario's observer"):
+        usps.Controller(_scenario("fig3b", {**LOOP, "estimator": {"disturbance": "observer"}}), "pid").step(
+            0.0, x, d=[0, 0, 0])

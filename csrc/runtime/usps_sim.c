@@ -378,17 +378,17 @@ typedef struct {
 
 typedef struct {
   const usps_sim_config* cfg;
-  const usps_params* believed;  /* the controller's model */
-  usps_real d_told[3], pv[USPS_N_PARAMS], wind[3];
+  usps_real pv[USPS_N_PARAMS], wind[3];
   uint64_t noise_key[2], wind_key[2];
   int has_payload, n_plant, n_x, n_ext, ticks, lag, noisy, turbulent, dragged;
   command queue[USPS_MAX_DELAY + 1]; /* ring of the commands in flight */
   const command* applied;
   usps_real measured[USPS_N_PAYLOAD_STATE];
   gust g;
-  usps_observer obs;
-  usps_command_filter cf;
+  usps_flight_controller fc;  /* the estimators and the disturbance the controller is told */
 } flight_loop;
+
+static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_controller* fc);
 
 static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t stream, usps_real dt) {
   const usps_flight* f = &cfg->flight;
@@ -399,8 +399,6 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
   lp->n_x = lp->n_plant + USPS_N_CHIBAR;
   lp->lag = f->actuators && f->motor_time_constant > 0;
   lp->n_ext = lp->n_x + (lp->lag ? USPS_N_ROTORS : 0);
-  lp->believed = f->controller_model ? &f->controller_params : &cfg->params;
-  for (i = 0; i < 3; ++i) lp->d_told[i] = f->disturbance_unknown ? USPS_R(0.0) : cfg->d[i];
   USPS_PARAMS_PACK(lp->pv, &cfg->params);
   lp->noise_key[0] = f->noise_seed;
   lp->noise_key[1] = stream;
@@ -417,8 +415,7 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
     lp->ticks = (int)m;
   }
   lp->applied = &lp->queue[0];
-  usps_observer_reset(&lp->obs);
-  usps_command_filter_reset(&lp->cf);
+  flight_controller_reset(cfg, &lp->fc);
   for (i = 0; i < 3; ++i) lp->wind[i] = f->wind_mean[i];
   lp->turbulent = f->turbulence > 0;
   if (lp->turbulent) {
@@ -428,19 +425,136 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
   return USPS_OK;
 }
 
-static int command_of(const usps_sim_config* cfg, command* out);
+/* The controller's model: the plant's parameters unless [controller_model] gives it others. */
+static const usps_params* believed(const usps_sim_config* cfg) {
+  return cfg->flight.controller_model ? &cfg->flight.controller_params : &cfg->params;
+}
 
-static int controller_at(const flight_loop* lp, usps_real t, const usps_real* x_seen, const usps_real* chibar,
-                         command* out) {
-  const usps_sim_config* cfg = lp->cfg;
+static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_controller* fc) {
+  int i;
+  usps_observer_reset(&fc->obs);
+  usps_command_filter_reset(&fc->cf);
+  for (i = 0; i < 3; ++i) fc->d[i] = cfg->flight.disturbance_unknown ? USPS_R(0.0) : cfg->d[i];
+}
+
+/* The whole controller step on what it measures, by its model, with the disturbance d it is told. */
+static int control_at(const usps_sim_config* cfg, const usps_real* d, usps_real t, const usps_real* x_seen,
+                      const usps_real* chibar, usps_control* out) {
   usps_reference r;
   int status = usps_trajectory_eval(&cfg->traj, t, &r);
   if (status != USPS_OK) return status;
-  status = lp->has_payload
-               ? usps_control_payload_prechecked(lp->believed, &cfg->gains, &r, x_seen, lp->d_told, &out->c)
-               : usps_control_uav_prechecked(lp->believed, &cfg->gains, &r, x_seen, chibar, lp->d_told, &out->c);
+  return usps_controller_has_payload(cfg->gains.controller)
+             ? usps_control_payload_prechecked(believed(cfg), &cfg->gains, &r, x_seen, d, out)
+             : usps_control_uav_prechecked(believed(cfg), &cfg->gains, &r, x_seen, chibar, d, out);
+}
+
+/* The loops one by one, as firmware with the command filter runs them: position loop, filter, attitude loop. */
+static int filtered_control_at(const usps_sim_config* cfg, usps_command_filter* cf, const usps_real* d, usps_real t,
+                               usps_real h, const usps_real* x_seen, const usps_real* chibar, usps_control* out) {
+  const usps_params* p = believed(cfg);
+  usps_reference r;
+  usps_command cmd;
+  usps_torque torque;
+  int payload = usps_controller_has_payload(cfg->gains.controller);
+  int i, status = usps_trajectory_eval(&cfg->traj, t, &r);
+  int theta = payload ? USPS_P_PHI : USPS_U_PHI, omega = payload ? USPS_P_WX : USPS_U_WX;
   if (status != USPS_OK) return status;
-  return command_of(cfg, out);
+  status = payload ? usps_position_payload(p, &cfg->gains, &r, x_seen, d, &cmd)
+                   : usps_position_uav(p, &cfg->gains, &r, x_seen, chibar, d, &cmd);
+  if (status == USPS_OK) status = usps_command_filter_step(cf, &cmd, h, cfg->flight.filter_bandwidth);
+  if (status == USPS_OK) status = usps_attitude(p, &cfg->gains, x_seen + theta, x_seen + omega, &cmd, &torque);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < 3; ++i) {
+    out->Fc[i] = cmd.Fc[i];
+    out->theta_c[i] = cmd.theta_c[i];
+    out->dtheta_c[i] = cmd.dtheta_c[i];
+    out->ddtheta_c[i] = cmd.ddtheta_c[i];
+    out->dchibar[i] = cmd.dchibar[i];
+    out->tau_hat[i] = torque.tau_hat[i];
+    out->tau[i] = torque.tau[i];
+  }
+  out->F = cmd.F;
+  return USPS_OK;
+}
+
+/* A tick's controller side: the observer's update, then the controller (through the filter when it is on). */
+static int flight_controller_step(const usps_sim_config* cfg, usps_flight_controller* fc, usps_real t, usps_real h,
+                                  const usps_real* x_seen, const usps_real* chibar, usps_control* out) {
+  const usps_flight* f = &cfg->flight;
+  int i, status;
+  if (f->observer) {
+    int v = usps_controller_has_payload(cfg->gains.controller) ? USPS_P_VQX : USPS_U_VQX;
+    status = usps_observer_update(&fc->obs, x_seen + v, h, f->observer_bandwidth);
+    if (status != USPS_OK) return status;
+    for (i = 0; i < 3; ++i) fc->d[i] = fc->obs.dhat[i];
+  }
+  return f->command_filter ? filtered_control_at(cfg, &fc->cf, fc->d, t, h, x_seen, chibar, out)
+                           : control_at(cfg, fc->d, t, x_seen, chibar, out);
+}
+
+static int flight_controller_applied(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_real* x_seen,
+                                     usps_real F_applied) {
+  return cfg->flight.observer ? usps_observer_predict(&fc->obs, believed(cfg),
+                                                      usps_controller_has_payload(cfg->gains.controller), x_seen,
+                                                      F_applied)
+                              : USPS_OK;
+}
+
+int usps_flight_controller_reset(const usps_sim_config* cfg, usps_flight_controller* fc) {
+  int status = usps_sim_check(cfg);
+  if (status == USPS_OK && fc == NULL) status = USPS_E_NULL;
+  if (status == USPS_OK) flight_controller_reset(cfg, fc);
+  return status;
+}
+
+static int all_finite(const usps_real* v, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (!isfinite(v[i])) return 0;
+  }
+  return 1;
+}
+
+int usps_flight_controller_step(const usps_sim_config* cfg, usps_flight_controller* fc, usps_real t, usps_real h,
+                                const usps_real* x_measured, const usps_real* chibar, usps_control* out) {
+  usps_flight_controller next;
+  usps_control c;
+  int payload, status = usps_sim_check(cfg);
+  if (status != USPS_OK) return status;
+  payload = usps_controller_has_payload(cfg->gains.controller);
+  if (fc == NULL || x_measured == NULL || out == NULL || (!payload && chibar == NULL)) return USPS_E_NULL;
+  if (!isfinite(t) || !isfinite(h) || !all_finite(x_measured, payload ? USPS_N_PAYLOAD_STATE : USPS_N_UAV_STATE) ||
+      (!payload && !all_finite(chibar, USPS_N_CHIBAR)) || !all_finite(fc->d, 3)) {
+    return USPS_E_NONFINITE;
+  }
+  next = *fc;
+  status = flight_controller_step(cfg, &next, t, h, x_measured, chibar, &c);
+  if (status != USPS_OK) return status;
+  *fc = next;
+  *out = c;
+  return USPS_OK;
+}
+
+int usps_flight_controller_applied(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_real* x_measured,
+                                   usps_real F_applied) {
+  int status = usps_sim_check(cfg);
+  if (status != USPS_OK) return status;
+  if (fc == NULL || x_measured == NULL) return USPS_E_NULL;
+  if (!isfinite(F_applied) ||
+      !all_finite(x_measured, usps_controller_has_payload(cfg->gains.controller) ? USPS_N_PAYLOAD_STATE
+                                                                                : USPS_N_UAV_STATE)) {
+    return USPS_E_NONFINITE;
+  }
+  return flight_controller_applied(cfg, fc, x_measured, F_applied);
+}
+
+static int command_of(const usps_sim_config* cfg, command* out);
+
+/* The continuous loop's command: the controller at every stage, on the true state. */
+static int controller_at(const flight_loop* lp, usps_real t, const usps_real* x, const usps_real* chibar,
+                         command* out) {
+  int status = control_at(lp->cfg, lp->fc.d, t, x, chibar, &out->c);
+  return status != USPS_OK ? status : command_of(lp->cfg, out);
 }
 
 /* The wrench a controller output hands to the actuators: thrust_max / torque_max, then the allocation. */
@@ -450,35 +564,6 @@ static int command_of(const usps_sim_config* cfg, command* out) {
   if (cfg->thrust_max > 0 && out->F > cfg->thrust_max) out->F = cfg->thrust_max;
   for (i = 0; i < 3; ++i) out->tau[i] = clip(out->c.tau[i], cfg->torque_max[i]);
   return cfg->flight.actuators ? usps_allocate(&cfg->flight.quad, out->F, out->tau, &out->rotors) : USPS_OK;
-}
-
-/* The loops one by one, as firmware with the command filter runs them: position loop, filter, attitude loop. */
-static int filtered_controller_at(flight_loop* lp, usps_real t, const usps_real* x_seen, const usps_real* chibar,
-                                  command* out) {
-  const usps_sim_config* cfg = lp->cfg;
-  usps_reference r;
-  usps_command cmd;
-  usps_torque torque;
-  int i, status = usps_trajectory_eval(&cfg->traj, t, &r);
-  int theta = lp->has_payload ? USPS_P_PHI : USPS_U_PHI, omega = lp->has_payload ? USPS_P_WX : USPS_U_WX;
-  if (status != USPS_OK) return status;
-  status = lp->has_payload ? usps_position_payload(lp->believed, &cfg->gains, &r, x_seen, lp->d_told, &cmd)
-                           : usps_position_uav(lp->believed, &cfg->gains, &r, x_seen, chibar, lp->d_told, &cmd);
-  if (status == USPS_OK) status = usps_command_filter_step(&lp->cf, &cmd, cfg->flight.control_period,
-                                                           cfg->flight.filter_bandwidth);
-  if (status == USPS_OK) status = usps_attitude(lp->believed, &cfg->gains, x_seen + theta, x_seen + omega, &cmd, &torque);
-  if (status != USPS_OK) return status;
-  for (i = 0; i < 3; ++i) {
-    out->c.Fc[i] = cmd.Fc[i];
-    out->c.theta_c[i] = cmd.theta_c[i];
-    out->c.dtheta_c[i] = cmd.dtheta_c[i];
-    out->c.ddtheta_c[i] = cmd.ddtheta_c[i];
-    out->c.dchibar[i] = cmd.dchibar[i];
-    out->c.tau_hat[i] = torque.tau_hat[i];
-    out->c.tau[i] = torque.tau[i];
-  }
-  out->c.F = cmd.F;
-  return command_of(cfg, out);
 }
 
 /* A control tick: measure (state + noise), estimate d, run the controller, queue its command, advance (31)'s
@@ -493,25 +578,17 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
     if (lp->noisy && i % 4 == 0) gaussians(lp->noise_key, USPS_CHANNEL_NOISE, (uint64_t)k, i / 4, z);
     lp->measured[i] = lp->noisy ? x[i] + f->noise[i] * z[i % 4] : x[i];
   }
-  if (f->observer) {
-    status = usps_observer_update(&lp->obs, lp->measured + (lp->has_payload ? USPS_P_VQX : USPS_U_VQX),
-                                  f->control_period, f->observer_bandwidth);
-    if (status != USPS_OK) return status;
-    for (i = 0; i < 3; ++i) lp->d_told[i] = lp->obs.dhat[i];
-  }
-  status = f->command_filter ? filtered_controller_at(lp, t, lp->measured, x + lp->n_plant, cmd)
-                             : controller_at(lp, t, lp->measured, x + lp->n_plant, cmd);
+  status = flight_controller_step(lp->cfg, &lp->fc, t, f->control_period, lp->measured, x + lp->n_plant, &cmd->c);
+  if (status == USPS_OK) status = command_of(lp->cfg, cmd);
   if (status != USPS_OK) return status;
   if (k == 0) {
     for (i = 1; i < depth; ++i) lp->queue[i] = lp->queue[0];
   }
   /* the slot after this one holds the command of tick k - delay_periods (or tick 0's) */
   lp->applied = &lp->queue[(k + 1) % depth];
-  if (f->observer) {
-    status = usps_observer_predict(&lp->obs, lp->believed, lp->has_payload, lp->measured,
-                                   f->actuators ? lp->applied->rotors.F : lp->applied->F);
-    if (status != USPS_OK) return status;
-  }
+  status = flight_controller_applied(lp->cfg, &lp->fc, lp->measured,
+                                     f->actuators ? lp->applied->rotors.F : lp->applied->F);
+  if (status != USPS_OK) return status;
   return lp->has_payload ? USPS_OK : usps_integrator_step(x + lp->n_plant, cmd->c.dchibar, f->control_period, NULL);
 }
 

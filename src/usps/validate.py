@@ -9,6 +9,7 @@ from __future__ import annotations
 import difflib
 import math
 import numbers
+import warnings
 from collections.abc import Callable, Iterable
 from typing import Any
 
@@ -20,6 +21,15 @@ class UspsError(ValueError):
         self.field = field_name
         self.rule = rule
         super().__init__(f"{field_name} {rule}")
+
+
+class UspsWarning(UserWarning):
+    """A setting that can have no effect where it is given: it is kept, and said once, by field name."""
+
+
+def warn(field_name: str, rule: str) -> None:
+    """Warn (UspsWarning) that a field has no effect, in the words of an UspsError: `field rule`."""
+    warnings.warn(UspsWarning(f"{field_name} {rule}"), stacklevel=3)
 
 
 def short(value: object, limit: int = 40) -> str:

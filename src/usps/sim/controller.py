@@ -1,14 +1,15 @@
 """`usps.Controller`: the generated controller, built once, stepped from any simulator's loop.
 
-Everything a step needs (the C structs of parameters, gains and trajectory, the state and output buffers)
-is made and checked once in the constructor; a step is a copy of the state into C memory, the generated
-reference evaluator and one prechecked controller call.
+Everything a step needs (the C configuration with the trajectory, the estimators' state, the buffers) is made and
+checked once in the constructor; a step copies the measured state into C memory and makes one call of
+``usps_flight_controller_step``, the function the simulator's own control tick calls: the same controller model
+([controller_model]), the same disturbance ([disturbance] known, or the [estimator] observer's estimate) and the
+same command filter ([commands]) as ``usps.simulate``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import numbers
 import os
 from typing import Any
 
@@ -20,89 +21,138 @@ from usps.core import bindings
 from usps.settings import scenarios
 from usps.settings.config import SimConfig, Trajectory
 from usps.settings.trajectory import Waypoints
-from usps.validate import UspsError, short
+from usps.validate import UspsError, finite, short, warn
+
+# what the controller side of a tick reads: the scenario's other tables (rate, delay, sensors, plant, actuators)
+# belong to the loop that calls step()
+CONTROLLER_TABLES = ("params", "gains", "controller_model", "estimator", "commands", "")
+_LOOP_ONLY_TOP = ("thrust_max", "torque_max", "stop_on_slack")
+_LOOP_TABLES = ("wind", "drag", "noise", "actuators")
 
 
 class Controller:
     """The cascade controller of a scenario, for an external loop.
 
     ``Controller("fig2a", "nested-sat", kc1=3.0, m_p=0.25)``: a built-in name, a TOML path or a Scenario,
-    then the controller name and overrides of parameters, gains and the disturbance by their names (as
-    ``usps.simulate`` and ``usps simulate --param`` take them; J or Jxx, Jyy, Jzz for the inertia);
-    ``trajectory=`` a Waypoints or Trajectory to fly instead of the scenario's reference.
-    ``step(t, x)`` takes the plant state (the 16-entry slung-payload layout ``spec.PAYLOAD_STATE``, or the
+    then the controller name and overrides of parameters, gains, the disturbance and the estimator / command filter
+    settings by their names (as ``usps.simulate`` and ``usps simulate --param`` take them; J or Jxx, Jyy, Jzz for the
+    inertia); ``trajectory=`` a Waypoints or Trajectory to fly instead of the scenario's reference.
+    ``step(t, x)`` takes the measured plant state (the 16-entry slung-payload layout ``spec.PAYLOAD_STATE``, or the
     12-entry UAV layout) and returns ``(F, tau)``: the thrust (N) and the body torque (N m, 3 entries).
-    The PID integrator of (31) lives here: it advances by the time between steps; ``reset()`` clears it.
+    It runs what the simulator's control tick runs: the scenario's [controller_model], its [disturbance]
+    (``known = false``: the controller is told none), the [estimator] observer and the [commands] filter, each
+    advanced by the time since the previous step. The PID integrator of (31) lives here too; ``reset()`` clears
+    all of it. Time must not go back: a step at an earlier t than the last is refused.
     """
 
     def __init__(self, scenario: str | os.PathLike[str] | scenarios.Scenario, controller: str | None = None, *,
                  trajectory: Trajectory | Waypoints | None = None, precision: str = "double", **overrides: Any) -> None:
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
-        for name in overrides:  # the names simulate() takes; those of the flight-like loop are the loop's
+        for name in overrides:  # the names simulate() takes; the loop's own are the external loop's business
             table, _ = scenarios.resolve(name) if name not in scenarios.FLIGHT_TABLES else (name, "")
-            if table not in ("params", "gains", "") or name in ("thrust_max", "torque_max", "stop_on_slack"):
+            if table not in CONTROLLER_TABLES or name in _LOOP_ONLY_TOP or name in ("loop", "control_rate_hz"):
                 raise UspsError(name, "has no effect on a Controller: it is a setting of the simulated loop "
                                       "(the external loop sets its rate, delay, sensors and actuators)")
-        self.config: SimConfig = scenarios.override(sc, overrides).config(controller)
+        if trajectory is not None and not isinstance(trajectory, (Trajectory, Waypoints)):
+            raise UspsError("trajectory", f"must be a Waypoints or a Trajectory, got {short(trajectory)}")
+        config: SimConfig = scenarios.override(sc, overrides).config(controller)
         if trajectory is not None:  # a Waypoints or Trajectory instead of the scenario's reference
-            self.config = dataclasses.replace(self.config, trajectory=trajectory)
+            config = dataclasses.replace(config, trajectory=trajectory)
+        self.config = config
+        loop_side = [f"[{t}]" for t in _LOOP_TABLES if getattr(config, t) is not None]
+        loop_side += ["loop.delay_periods"] if config.loop.delay_periods else []
+        loop_side += [n for n in _LOOP_ONLY_TOP[:2] if np.any(np.asarray(getattr(config, n)) > 0)]
+        if loop_side:
+            warn(f"Controller({sc.name!r}): {', '.join(loop_side)}", "are the simulated loop's: a Controller runs "
+                 "the controller side of a tick, the external loop supplies the rest")
         self.scenario = sc.name
         lib = self._lib = bindings.lib(precision)
         ffi, c = lib.ffi, lib.lib
-        self._p, self._k = lib.params(self.config.params), lib.gains(self.config.gains)
-        self._traj = lib.trajectory(self.config.trajectory)
-        payload = self.config.gains.has_payload
-        for status in (c.usps_params_check(self._p, int(payload)), c.usps_gains_check(self._k)):
-            if status != 0:
-                raise bindings.CError(status, "Controller")
-        self._r, self._out = ffi.new("usps_reference*"), ffi.new("usps_control*")
+        self._cfg = lib.sim_config(config)
+        self._fc = ffi.new("usps_flight_controller*")
+        status = c.usps_flight_controller_reset(self._cfg, self._fc)
+        if status != 0:
+            raise bindings.CError(status, "Controller")
+        self._out = ffi.new("usps_control*")
+        self._payload = payload = config.gains.has_payload
         self.state_names = spec.PAYLOAD_STATE if payload else spec.UAV_STATE
         self._x = np.zeros(len(self.state_names), dtype=lib.dtype)
         self._chibar = np.zeros(spec.N_CHIBAR, dtype=lib.dtype)
-        self._d = np.asarray(self.config.disturbance, dtype=lib.dtype)
-        self._d_user = np.zeros(3, dtype=lib.dtype)
+        self._d = np.zeros(3, dtype=lib.dtype)
         buf = ffi.from_buffer
         self._xb, self._cb = buf("usps_real[]", self._x), buf("usps_real[]", self._chibar)
-        self._db, self._db_user = buf("usps_real[]", self._d), buf("usps_real[]", self._d_user)
+        self._d_told = np.frombuffer(ffi.buffer(self._fc.d), dtype=lib.dtype)
+        self._d_default = self._d_told.copy()
         self._tau = np.frombuffer(ffi.buffer(self._out.tau), dtype=lib.dtype)
         self._dchibar = np.frombuffer(ffi.buffer(self._out.dchibar), dtype=lib.dtype)
-        self._eval, self._payload = c.usps_trajectory_eval, payload
-        self._step = c.usps_control_payload_prechecked if payload else c.usps_control_uav_prechecked
-        self._t_last = None
+        self._observer = config.estimator is not None and config.estimator.observer
+        self._ticked = self._observer or (config.commands is not None and config.commands.filtered)
+        self._period = config.loop.period
+        self._step, self._applied = c.usps_flight_controller_step, c.usps_flight_controller_applied
+        self._t_last: float | None = None
 
     def step(self, t: float, x: npt.ArrayLike, d: npt.ArrayLike | None = None) -> tuple[float, np.ndarray]:
         """(F, tau) at time t (s) for the measured plant state x. d: the disturbance acceleration on the UAV
-        (m/s², 3) the command derivatives should account for; None: the scenario's known disturbance."""
+        (m/s², 3) the command derivatives should account for; None: the scenario's (zero when it is unknown,
+        the estimate with the observer, which then refuses d)."""
+        t = finite("t", t)
         self._copy_in("x", x, self._x, f"{len(self._x)} numbers ({', '.join(self.state_names)})")
-        if not isinstance(t, numbers.Real):
-            raise UspsError("t", f"must be a number, got {short(t)}")
-        db = self._db
+        last = self._t_last
+        if last is not None and (t < last or (t == last and self._ticked)):
+            raise UspsError("t", f"= {t:g} s must be later than the last step's {last:g} s" +
+                            (" (the observer and the command filter advance once per step)" if t == last else "")
+                            + ": time does not go back (reset() to start again)")
         if d is not None:
-            self._copy_in("d", d, self._d_user, "3 numbers")
-            db = self._db_user
-        if self._t_last is not None and t > self._t_last and not self._payload:
+            if self._observer:
+                raise UspsError("d", "is estimated by the scenario's observer ([estimator] disturbance = "
+                                     "\"observer\"): leave it out")
+            self._copy_in("d", d, self._d, "3 numbers")
+            self._d_told[:] = self._d
+        elif not self._observer:
+            self._d_told[:] = self._d_default
+        if last is not None and t > last and not self._payload:
             # (31): χ̄ advances by the time since the last step, with the rate that step computed
-            self._chibar += (t - self._t_last) * self._dchibar
-        status = self._eval(self._traj, t, self._r)
+            self._chibar += (t - last) * self._dchibar
+        h = t - last if last is not None else (self._period or 1.0)
+        status = self._step(self._cfg, self._fc, t, h, self._xb, self._cb, self._out)
         if status == 0:
-            status = (self._step(self._p, self._k, self._r, self._xb, db, self._out) if self._payload else
-                      self._step(self._p, self._k, self._r, self._xb, self._cb, db, self._out))
+            status = self._applied(self._cfg, self._fc, self._xb, self._out.F)
         if status != 0:
             raise bindings.CError(status, f"Controller.step at t = {t:g} s")
         self._t_last = t
         return float(self._out.F), self._tau.astype(float)
 
+    def thrust_applied(self, F: float) -> None:
+        """The thrust (N) the plant actually gets until the next step, when it differs from the one step()
+        returned (rotor saturation, a delay): the observer predicts with it. Without the observer: no effect."""
+        if self._t_last is None:
+            raise UspsError("thrust_applied", "comes after a step()")
+        status = self._applied(self._cfg, self._fc, self._xb, finite("F", F))
+        if status != 0:
+            raise bindings.CError(status, "Controller.thrust_applied")
+
+    @property
+    def outputs(self) -> dict[str, np.ndarray]:
+        """The last step's controller outputs by name (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar, tau_hat, tau)."""
+        return self._lib._unpack(self._out, "usps_control")
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """The disturbance the controller was told at the last step (the observer's estimate when it runs)."""
+        return self._d_told.astype(float)
+
     @staticmethod
     def _copy_in(name: str, value: object, into: np.ndarray, what: str) -> None:
         """value into the C-visible buffer, exactly its shape (no broadcasting of a scalar or a short list)."""
-        a = np.asarray(value)
-        if a.shape != into.shape or a.dtype.kind not in "iuf":
+        a = np.asarray(value) if isinstance(value, (np.ndarray, list, tuple)) else None
+        if a is None or a.shape != into.shape or a.dtype.kind not in "iuf":
             raise UspsError(name, f"must be {what}, got {short(value)}")
         into[:] = a
 
     def reset(self) -> None:
-        """Clear the PID integrator and the time of the last step."""
+        """Clear the PID integrator, the estimators and the time of the last step."""
         self._chibar[:] = 0.0
+        self._lib.lib.usps_flight_controller_reset(self._cfg, self._fc)
         self._t_last = None
 
     @property
@@ -112,4 +162,4 @@ class Controller:
 
     def reference(self, t: float) -> np.ndarray:
         """q_d and its 1st…4th derivatives at t, shape (5, 3), from the generated evaluator."""
-        return self._lib.reference_at(self.config.trajectory, t)[0]
+        return self._lib.reference_at(self.config.trajectory, finite("t", t))[0]
