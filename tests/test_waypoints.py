@@ -11,6 +11,7 @@ from usps.settings import scenarios
 from usps.settings.config import Gains, Params, SimConfig
 from usps.settings.trajectory import Waypoints, _derivative_row
 from usps.sim import reference as R
+from usps.validate import UspsError
 
 POINTS = [[0, 0, 1], [1, 0, 1.5], [1, 1, 2], [0, 1, 1]]
 W = Waypoints(POINTS, times=[0, 4, 8, 12], yaw=[0, 0.5, 1.0, 0.2])
@@ -118,3 +119,41 @@ def test_waypoints_in_the_batch_api_and_single_precision():
     assert np.all(out["status"] == 0) and np.abs(out["x_final"][:, 0:3] - POINTS[-1]).max() < 0.02
     single = bindings.lib("single").batch([cfg], x0, 0.01, 1400)
     assert np.abs(single["x_final"][:, 0:3] - out["x_final"][:, 0:3]).max() < 1e-4
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(points=[["0", 0, 0], [1, 0, 0]], times=[0, 1]), "waypoints must be a list of [x, y, z] points"),
+    (dict(points=[[True, 0, 0], [1, 0, 0]], times=[0, 1]), "waypoints must be a list of [x, y, z] points"),
+    (dict(points=[[0, 0, 0], [1, 0, 0]], times=["0", "1"]), "times must be numbers (s)"),
+    (dict(points=[[0, 0, 0], [1, 0, 0]], times=[False, True]), "times must be numbers (s)"),
+    (dict(points=[[0, 0, 0], [1, 0, 0]], times=[0, 1], yaw=["0", 1]), "yaw must be numbers (rad)"),
+    (dict(points=[[0, 0, 0], [1, 0, 0]], times=[0, 1e-300]), "each must last 0.001 s to 1e+06 s"),
+    (dict(points=[[0, 0, 0], [1, 0, 0]], times=[0, 1e300]), "each must last 0.001 s to 1e+06 s"),
+    (dict(points=[[0, 0, 0], [1, 0, 0]], speed=1e-300), "speed give segments of 1e+300 s"),
+    (dict(points=[[0, 0, 0], [1, 0, 0]], speed=10**400), "speed must be a number in the range of a double"),
+    (dict(points=[[0, 0, 0], [1, 0, 0], [2, 0, 0]], times=[0, 0.001, 1]), "too uneven for an accurate spline"),
+    (dict(points=[[0, 0, 0], [1, 0, 0], [2, 1, 0]], times=[0, 1, 101]), "too uneven for an accurate spline"),
+])
+def test_what_cannot_be_a_route_is_refused_by_name(kwargs, message):
+    with pytest.raises(UspsError) as e:
+        Waypoints(**kwargs)
+    assert message in str(e.value)
+
+
+@pytest.mark.parametrize("ratio", [1, 3, 10])
+def test_an_accepted_route_meets_its_waypoints_in_c_as_in_numpy(ratio):
+    """What the residual check lets through is evaluated accurately where it is flown: the C evaluator meets the
+    waypoints to 1e-9 of the route's size, as the NumPy one does."""
+    points = np.array([[0, 0, 0], [1, 0, 0], [2, 1, 0]], float)
+    w = Waypoints(points, times=[0, 1, 1 + ratio])
+    for t, p in zip(w.knots, points):
+        assert np.abs(w.eval(t)[0] - p).max() <= 2e-9
+        assert np.abs(bindings.lib().reference_at(w, t)[0][0] - p).max() <= 2e-9
+
+
+@pytest.mark.parametrize("t", [None, "abc", 10**400, float("nan"), float("inf"), np.zeros(3), True])
+def test_a_route_is_evaluated_at_a_time_or_refuses_by_name(t):
+    with pytest.raises(UspsError, match="^t must be"):
+        W.eval(t)
+    with pytest.raises(UspsError, match="^t must be"):
+        W.yaw_at(t)

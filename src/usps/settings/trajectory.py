@@ -6,7 +6,7 @@ reference must be C⁴. ``Waypoints`` solves, per axis, the minimum-crackle prob
     minimise Σ_i ∫ (q⁽⁵⁾)² dt   over degree-9 polynomials on each segment,
     subject to q(t_i) = p_i, q⁽ᵏ⁾ continuous at the interior knots (k = 1…4), q⁽ᵏ⁾ = 0 (k = 1…4) at both ends,
 
-an equality-constrained QP solved in closed form (its KKT system, SciPy's symmetric solver); the optimum is
+an equality-constrained QP solved in closed form (its KKT system, by LU with partial pivoting); the optimum is
 then C⁸ inside. ψ_c, when yaw waypoints are given, is the minimum-jerk C² spline of degree 5 the same way.
 Each segment is written in its normalised time τ = (t − t_i)/T_i ∈ [0, 1], which keeps the system well
 conditioned for any segment length. Before the first and after the last waypoint the reference rests there.
@@ -15,13 +15,15 @@ conditioned for any segment length. Before the first and after the last waypoint
 from __future__ import annotations
 
 import math
+import numbers
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from usps import spec
-from usps.validate import UspsError, short
+from usps.validate import UspsError, finite, short
 
 DEGREE = spec.WAYPOINT_DEGREE  # position: minimum crackle, C⁴ continuity imposed (C⁸ at the optimum)
 YAW_DEGREE = spec.YAW_DEGREE  # ψ_c: minimum jerk, C² imposed
@@ -48,7 +50,8 @@ def quadratic_program(values: np.ndarray, durations: np.ndarray, degree: int,
                       continuity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The QP of min_derivative_spline as (H, A, b): minimise cᵀ H c subject to A c = b, c the coefficients
     of every segment in normalised time. H and the rows of A are scaled to unit size (the minimiser is the
-    same), which keeps the KKT system well conditioned for segments of very different lengths."""
+    same), which keeps the KKT system better conditioned when segments differ in length (the solve's miss is still
+    checked)."""
     n, size = len(durations), degree + 1
     order = (degree + 1) // 2
     H = np.zeros((n * size, n * size))
@@ -77,24 +80,78 @@ def quadratic_program(values: np.ndarray, durations: np.ndarray, degree: int,
     return H / np.abs(H).max(), np.array(rows), np.array(rhs)
 
 
+# the constraints (waypoints passed, derivatives continuous) must hold to this, relative (_constraint_miss): a solve
+# that cannot meet it is refused, never flown
+RESIDUAL_TOL = 1e-9
+# each segment's duration (s): the cost's T^-(2 order - 1) stays far inside a double's range
+MIN_SEGMENT, MAX_SEGMENT = 1e-3, 1e6
+
+
 def min_derivative_spline(values: np.ndarray, durations: np.ndarray, degree: int, continuity: int) -> np.ndarray:
     """Coefficients (n_segments × (degree + 1)) in normalised time of the spline through ``values`` that
     minimises ∫ (q^((degree+1)/2))² dt with derivatives 1…continuity continuous inside and zero at both ends:
-    the KKT system of the equality-constrained QP, solved by SciPy's symmetric (LDLᵀ) solver."""
+    the KKT system of the equality-constrained QP, by LU with partial pivoting (on segments of very different
+    lengths it meets the constraints where the symmetric indefinite LDLᵀ does not: ratio 1000, 4e-15 m against
+    5e-3 m). A solution that misses its constraints by more than RESIDUAL_TOL is refused (UspsError "times")."""
     from scipy.linalg import solve
 
     H, A, b = quadratic_program(values, durations, degree, continuity)
     m = len(A)
-    kkt = np.block([[H, A.T], [A, np.zeros((m, m))]])
-    sol = solve(kkt, np.concatenate([np.zeros(len(H)), b]), assume_a="sym")
-    return sol[:len(H)].reshape(len(durations), degree + 1)
+    # in the variables c' = c / T^(order - 1/2) of each segment, every segment's cost block is of unit size whatever
+    # its length (the same minimiser, a far better conditioned system)
+    order = (degree + 1) // 2
+    D = np.repeat(durations ** (order - 0.5), degree + 1)
+    D /= D.max()
+    Hs, As = H * D[:, None] * D[None, :], A * D[None, :]
+    rows = np.abs(As).max(axis=1)
+    kkt = np.block([[Hs / np.abs(Hs).max(), (As / rows[:, None]).T], [As / rows[:, None], np.zeros((m, m))]])
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # an ill-conditioned system is judged by what it misses, below
+        sol = solve(kkt, np.concatenate([np.zeros(len(H)), b / rows]), check_finite=False)
+        c = (sol[:len(H)] * D).reshape(len(durations), degree + 1)
+        miss = _constraint_miss(c, values, durations, continuity)
+    if not miss <= RESIDUAL_TOL:
+        raise UspsError("times", f"give segments of {durations.min():.3g} s to {durations.max():.3g} s: too uneven "
+                                 f"for an accurate spline (it would miss its waypoints or its continuity by "
+                                 f"{miss:.2g} of their size); make neighbouring segments closer in length")
+    return c
+
+
+def _constraint_miss(c: np.ndarray, values: np.ndarray, durations: np.ndarray, continuity: int) -> float:
+    """The largest miss of a spline's constraints, relative: the waypoints (to the route's size, at least 1 m) and
+    each derivative's continuity at the interior knots (to that derivative's size there, at least size / T^k); and
+    the rounding bound of evaluating it in double precision, (degree + 1) eps sum_k |c_k|, for C evaluates these
+    coefficients too (on very uneven segments they grow to 1e9 and the evaluation, not the solve, misses)."""
+    degree = c.shape[1] - 1
+    scale = max(1.0, float(np.abs(values).max()))
+    ends = [c[i] @ _derivative_row(degree, 0, tau) - values[i + int(tau)] for i in range(len(c)) for tau in (0.0, 1.0)]
+    rounding = (degree + 1) * np.finfo(float).eps * float(np.abs(c).sum(axis=1).max())
+    miss = max(float(np.abs(ends).max()), rounding) / scale
+    for i in range(len(c) - 1):
+        for k in range(1, continuity + 1):
+            left = c[i] @ _derivative_row(degree, k, 1.0) / durations[i] ** k
+            right = c[i + 1] @ _derivative_row(degree, k, 0.0) / durations[i + 1] ** k
+            size = max(abs(left), abs(right), scale / durations[i] ** k, scale / durations[i + 1] ** k)
+            miss = max(miss, abs(left - right) / size)
+    return miss if np.isfinite(miss) else math.inf
+
+
+def _reals(name: str, value: object, what: str) -> np.ndarray:
+    """value as a float array when every entry is a real number: strings and booleans are refused, not converted."""
+    try:
+        if isinstance(value, np.ndarray):
+            if value.dtype.kind not in "iuf":
+                raise TypeError
+        elif not all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+                     for v in np.asarray(value, dtype=object).ravel()):
+            raise TypeError
+        return np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise UspsError(name, f"must be {what}, got {short(value)}") from None
 
 
 def _points(points: object) -> np.ndarray:
-    try:
-        p = np.array(points, dtype=float)
-    except (TypeError, ValueError):
-        raise UspsError("waypoints", f"must be a list of [x, y, z] points, got {short(points)}") from None
+    p = _reals("waypoints", points, "a list of [x, y, z] points (numbers, m)")
     if p.ndim != 2 or p.shape[1] != 3:
         raise UspsError("waypoints", f"must be a list of [x, y, z] points, got shape {p.shape}")
     if len(p) < 2:
@@ -125,30 +182,29 @@ class Waypoints:
         if (self.times is None) == (self.speed is None):
             raise UspsError("times", "or speed: give exactly one of them")
         if self.times is not None:
-            try:
-                t = np.array(self.times, dtype=float)
-            except (TypeError, ValueError):
-                raise UspsError("times", f"must be numbers, got {short(self.times)}") from None
+            t = _reals("times", self.times, "numbers (s)")
             if t.shape != (len(p),):
                 raise UspsError("times", f"must have one entry per waypoint ({len(p)}), got {t.size}")
             if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
                 raise UspsError("times", "must be finite and strictly increasing")
         else:
-            speed = self.speed
-            if isinstance(speed, bool) or not isinstance(speed, (int, float)) or not math.isfinite(speed) or speed <= 0:
-                raise UspsError("speed", f"must be a number > 0 (m/s), got {short(speed)}")
+            speed = self.speed if isinstance(self.speed, numbers.Real) and not isinstance(self.speed, bool) else -1
+            if not 0 < speed < math.inf:
+                raise UspsError("speed", f"must be a number > 0 (m/s), got {short(self.speed)}")
+            speed = finite("speed", speed)
             lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
             t = np.concatenate([[0.0], np.cumsum(np.maximum(lengths / speed, 0.5))])
         durations = np.diff(t)
+        if not (durations.min() >= MIN_SEGMENT and durations.max() <= MAX_SEGMENT):
+            raise UspsError("times" if self.times is not None else "speed",
+                            f"give segments of {durations.min():.3g} s to {durations.max():.3g} s: each must last "
+                            f"{MIN_SEGMENT:g} s to {MAX_SEGMENT:g} s")
         coefficients = np.stack([min_derivative_spline(p[:, axis], durations, DEGREE, 4) for axis in range(3)],
                                 axis=1)
         if self.yaw is None:
             yaw = np.zeros(len(p))
         else:
-            try:
-                yaw = np.array(self.yaw, dtype=float)
-            except (TypeError, ValueError):
-                raise UspsError("yaw", f"must be numbers, got {short(self.yaw)}") from None
+            yaw = _reals("yaw", self.yaw, "numbers (rad)")
             if yaw.shape != (len(p),) or not np.all(np.isfinite(yaw)):
                 raise UspsError("yaw", f"must be {len(p)} finite angles (rad), one per waypoint")
         object.__setattr__(self, "points", tuple(tuple(float(v) for v in row) for row in p))
@@ -166,11 +222,11 @@ class Waypoints:
 
     def eval(self, t: float) -> np.ndarray:
         """q_d and its 1st…4th derivatives at t, shape (5, 3) (NumPy, from the coefficient table)."""
-        return evaluate(self.knots, self.coefficients, t, 5)
+        return evaluate(self.knots, self.coefficients, finite("t", t), 5)
 
     def yaw_at(self, t: float) -> np.ndarray:
         """ψ_c, ψ̇_c, ψ̈_c at t."""
-        return evaluate(self.knots, self.yaw_coefficients[:, None, :], t, 3)[:, 0]
+        return evaluate(self.knots, self.yaw_coefficients[:, None, :], finite("t", t), 3)[:, 0]
 
 
 def evaluate(knots: np.ndarray, coefficients: np.ndarray, t: float, n_derivatives: int) -> np.ndarray:
