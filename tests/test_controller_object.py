@@ -205,3 +205,18 @@ def test_time_does_not_go_back_into_the_integrator():
     with pytest.raises(UspsError, match="d is estimated by the scenario's observer"):
         usps.Controller(_scenario("fig3b", {**LOOP, "estimator": {"disturbance": "observer"}}), "pid").step(
             0.0, x, d=[0, 0, 0])
+
+
+@pytest.mark.parametrize("t", [None, "abc", 10**400, np.zeros(3), float("nan"), True])
+def test_a_time_that_is_not_one_is_refused_by_name(t):
+    ctrl = usps.Controller("fig2a", "pd")
+    with pytest.raises(UspsError, match="^t must be"):
+        ctrl.reference(t)
+    with pytest.raises(UspsError, match="^t must be"):
+        ctrl.step(t, np.zeros(16))
+
+
+def test_a_log_that_is_not_one_is_refused_by_name():
+    res = sim.simulate("fig2a", duration=0.1)
+    with pytest.raises(UspsError, match=r"log\('tensoin'\) is not a logged quantity \(did you mean tension\?\)"):
+        res.log("tensoin")

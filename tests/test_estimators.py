@@ -141,9 +141,7 @@ def test_flight_loop_with_estimators_against_reference():
         x0 = sc.initial_state(cfg)
         for key, kw in (("observer", dict(estimator=Estimator("observer", 5.0, True))),
                         ("filter", dict(commands=Commands("filter", 30.0))),
-                        ("both", dict(estimator=Estimator("observer", 3.0, True), commands=Commands("filter", 30.0))),
-                        ("inert", dict(estimator=Estimator("observer", 3.0, False),
-                                       commands=Commands("filter", 30.0)))):
+                        ("both", dict(estimator=Estimator("observer", 3.0, True), commands=Commands("filter", 30.0)))):
             c = dataclasses.replace(everything(cfg), **kw)
             X, _, _ = R.simulate_flight(c, x0, 0.005, 300)
             status, _, Xc, _ = LIB.run(c, x0, 0.005, 300, 1)
@@ -152,8 +150,11 @@ def test_flight_loop_with_estimators_against_reference():
         # each estimator changes the run: the comparison above is not of identical loops
         assert np.abs(runs[(name, "filter")] - runs[(name, "both")]).max() > 1e-4
         assert np.abs(runs[(name, "observer")] - runs[(name, "filter")]).max() > 1e-4
-        # with the filter the model's flow is not used: an estimate that does not enter F_c changes nothing
-        assert np.array_equal(runs[(name, "inert")], runs[(name, "filter")])
+        # with the filter the model's flow is not used: an estimate that does not enter F_c could change nothing,
+        # and is refused
+        with pytest.raises(UspsError, match="estimator.compensate = false with commands.derivatives"):
+            dataclasses.replace(everything(cfg), estimator=Estimator("observer", 3.0, False),
+                                commands=Commands("filter", 30.0))
 
 
 # --- the goals in the flight-like loop ----------------------------------------------------------
@@ -185,10 +186,10 @@ def test_estimator_tables_in_toml_and_their_errors(tmp_path):
     base = 'family = "uav"\ncontroller = "pd"\nduration = 2.0\ndisturbance = [0.1, 0.1, 0.1]\n'
     path = tmp_path / "est.toml"
     path.write_text(base + '[loop]\ncontrol_rate_hz = 200.0\n[estimator]\ndisturbance = "observer"\nbandwidth = 4.0\n'
-                    'compensate = false\n[commands]\nderivatives = "filter"\nfilter_bandwidth = 30.0\n')
+                    'compensate = false\n[commands]\nderivatives = "model"\n')
     r = sim.simulate(str(path))
     assert r.ok and r.config.estimator.bandwidth == 4.0 and not r.config.estimator.compensate
-    assert r.metadata()["flight"]["commands"]["derivatives"] == "filter"
+    assert r.metadata()["flight"]["commands"]["derivatives"] == "model"
     path.write_text(base + '[estimator]\ndisturbance = "observr"\n')
     with pytest.raises(UspsError) as e:
         sim.simulate(str(path))

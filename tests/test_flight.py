@@ -263,6 +263,10 @@ def test_rotor_thrusts_stay_within_their_limits():
      "actuators.layout"),
     ("actuators", {"arm_length": 0.2, "yaw_coefficient": 0.01}, "actuators.rotor_thrust_max"),
     ("drag", {"rho": -1.0}, "drag.rho"),
+    # settings that could have no effect
+    ("commands", {"filter_bandwidth": 20.0}, "commands.filter_bandwidth"),
+    ("estimator", {"bandwidth": 3.0}, "estimator.bandwidth"),
+    ("estimator", {"compensate": False}, "estimator.compensate"),
 ])
 def test_bad_tables_name_their_key(table, values, field):
     from usps.settings import flight
@@ -387,3 +391,35 @@ def test_cli_refuses_a_bad_flight_table_in_one_line(tmp_path, capsys):
     code = cli.main(["simulate", "--scenario", str(bad), "--dt", "0.005", "--out", str(tmp_path / "x.csv")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "loop.control_rate_hz" in err and "dt = 0.005" in err
+
+
+@pytest.mark.parametrize("tables,field,words", [
+    ({"loop": {"control_rate_hz": 10.0}, "commands": {"derivatives": "filter", "filter_bandwidth": 20.0}},
+     "commands.filter_bandwidth", "x the control period = 2"),
+    ({"loop": {"control_rate_hz": 100.0}, "estimator": {"disturbance": "observer", "compensate": False},
+      "commands": {"derivatives": "filter"}}, "estimator.compensate", "would reach neither"),
+    ({"loop": {"control_rate_hz": 5e-324}}, "loop.control_rate_hz", "more than 1e+09 integration steps"),
+])
+def test_settings_that_cannot_work_together_are_refused(tables, field, words):
+    with pytest.raises(UspsError) as e:
+        sim.simulate(scenarios.from_dict("t", {"family": "payload", **tables}), duration=0.1)
+    assert e.value.field == field and words in e.value.rule
+
+
+def test_wind_without_drag_is_said_in_one_line(tmp_path, capsys):
+    from usps import cli
+    from usps.validate import UspsWarning
+
+    with pytest.warns(UspsWarning, match=r"wind moves nothing without \[drag\]"):
+        sim.simulate("fig2a", wind={"mean": (2.0, 0.0, 0.0)}, duration=0.1)
+    assert cli.main(["simulate", "--scenario", "fig2a", "--duration", "0.1", "--param", "wind.mean=2,0,0",
+                     "--out", str(tmp_path / "o.csv")]) == 0
+    lines = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert lines == ["usps: warning: wind moves nothing without [drag] (uav_cd_area or payload_cd_area > 0): the air "
+                     "acts through drag alone; its velocity is only logged"]
+
+
+def test_a_step_of_zero_or_a_rate_of_nothing_is_refused_by_name():
+    for dt in (0, -1.0, float("nan"), "0.1", None):
+        with pytest.raises(UspsError, match="^dt must be a number > 0"):
+            Loop(control_rate_hz=100.0).check_step(dt)

@@ -198,3 +198,87 @@ def test_sweep_table_in_toml(tmp_path):
     with pytest.raises(UspsError) as e:
         cli_kw = sweep.from_toml(scenarios.load(str(path)).sweep)  # noqa: F841
     assert e.value.field == "sweep.sed" and "did you mean seed" in str(e.value)
+
+
+# --- edge cases of the API and of resuming (issue 31) ------------------------------------------------
+
+def test_runs_on_many_routes_do_not_depend_on_the_chunking(tmp_path, monkeypatch):
+    """Each run's waypoint table lives as long as its batch: with the bindings' cache of tables made smaller than a
+    chunk, one chunk of all runs gives what small chunks give, and no run is refused."""
+    from usps.core import bindings
+
+    monkeypatch.setattr(bindings, "_KEEP", 4)
+    sc = scenarios.from_dict("route", {"family": "payload", "initial": {"qz": 1.0},
+                                       "trajectory": {"waypoints": [[0, 0, 1], [1, 0, 1], [1, 1, 1.5]],
+                                                      "times": [0, 4, 8]}})
+    varies = ["trajectory.times[1]=uniform:3:5"]
+    sweep.run(sc, varies, n=24, out=tmp_path / "one", chunk=24, duration=2.0, dt=0.01)
+    sweep.run(sc, varies, n=24, out=tmp_path / "many", chunk=5, duration=2.0, dt=0.01)
+    one = sweep.read(tmp_path / "one")
+    assert_same(one, sweep.read(tmp_path / "many"))
+    assert set(np.asarray(one.column("status"))) == {0}
+    assert len(set(np.asarray(one.column("final_error")))) == 24  # 24 routes, 24 outcomes
+
+
+@pytest.mark.parametrize("kwargs,field,words", [
+    (dict(out=None), "out", "must be a folder path"),
+    (dict(varies="kc1=grid:1:2:2"), "varies", "must be a list"),
+    (dict(varies={"kc1": "grid:1:2:2"}), "varies", "must be a list"),
+    (dict(varies=[3]), "--vary", "must be NAME=SPEC"),
+    (dict(settle_tol=float("nan")), "settle_tol", "must be finite"),
+    (dict(settle_tol=-0.1), "settle_tol", "must be > 0"),
+    (dict(workers=2), "--workers", "no effect with --engine threads"),
+    (dict(scheduler="tcp://localhost:1"), "--scheduler", "no effect with --engine threads"),
+    (dict(precision="half"), "precision", "must be 'double' or 'single'"),
+    (dict(varies=["m_p=uniform:0.1:0.3", "params.m_p=uniform:0.1:0.3"]), "--vary params.m_p", "vary it once"),
+    (dict(varies=["kc1=grid:1:2:2", "gains.kc1[1]=grid:1:2:2"]), "--vary gains.kc1[1]", "vary it once"),
+    (dict(varies=[f"{g}=grid:1:2:1000000" for g in ("kc1", "kc2", "kc3", "ktau1")]), "n", "at most 1000000000"),
+    # a point in the middle of a grid that the command line would refuse: 150 Hz is not a whole number of 5 ms steps
+    (dict(varies=["loop.control_rate_hz=grid:100:200:3"]), "--vary run 1", "not a whole number of integration"),
+    # a drawn motor time constant below what RK4 at this dt resolves
+    (dict(varies=["actuators.motor_time_constant=uniform:0.005:0.05"], scenario="lagged"), "--vary run",
+     "too large for the model's fastest"),
+])
+def test_bad_sweeps_are_refused_before_any_run(tmp_path, kwargs, field, words):
+    kwargs = {"varies": ["kc1=grid:1:2:2"], "out": tmp_path / "o", "duration": 1.0, **kwargs}
+    scenario = kwargs.pop("scenario", "fig2a")
+    if scenario == "lagged":  # at dt = 5 ms RK4 resolves a motor lag of 10 ms and longer
+        scenario = scenarios.from_dict("lagged", {"family": "payload", "actuators": {
+            "arm_length": 0.2, "yaw_coefficient": 0.016, "rotor_thrust_max": 8.0, "motor_time_constant": 0.04}})
+        kwargs["dt"] = 0.005
+    with pytest.raises(UspsError) as e:
+        sweep.run(scenario, **kwargs)
+    assert e.value.field.startswith(field) and words in e.value.rule, str(e.value)
+    assert not (tmp_path / "o" / "runs").exists() or not list((tmp_path / "o" / "runs").iterdir())
+
+
+def test_read_names_what_is_not_a_sweep(tmp_path):
+    (tmp_path / "file").write_text("x")
+    for where in (tmp_path / "missing", tmp_path / "file", tmp_path):
+        with pytest.raises(UspsError, match="is not a sweep's folder"):
+            sweep.read(where)
+    with pytest.raises(UspsError, match="must be a sweep's folder"):
+        sweep.read(None)
+
+
+def test_a_damaged_or_orphaned_sweep_folder_is_named_never_adopted(tmp_path):
+    args = dict(n=2, out=tmp_path, chunk=2, duration=1.0)
+    sweep.run("fig2a", ["kc1=grid:1:3:2"], **args)
+    meta, runs = tmp_path / "sweep.json", tmp_path / "runs"
+    chunk = sorted(runs.iterdir())[0]
+    good = chunk.read_bytes()
+    chunk.write_bytes(b"")
+    with pytest.raises(UspsError) as e:
+        sweep.run("fig2a", ["kc1=grid:1:3:2"], **args)
+    assert chunk.name in e.value.rule and "delete it and run the same command again" in e.value.rule
+    with pytest.raises(UspsError, match=chunk.name):
+        sweep.read(tmp_path)
+    chunk.write_bytes(good)
+    meta.write_text('{"scenario": "fig2a", "n":')
+    with pytest.raises(UspsError) as e:
+        sweep.run("fig2a", ["kc1=grid:1:3:2"], **args)
+    assert "sweep.json is damaged" in e.value.rule
+    meta.unlink()  # the chunks left alone cannot be told to be another sweep's: refused, not adopted
+    with pytest.raises(UspsError) as e:
+        sweep.run("fig2a", ["kc2=grid:1:3:2"], **args)
+    assert "sweep.json is missing" in e.value.rule

@@ -146,10 +146,18 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     from usps.analysis import sweep
     from usps.settings import scenarios
 
-    sc = scenarios.override(scenarios.load(a.scenario), _settings(a.param))
+    fixed = _settings(a.param)
+    sc = scenarios.override(scenarios.load(a.scenario), fixed)
     toml = sweep.from_toml(sc.sweep)
     varies = list(a.vary or []) or toml.pop("varies")
     toml.pop("varies", None)
+    varied = {(table or "", key) for table, key, axis in sweep.field_names([sweep.parse(v) for v in varies], sc)
+              if axis is None}
+    for name in fixed:  # a value that every run replaces would have no effect
+        if name in scenarios.FLIGHT_TABLES:
+            continue
+        if scenarios.resolve(name) in varied:
+            raise UspsError(f"--param {name}", "is varied by --vary too: every run would replace it; give one of them")
     if not varies:  # the classic Monte Carlo: initial position ± spread, swing ± gamma_max
         varies = default_varies(sc, a.controller, a.spread, a.gamma_max)
     kw = {**toml, **{k: v for k, v in (("n", a.n), ("seed", a.seed), ("chunk", a.chunk)) if v is not None}}

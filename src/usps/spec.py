@@ -321,6 +321,7 @@ class Setting:
 
 
 _RATE = ("control_rate_hz", ">0")
+_OBSERVER = ("disturbance", "observer")
 SETTINGS = (
     Setting("loop", "control_rate_hz", "real", "Hz", 0.0, "the controller's rate; 0: at every RK4 stage (the paper's "
             "continuous loop)", minimum=0.0),
@@ -362,14 +363,15 @@ SETTINGS = (
             choices=("none", "observer"),
             c="observer"),
     Setting("estimator", "bandwidth", "real", "rad/s", 5.0, "the observer's error decays as e^(-bandwidth t)",
-            minimum=0.0, strict=True, c="observer_bandwidth"),
-    Setting("estimator", "compensate", "bool", "", True, "F_c also cancels the estimate (F_c - m d_hat)"),
+            minimum=0.0, strict=True, c="observer_bandwidth", needs=(_OBSERVER,)),
+    Setting("estimator", "compensate", "bool", "", True, "F_c also cancels the estimate (F_c - m d_hat)",
+            needs=(_OBSERVER,)),
     Setting("commands", "derivatives", "choice", "", "model", "Theta_c's derivatives: by AD along the model's flow "
             "(the paper) or from the command filter (Farrell et al. 2009)", choices=("model", "filter"),
             c="command_filter"),
     Setting("commands", "filter_bandwidth", "real", "rad/s", 40.0, "the critically damped filter's bandwidth (it "
             "follows a ramp 2/bandwidth + half a control period behind)", minimum=0.0, strict=True,
-            c="filter_bandwidth"),
+            c="filter_bandwidth", needs=(("derivatives", "filter"),)),
 )
 SETTING_TABLES = tuple(dict.fromkeys(s.table for s in SETTINGS))
 

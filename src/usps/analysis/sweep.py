@@ -26,7 +26,7 @@ from usps import files, spec
 from usps.files import PathLike, Progress
 from usps.settings import scenarios
 from usps.sim.run import check_step_size, steps
-from usps.validate import UspsError, short, suggest
+from usps.validate import UspsError, finite, short, suggest
 
 if TYPE_CHECKING:
     import pyarrow
@@ -193,7 +193,7 @@ class Plan:
 
     @property
     def total(self) -> int:
-        return int(np.prod(self.shape, dtype=np.int64)) * self.n
+        return math.prod(self.shape) * self.n  # Python ints: a grid's product cannot wrap around
 
     def values(self, start: int, stop: int) -> dict:
         """{NAME: values of runs start..stop-1}."""
@@ -217,6 +217,83 @@ class Plan:
                 "vary": [f"{v.name}={v.kind}:{v.args}" for v in self.varies], "n": self.n, "seed": self.seed,
                 "duration": self.duration, "dt": self.dt, "settle_tol": self.settle_tol, "precision": self.precision,
                 "runs": self.total}
+
+
+def field_names(varies: Sequence[Vary], sc: scenarios.Scenario) -> dict[tuple, str]:
+    """The field each NAME lands on, refusing two names for one field (m_p and params.m_p, kc1 and kc1[0])."""
+    seen: dict[tuple, str] = {}
+    for v in varies:
+        if v.name in RESULT_COLUMNS:
+            raise UspsError(f"--vary {v.name}", "is a result column's name")
+        table, key, axis = _target(v.name, sc)
+        for other_axis in ((None, 0, 1, 2) if axis is None else (None, axis)):
+            other = seen.get((table, key, other_axis))
+            if other is not None:
+                raise UspsError(f"--vary {v.name}", f"sets the field {other} sets: vary it once")
+        seen[(table, key, axis)] = v.name
+    return seen
+
+
+RESULT_COLUMNS = ("run", "status", "status_name", "stop_time", "settling_time", "final_error", "max_swing",
+                  "min_tension", "converged")
+_CHECK_BLOCK = 4096
+
+
+def check_every_run(plan: Plan) -> None:
+    """Every run's settings through every rule a single run obeys, before the first run: each varied NAME alone (an
+    error names it), then each run's combination (its configuration once per distinct one, its initial state), so
+    that a point the command line would refuse is refused here rather than recorded as a failed run."""
+    sc = plan.scenario
+    first = plan.values(0, 1)
+    for v in plan.varies:
+        try:
+            probe = apply(sc, {v.name: first[v.name][0]})
+            probe.initial_state(probe.config())
+        except UspsError as e:
+            raise UspsError(f"--vary {v.name}", f"({e.field} {e.rule})") from None
+    config_fields = [v.name for v in plan.varies if _target(v.name, sc)[0] != "initial"]
+    configs: dict[tuple, tuple[scenarios.Scenario, Any]] = {}  # the last distinct configurations, checked
+    for start in range(0, plan.total, _CHECK_BLOCK):
+        stop = min(start + _CHECK_BLOCK, plan.total)
+        values = plan.values(start, stop)
+        for k in range(stop - start):
+            run = {name: values[name][k] for name in values}
+            key = tuple(float(run[name]) for name in config_fields)
+            initial = {name: v for name, v in run.items() if name not in config_fields}
+            try:
+                entry = configs.get(key)
+                if entry is None:
+                    probe = apply(sc, {name: run[name] for name in config_fields})
+                    cfg = probe.config()
+                    check_step_size(cfg, plan.dt)
+                    cfg.loop.check_step(plan.dt)
+                    probe.initial_state(cfg)
+                    if len(configs) >= _CHECK_BLOCK:
+                        configs.clear()
+                    entry = configs[key] = (probe, cfg)
+                if initial:
+                    apply(entry[0], initial).initial_state(entry[1])
+            except UspsError as e:
+                at = ", ".join(f"{name} = {float(v):.6g}" for name, v in run.items())
+                raise UspsError(f"--vary run {start + k}", f"({at}): {e.field} {e.rule}") from None
+            if not plan.varies:
+                return  # every run is the first
+
+
+def check_chunks(runs_dir: pathlib.Path) -> None:
+    """Each finished chunk's file must be a readable Parquet table of its runs: a damaged one is named, not adopted."""
+    import pyarrow.parquet as pq
+
+    for s, e in done_ranges(runs_dir):
+        path = runs_dir / f"chunk-{s:010d}-{e:010d}.parquet"
+        try:
+            rows = pq.ParquetFile(path).metadata.num_rows
+        except Exception as err:  # pyarrow's errors for a truncated or foreign file have no common base
+            raise UspsError("--out", f"{path} is damaged ({short(str(err), 60)}): delete it and run the same "
+                                     "command again to redo its runs") from None
+        if rows != e - s:
+            raise UspsError("--out", f"{path} holds {rows} runs, not {e - s}: delete it and run the same command "
+                                     "again to redo its runs")
 
 
 def _uniforms(seed: int, j: int, start: int, stop: int) -> np.ndarray:
@@ -313,14 +390,12 @@ def run(scenario: str | os.PathLike[str] | scenarios.Scenario, varies: Sequence[
     sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
     if controller is not None:
         sc = dataclasses.replace(sc, controller=controller)
+    if isinstance(out, bool) or not isinstance(out, (str, os.PathLike)) or not str(out):
+        raise UspsError("out", f"must be a folder path, got {short(out)}")
+    if isinstance(varies, (str, Vary)) or not isinstance(varies, Sequence):
+        raise UspsError("varies", f'must be a list of "NAME=SPEC" strings or Vary, got {short(varies)}')
     parsed = tuple(v if isinstance(v, Vary) else parse(v) for v in varies)
-    names = [v.name for v in parsed]
-    if len(set(names)) != len(names):
-        raise UspsError("--vary", "names a field twice")
-    for name in names:
-        if name in ("run", "status", "status_name", "stop_time", "settling_time", "final_error", "max_swing",
-                    "min_tension", "converged"):
-            raise UspsError(f"--vary {name}", "is a result column's name")
+    field_names(parsed, sc)
     if n is None:
         n = 1 if parsed and all(not v.random for v in parsed) else 1000
     n = _check("n", n, 1, MAX_RUNS)
@@ -332,37 +407,44 @@ def run(scenario: str | os.PathLike[str] | scenarios.Scenario, varies: Sequence[
     threads = _check("threads", threads, 1, 1024)
     if workers is not None:
         workers = _check("workers", workers, 1, 1024)
+    if engine == "threads":
+        for name, value in (("--workers", workers), ("--scheduler", scheduler), ("client", client)):
+            if value is not None:
+                raise UspsError(name, "is a setting of --engine dask: it has no effect with --engine threads")
+    settle_tol = finite("settle_tol", settle_tol)
+    if not settle_tol > 0:
+        raise UspsError("settle_tol", f"must be > 0 (m), got {settle_tol:g}")
+    if precision not in ("double", "single"):
+        raise UspsError("precision", f"must be 'double' or 'single', got {short(precision)}")
     duration = sc.duration if duration is None else duration
     dt = sc.dt if dt is None else dt
     steps(duration, dt)
     plan = Plan(sc, parsed, n, seed, float(duration), float(dt), float(settle_tol), precision)
     if plan.total > MAX_RUNS:
         raise UspsError("n", f"times the grid makes {plan.total} runs: at most {MAX_RUNS}")
-    # every field and value is checked before any run: each NAME alone (an error names it), then the first and
-    # the last run
-    first = plan.values(0, 1)
-    for name in names:
-        try:
-            probe = apply(sc, {name: first[name][0]})
-            probe.initial_state(probe.config())
-        except UspsError as e:
-            raise UspsError(f"--vary {name}", f"({e.field} {e.rule})") from None
-    for k in sorted({0, plan.total - 1}):
-        probe = apply(sc, {name: v[0] for name, v in plan.values(k, k + 1).items()})
-        cfg = probe.config()
-        probe.initial_state(cfg)
-        check_step_size(cfg, plan.dt)
-        cfg.loop.check_step(plan.dt)
+    check_every_run(plan)
     out = pathlib.Path(out)
     runs_dir = out / "runs"
-    runs_dir.mkdir(parents=True, exist_ok=True)
     meta_path = out / "sweep.json"
+    if out.exists() and not out.is_dir():
+        raise UspsError("--out", f"{out} is a file, not a folder")
     signature = plan.signature()
     if meta_path.exists():
-        if json.loads(meta_path.read_text()) != signature:
+        try:
+            held = json.loads(meta_path.read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            raise UspsError("--out", f"{meta_path} is damaged (not the JSON a sweep writes): delete {out} to run "
+                                     "the sweep again, or use another folder") from None
+        if held != signature:
             raise UspsError("--out", f"{out} holds another sweep (its sweep.json differs): use another folder")
+    elif done_ranges(runs_dir):
+        raise UspsError("--out", f"{runs_dir} holds chunk files but {meta_path.name} is missing: they cannot be told "
+                                 "to belong to this sweep; delete them or use another folder")
     else:
+        runs_dir.mkdir(parents=True, exist_ok=True)
         files.write_text(meta_path, json.dumps(signature, indent=1) + "\n")
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    check_chunks(runs_dir)
     chunks = todo(plan.total, done_ranges(runs_dir), chunk)
     finished = plan.total - sum(e - s for s, e in chunks)
     if progress:
@@ -442,7 +524,13 @@ def read(out: PathLike) -> pyarrow.Table | None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    runs_dir = pathlib.Path(out) / "runs"
+    if isinstance(out, bool) or not isinstance(out, (str, os.PathLike)):
+        raise UspsError("out", f"must be a sweep's folder, got {short(out)}")
+    folder = pathlib.Path(out)
+    if not (folder / "sweep.json").is_file():
+        raise UspsError("out", f"{short(str(folder), 60)} is not a sweep's folder (no sweep.json in it)")
+    runs_dir = folder / "runs"
+    check_chunks(runs_dir)
     tables = [pq.read_table(runs_dir / f"chunk-{s:010d}-{e:010d}.parquet") for s, e in done_ranges(runs_dir)]
     return pa.concat_tables(tables) if tables else None
 

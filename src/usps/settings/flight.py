@@ -10,11 +10,20 @@ usps_flight) runs them.
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 from dataclasses import MISSING, fields
 from typing import Any
 
 from usps import spec
-from usps.validate import UspsError, choice, finite, seed, suggest, switch, triple, whole
+from usps.validate import UspsError, choice, finite, seed, short, suggest, switch, triple, warn, whole
+
+# the C loop counts a period's integration steps in an int (usps_sim.c refuses more than 1e9)
+MAX_TICK_STEPS = 1e9
+# the command filter's bandwidth times the control period: at 1 and beyond the filter settles within about a period,
+# its derivatives are differences of held samples and the closed loop it feeds diverges (issue 31's probe: fig2a at
+# 10 Hz with 20 rad/s)
+FILTER_LIMIT = 1.0
 
 
 def check_value(s: spec.Setting, value: object, name: str | None = None) -> Any:
@@ -82,7 +91,12 @@ class Loop(_table("loop")):  # type: ignore[misc]
         """The control period must be a whole number of integration steps dt."""
         if not self.control_rate_hz > 0:
             return
+        if isinstance(dt, bool) or not isinstance(dt, numbers.Real) or not 0 < dt < math.inf:
+            raise UspsError("dt", f"must be a number > 0 (s), got {short(dt)}")
         ratio = self.period / dt
+        if not ratio < MAX_TICK_STEPS:
+            raise UspsError("loop.control_rate_hz", f"= {self.control_rate_hz:g} Hz: its period {self.period:g} s is "
+                                                    f"more than {MAX_TICK_STEPS:g} integration steps dt = {dt:g} s")
         if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * round(ratio):
             raise UspsError("loop.control_rate_hz", f"= {self.control_rate_hz:g} Hz: its period {self.period:g} s is "
                                                     f"not a whole number of integration steps dt = {dt:g} s")
@@ -214,6 +228,18 @@ def check(cfg: Any) -> None:
             raise UspsError(name, "needs loop.control_rate_hz > 0 (it runs once per tick, as in firmware)")
     if cfg.drag is not None and not payload and cfg.drag.payload_cd_area > 0:
         raise UspsError("drag.payload_cd_area", "needs a slung-payload scenario")
+    if cfg.wind is not None and (cfg.drag is None or not any(c > 0 for c in cfg.drag.coefficients)):
+        warn("wind", "moves nothing without [drag] (uav_cd_area or payload_cd_area > 0): the air acts through drag "
+                     "alone; its velocity is only logged")
+    if (cfg.estimator is not None and cfg.estimator.observer and not cfg.estimator.compensate
+            and cfg.commands is not None and cfg.commands.filtered):
+        raise UspsError("estimator.compensate", "= false with commands.derivatives = \"filter\": the observer's "
+                                                "estimate would reach neither F_c nor the attitude command")
+    if cfg.commands is not None and cfg.commands.filtered and cfg.loop.control_rate_hz > 0:
+        wh = cfg.commands.filter_bandwidth * cfg.loop.period
+        if not wh < FILTER_LIMIT:
+            raise UspsError("commands.filter_bandwidth", f"x the control period = {wh:.3g}: the filter needs "
+                                                         f"bandwidth / control_rate_hz < {FILTER_LIMIT:g}")
     if cfg.controller_model is not None and payload:
         try:
             cfg.controller_model.require_payload()

@@ -188,10 +188,10 @@ class Waypoints:
             if not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0):
                 raise UspsError("times", "must be finite and strictly increasing")
         else:
-            speed = self.speed if isinstance(self.speed, numbers.Real) and not isinstance(self.speed, bool) else -1
-            if not 0 < speed < math.inf:
+            given: Any = self.speed if isinstance(self.speed, numbers.Real) and not isinstance(self.speed, bool) else -1
+            if not 0 < given < math.inf:
                 raise UspsError("speed", f"must be a number > 0 (m/s), got {short(self.speed)}")
-            speed = finite("speed", speed)
+            speed = finite("speed", given)
             lengths = np.linalg.norm(np.diff(p, axis=0), axis=1)
             t = np.concatenate([[0.0], np.cumsum(np.maximum(lengths / speed, 0.5))])
         durations = np.diff(t)

@@ -20,7 +20,7 @@ from usps.core import bindings
 from usps.settings import flight, scenarios
 from usps.settings.config import SimConfig, Trajectory, check_state, initial_state
 from usps.settings.trajectory import Waypoints
-from usps.validate import UspsError, short
+from usps.validate import UspsError, short, suggest
 
 LOG_SLICES = spec.log_slices()
 
@@ -59,6 +59,9 @@ class Result:
 
     def log(self, name: str) -> np.ndarray:
         """One logged quantity's samples by name (``spec.LOG``: Fc, F, theta_c, ..., tension, qd)."""
+        if not isinstance(name, str) or name not in LOG_SLICES:
+            raise UspsError(f"log({short(name)})", f"is not a logged quantity{suggest(name, LOG_SLICES)}; known: "
+                                                   f"{', '.join(LOG_SLICES)}")
         return self.aux[:, LOG_SLICES[name]]
 
     @property
