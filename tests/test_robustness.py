@@ -70,6 +70,18 @@ API_CASES = {
     "dt 1e-300": (lambda: sim.simulate("fig2a", duration=2, dt=1e-300), "duration / dt = 2e+300 steps"),
     "14 GiB of samples": (lambda: sim.simulate("fig2a", duration=1e6), "duration with this sample_dt keeps"),
     "dt beyond the duration": (lambda: sim.simulate("fig2a", duration=1, dt=100), "dt must not exceed the duration"),
+    # the surfaces of issue 31
+    "x0 with a scenario and init": (lambda: sim.simulate("fig2a", x0=[0.0] * 19, init={"qz": 1.0}),
+                                    "x0 replaces the whole initial state"),
+    "x0 not a state": (lambda: sim.simulate("fig2a", x0="abc", duration=0.1), "x0 must be an array of real numbers"),
+    "x0 name unknown": (lambda: sim.simulate("fig2a", x0={"zz": 1.0}, duration=0.1), "zz"),
+    "params not a dict": (lambda: sim.simulate("fig2a", params="abc"), "params must be a dict"),
+    "init with a SimConfig": (lambda: sim.simulate(SimConfig(), x0=[0.0] * 16, duration=0.1, dt=0.01,
+                                                   init={"qz": 1.0}), "init is set in the SimConfig"),
+    "output path None": (lambda: sim.simulate("fig2a", duration=0.1).to_csv(None), "path must be a file path"),
+    "output path a folder": (lambda: sim.simulate("fig2a", duration=0.1).to_npz("/"), "is a folder"),
+    "sweep progress": (lambda: __import__("usps.analysis.sweep").analysis.sweep.run(
+        "fig2a", ["kc1=grid:1:2:2"], out="/tmp/usps-never", progress=3), "progress must be a function"),
 }
 
 # every binding entry point, each array too short, too long or of the wrong shape or kind
@@ -411,3 +423,12 @@ def test_waypoint_tables_live_as_long_as_their_structs_under_valgrind(tmp_path):
     r, errors = _memcheck_errors_in_usps(VALGRIND_ROUTE, tmp_path)
     assert "F " in r.stdout and "eval 0" in r.stdout, r.stdout + r.stderr[-2000:]
     assert errors == []
+
+
+def test_x0_given_with_a_scenario_is_its_initial_state():
+    x = np.zeros(16 + spec.N_CHIBAR)  # the simulator's state: the plant's, then the integrator's
+    x[spec.PAYLOAD_STATE.index("qz")] = 1.25
+    r = sim.simulate("fig2a", x0=x, duration=0.1)
+    assert np.array_equal(r.x[0], x)
+    named = sim.simulate("fig2a", x0={"qz": 1.25}, duration=0.1)
+    assert np.array_equal(named.x, r.x)

@@ -12,7 +12,7 @@ import pathlib
 from collections.abc import Callable, Iterator
 from typing import IO, Any
 
-from usps.validate import UspsError
+from usps.validate import UspsError, short
 
 # what every function that writes a file takes as its path
 PathLike = str | os.PathLike[str]
@@ -27,7 +27,11 @@ class OutputError(UspsError):
 @contextlib.contextmanager
 def atomic_path(path: PathLike) -> Iterator[pathlib.Path]:
     """Yields a temporary path beside ``path``; on success it is renamed onto ``path``, otherwise removed."""
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)) or not str(path):
+        raise UspsError("path", f"must be a file path, got {short(path)}")
     path = pathlib.Path(path)
+    if not path.name or path.is_dir():
+        raise UspsError("path", f"{short(str(path), 60)} is a folder: give a file name")
     # the suffix is kept: writers that pick the format by extension (Pillow, matplotlib) still see it
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
     try:

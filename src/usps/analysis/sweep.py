@@ -392,6 +392,8 @@ def run(scenario: str | os.PathLike[str] | scenarios.Scenario, varies: Sequence[
         sc = dataclasses.replace(sc, controller=controller)
     if isinstance(out, bool) or not isinstance(out, (str, os.PathLike)) or not str(out):
         raise UspsError("out", f"must be a folder path, got {short(out)}")
+    if progress is not None and not callable(progress):
+        raise UspsError("progress", f"must be a function (done, total), got {short(progress)}")
     if isinstance(varies, (str, Vary)) or not isinstance(varies, Sequence):
         raise UspsError("varies", f'must be a list of "NAME=SPEC" strings or Vary, got {short(varies)}')
     parsed = tuple(v if isinstance(v, Vary) else parse(v) for v in varies)

@@ -243,6 +243,15 @@ def plan(duration: object, dt: object, sample_dt: object, n_x: int) -> tuple[int
     return n_steps, every
 
 
+def _state_vector(cfg: SimConfig, x0: object) -> np.ndarray:
+    """x0 as the simulator's state: a vector of every entry, or a dict of initial-state names (the rest at rest)."""
+    x = initial_state(cfg, **x0) if isinstance(x0, dict) else bindings.as_array("x0", x0)
+    if x.shape != (len(cfg.state_names),) or not np.all(np.isfinite(x)):
+        raise UspsError("x0", f"must be {len(cfg.state_names)} finite numbers ({', '.join(cfg.state_names)})")
+    check_state(cfg.state_names, x)
+    return x
+
+
 def simulate(scenario: str | os.PathLike[str] | scenarios.Scenario | SimConfig, controller: str | None = None, *,
              x0: npt.ArrayLike | dict | None = None, saturation: str | None = None, duration: float | None = None,
              dt: float | None = None, sample_dt: float = 0.01, params: dict | None = None, gains: dict | None = None,
@@ -251,8 +260,9 @@ def simulate(scenario: str | os.PathLike[str] | scenarios.Scenario | SimConfig, 
     """Run a closed loop through the generated C simulator.
 
     scenario: a built-in name, a TOML path or a Scenario (controller, saturation, params, gains and init
-    override its fields); or a SimConfig, with x0 (a state vector or a dict of initial-state names), duration
-    and dt given here. trajectory: a Waypoints or Trajectory instead of the scenario's reference.
+    override its fields, x0 its whole initial state); or a SimConfig, with x0 (a state vector or a dict of
+    initial-state names), duration and dt given here.
+    trajectory: a Waypoints or Trajectory instead of the scenario's reference.
     settings: any setting by its one name, as in TOML and on the CLI: ``m_q=1.2``, ``J=(0.01, 0.01, 0.02)``,
     ``kc1=3``, ``control_rate_hz=200``, ``disturbance=(0, 0, 0.1)``, or a whole table,
     ``wind={"mean": (2, 0, 0), "seed": 3}`` (see ``usps.settings.scenarios.resolve``).
@@ -268,17 +278,23 @@ def simulate(scenario: str | os.PathLike[str] | scenarios.Scenario | SimConfig, 
             raise UspsError("duration", "and dt are required with a SimConfig")
         if x0 is None:
             raise UspsError("x0", "is required with a SimConfig")
-        x0 = initial_state(cfg, **x0) if isinstance(x0, dict) else bindings.as_array("x0", x0)
-        if x0.shape != (len(cfg.state_names),) or not np.all(np.isfinite(x0)):
-            raise UspsError("x0", f"must be {len(cfg.state_names)} finite numbers ({', '.join(cfg.state_names)})")
-        check_state(cfg.state_names, x0)
+        for given, what in ((controller, "controller"), (saturation, "saturation"), (params, "params"),
+                            (gains, "gains"), (init, "init"), (trajectory, "trajectory")):
+            if given is not None:
+                raise UspsError(what, "is set in the SimConfig itself (dataclasses.replace), not here")
+        x0 = _state_vector(cfg, x0)
     else:
+        for given, what in ((params, "params"), (gains, "gains"), (init, "init")):
+            if given is not None and not isinstance(given, dict):
+                raise UspsError(what, f"must be a dict of names and values, got {short(given)}")
+        if x0 is not None and init is not None:
+            raise UspsError("x0", "replaces the whole initial state: give it or init, not both")
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
         sc = scenarios.override(sc, settings)
         cfg, name = sc.config(controller, saturation, params, gains), sc.name
         if trajectory is not None:
             cfg = dataclasses.replace(cfg, trajectory=trajectory)
-        x0 = sc.initial_state(cfg, init)
+        x0 = sc.initial_state(cfg, init) if x0 is None else _state_vector(cfg, x0)
         duration, dt = (sc.duration if duration is None else duration), (sc.dt if dt is None else dt)
     n_steps, every = plan(duration, dt, sample_dt, len(cfg.state_names))
     dt = float(dt)
