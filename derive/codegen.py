@@ -475,7 +475,9 @@ def function_doc(f: Function, doc: str) -> str:
     io = ["", "Inputs:", *(line(f.name_in(i), f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())),
           "Outputs (matrices column-major):",
           *(line(f.name_out(i), f.size1_out(i), f.size2_out(i)) for i in range(f.n_out()))]
-    lines = [f"{f.name()}: {doc.splitlines()[0]}", *doc.splitlines()[1:]] + io
+    first, *rest = doc.splitlines() or [""]
+    # a builder of several functions names each in its docstring: prefixing one name would mislabel the others
+    lines = [first if first.startswith("usps_") else f"{f.name()}: {first}", *rest] + io
     return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines) + " */\n"
 
 
