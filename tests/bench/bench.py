@@ -264,6 +264,7 @@ def controller_step():
     n = 20000
 
     def steps():
+        ctrl.reset()  # each repetition flies from t = 0 again: time never goes back within one
         for k in range(n):
             ctrl.step(0.001 * k, x)
 

@@ -90,6 +90,7 @@ class Controller:
         self._period = config.loop.period
         self._step, self._applied = c.usps_flight_controller_step, c.usps_flight_controller_applied
         self._t_last: float | None = None
+        self._told_d = False  # the last step was told a d of the caller's
 
     def step(self, t: float, x: npt.ArrayLike, d: npt.ArrayLike | None = None) -> tuple[float, np.ndarray]:
         """(F, tau) at time t (s) for the measured plant state x. d: the disturbance acceleration on the UAV
@@ -108,14 +109,16 @@ class Controller:
                                      "\"observer\"): leave it out")
             self._copy_in("d", d, self._d, "3 numbers")
             self._d_told[:] = self._d
-        elif not self._observer:
+            self._told_d = True
+        elif self._told_d:  # back to the scenario's after a step that was told another
             self._d_told[:] = self._d_default
+            self._told_d = False
         if last is not None and t > last and not self._payload:
             # (31): χ̄ advances by the time since the last step, with the rate that step computed
             self._chibar += (t - last) * self._dchibar
         h = t - last if last is not None else (self._period or 1.0)
         status = self._step(self._cfg, self._fc, t, h, self._xb, self._cb, self._out)
-        if status == 0:
+        if status == 0 and self._observer:
             status = self._applied(self._cfg, self._fc, self._xb, self._out.F)
         if status != 0:
             raise bindings.CError(status, f"Controller.step at t = {t:g} s")
@@ -154,6 +157,7 @@ class Controller:
         self._chibar[:] = 0.0
         self._lib.lib.usps_flight_controller_reset(self._cfg, self._fc)
         self._t_last = None
+        self._told_d = False
 
     @property
     def integrator(self) -> np.ndarray:
