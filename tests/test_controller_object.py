@@ -220,3 +220,47 @@ def test_a_log_that_is_not_one_is_refused_by_name():
     res = sim.simulate("fig2a", duration=0.1)
     with pytest.raises(UspsError, match=r"log\('tensoin'\) is not a logged quantity \(did you mean tension\?\)"):
         res.log("tensoin")
+
+
+def test_the_c_tick_refuses_bad_arguments_with_a_status_and_touches_nothing():
+    from usps.core import bindings
+    from usps.settings.config import SimConfig
+
+    L = bindings.lib()
+    ffi, c, code = L.ffi, L.lib, spec.STATUS_CODE
+    cfg = L.sim_config(SimConfig())
+    fc, out = ffi.new("usps_flight_controller*"), ffi.new("usps_control*")
+    x = np.zeros(16)
+    x[spec.PAYLOAD_STATE.index("qz")] = 1.0
+    chibar = np.zeros(3)
+    xb, cb = ffi.from_buffer("usps_real[]", x), ffi.from_buffer("usps_real[]", chibar)
+    assert c.usps_flight_controller_reset(ffi.NULL, fc) == code["USPS_E_NULL"]
+    assert c.usps_flight_controller_reset(cfg, ffi.NULL) == code["USPS_E_NULL"]
+    assert c.usps_flight_controller_reset(cfg, fc) == 0
+    out.F = 123.0
+    for args, status in (((ffi.NULL, fc, 0.0, 0.01, xb, cb, out), "USPS_E_NULL"),
+                         ((cfg, ffi.NULL, 0.0, 0.01, xb, cb, out), "USPS_E_NULL"),
+                         ((cfg, fc, 0.0, 0.01, ffi.NULL, cb, out), "USPS_E_NULL"),
+                         ((cfg, fc, 0.0, 0.01, xb, cb, ffi.NULL), "USPS_E_NULL"),
+                         ((cfg, fc, float("nan"), 0.01, xb, cb, out), "USPS_E_NONFINITE"),
+                         ((cfg, fc, 0.0, float("inf"), xb, cb, out), "USPS_E_NONFINITE")):
+        assert c.usps_flight_controller_step(*args) == code[status], (args, status)
+    x[0] = np.nan
+    assert c.usps_flight_controller_step(cfg, fc, 0.0, 0.01, xb, cb, out) == code["USPS_E_NONFINITE"]
+    x[0] = 0.0
+    x[spec.PAYLOAD_STATE.index("g1")] = 1.55  # beyond the swing guard: the kernel's own status
+    assert c.usps_flight_controller_step(cfg, fc, 0.0, 0.01, xb, cb, out) == code["USPS_E_SWING"]
+    assert out.F == 123.0  # every refusal left the output as it was
+    bad = L.sim_config(SimConfig())
+    bad.params.m_q = -1.0
+    assert c.usps_flight_controller_step(bad, fc, 0.0, 0.01, xb, cb, out) == code["USPS_E_PARAM"]
+    assert c.usps_flight_controller_applied(cfg, fc, xb, float("nan")) == code["USPS_E_NONFINITE"]
+    assert c.usps_flight_controller_applied(cfg, ffi.NULL, xb, 1.0) == code["USPS_E_NULL"]
+    # an observer's state is untouched by a refused step: the next valid step is a fresh one's
+    obs = SimConfig(loop=usps.Loop(control_rate_hz=100.0), estimator=usps.Estimator(disturbance="observer"))
+    ocfg, fresh = L.sim_config(obs), ffi.new("usps_flight_controller*")
+    c.usps_flight_controller_reset(ocfg, fc)
+    c.usps_flight_controller_reset(ocfg, fresh)
+    x[spec.PAYLOAD_STATE.index("g1")] = 0.0
+    assert c.usps_flight_controller_step(ocfg, fc, 0.0, 0.0, xb, cb, out) == code["USPS_E_CONFIG"]  # h = 0
+    assert bytes(ffi.buffer(fc)) == bytes(ffi.buffer(fresh))
