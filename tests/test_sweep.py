@@ -233,6 +233,12 @@ def test_runs_on_many_routes_do_not_depend_on_the_chunking(tmp_path, monkeypatch
     (dict(varies=["m_p=uniform:0.1:0.3", "params.m_p=uniform:0.1:0.3"]), "--vary params.m_p", "vary it once"),
     (dict(varies=["kc1=grid:1:2:2", "gains.kc1[1]=grid:1:2:2"]), "--vary gains.kc1[1]", "vary it once"),
     (dict(varies=[f"{g}=grid:1:2:1000000" for g in ("kc1", "kc2", "kc3", "ktau1")]), "n", "at most 1000000000"),
+    # Vary objects built in Python obey the rules of the text they could be parsed from
+    (dict(varies=lambda: [sweep.Vary("kc1", "grid", (1, 2, 0))]), "--vary kc1", "needs a whole n"),
+    (dict(varies=lambda: [sweep.Vary("kc1", "uniform", (1,))]), "--vary kc1", "must be uniform:a:b"),
+    (dict(varies=lambda: [sweep.Vary("kc1", "beta", (1, 2))]), "--vary kc1", "SPEC must start with one of"),
+    (dict(varies=lambda: [sweep.Vary("kc1", "choice", ("a",))]), "--vary kc1", "must be choice:v1,v2,..."),
+    (dict(varies=lambda: [sweep.Vary("kc1", "normal", (2, -1))]), "--vary kc1", "needs sigma > 0"),
     # a point in the middle of a grid that the command line would refuse: 150 Hz is not a whole number of 5 ms steps
     (dict(varies=["loop.control_rate_hz=grid:100:200:3"]), "--vary run 1", "not a whole number of integration"),
     # a drawn motor time constant below what RK4 at this dt resolves
@@ -247,6 +253,8 @@ def test_bad_sweeps_are_refused_before_any_run(tmp_path, kwargs, field, words):
             "arm_length": 0.2, "yaw_coefficient": 0.016, "rotor_thrust_max": 8.0, "motor_time_constant": 0.04}})
         kwargs["dt"] = 0.005
     with pytest.raises(UspsError) as e:
+        if callable(kwargs["varies"]):  # a Vary refuses itself when it is made
+            kwargs["varies"] = kwargs["varies"]()
         sweep.run(scenario, **kwargs)
     assert e.value.field.startswith(field) and words in e.value.rule, str(e.value)
     assert not (tmp_path / "o" / "runs").exists() or not list((tmp_path / "o" / "runs").iterdir())

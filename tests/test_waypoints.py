@@ -140,7 +140,7 @@ def test_what_cannot_be_a_route_is_refused_by_name(kwargs, message):
     assert message in str(e.value)
 
 
-@pytest.mark.parametrize("ratio", [1, 3, 10])
+@pytest.mark.parametrize("ratio", [1, 2, 3])
 def test_an_accepted_route_meets_its_waypoints_in_c_as_in_numpy(ratio):
     """What the residual check lets through is evaluated accurately where it is flown: the C evaluator meets the
     waypoints to 1e-9 of the route's size, as the NumPy one does."""
@@ -157,3 +157,20 @@ def test_a_route_is_evaluated_at_a_time_or_refuses_by_name(t):
         W.eval(t)
     with pytest.raises(UspsError, match="^t must be"):
         W.yaw_at(t)
+
+
+def test_a_reference_far_outside_its_waypoints_box_is_refused_and_one_outside_it_is_said():
+    from usps.validate import UspsWarning
+
+    assert 0.78 < W.excursion < 0.80  # the minimum-crackle optimum overshoots the README route (issue 29's goal)
+    with pytest.raises(UspsError, match="leaves the waypoints' box by 56.2 m, more than 10 times"):
+        Waypoints([[0, 0, 0], [1, 0, 0], [2, 0, 0]], times=[0, 1, 10])
+    with pytest.warns(UspsWarning, match="leaves the waypoints' box by more than its largest side"):
+        w = Waypoints([[0, 0, 0], [1, 0, 0], [2, 1, 0]], times=[0, 1, 5])
+    assert 2.0 < w.excursion < 20.0
+    # the excursion is the polynomials' extremum, not a sample's: dense sampling never finds more
+    t = np.linspace(0, 12, 24001)
+    q = np.array([W.eval(x)[0] for x in t])
+    box = np.array(POINTS)
+    sampled = max((q - box.max(axis=0)).max(), (box.min(axis=0) - q).max())
+    assert sampled <= W.excursion + 1e-12 and sampled > W.excursion - 1e-6

@@ -45,6 +45,29 @@ class Vary:
     kind: str
     args: tuple
 
+    def __post_init__(self) -> None:
+        """The rules of each SPEC, whether it was parsed from text or built here (the error names --vary NAME)."""
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise UspsError("--vary", f"NAME must be a field's name, got {short(self.name)}")
+        where = f"--vary {self.name}"
+        if self.kind not in KINDS:
+            raise UspsError(where, f"SPEC must start with one of {', '.join(KINDS)}, got {short(self.kind)}"
+                                   f"{suggest(self.kind, KINDS)}")
+        args = self.args if isinstance(self.args, tuple) else ()
+        want = {"uniform": 2, "normal": 2, "grid": 3}.get(self.kind)
+        forms = {"uniform": "uniform:a:b", "normal": "normal:mu:sigma", "grid": "grid:a:b:n",
+                 "choice": "choice:v1,v2,..."}
+        if (want is not None and len(args) != want) or not args or not all(
+                isinstance(a, numbers.Real) and not isinstance(a, bool) and math.isfinite(a) for a in args):
+            raise UspsError(where, f"must be {forms[self.kind]} with finite numbers, got {short(self.args)}")
+        if self.kind == "uniform" and not args[0] < args[1]:
+            raise UspsError(where, "uniform:a:b needs a < b")
+        if self.kind == "normal" and not args[1] > 0:
+            raise UspsError(where, "normal:mu:sigma needs sigma > 0")
+        if self.kind == "grid" and not (args[2] >= 1 and args[2] == int(args[2]) and args[2] <= 10**6):
+            raise UspsError(where, "grid:a:b:n needs a whole n in [1, 10^6]")
+        object.__setattr__(self, "args", tuple(float(a) for a in args))
+
     @property
     def random(self) -> bool:
         return self.kind != "grid"
@@ -84,27 +107,17 @@ def parse(text: str) -> Vary:
     name, spec_text = (s.strip() for s in text.split("=", 1))
     where = f"--vary {name}"
     kind, _, rest = spec_text.partition(":")
-    if kind not in KINDS:
-        raise UspsError(where, f"SPEC must start with one of {', '.join(KINDS)}, got {short(spec_text)}"
-                               f"{suggest(kind, KINDS)}")
     if kind == "choice":
         values = tuple(_number(where, v) for v in rest.split(",")) if rest else ()
         if not values:
             raise UspsError(where, "choice needs at least one value: choice:v1,v2,...")
         return Vary(name, kind, values)
     parts = rest.split(":") if rest else []
-    want = {"uniform": 2, "normal": 2, "grid": 3}[kind]
-    if len(parts) != want:
+    want = {"uniform": 2, "normal": 2, "grid": 3}.get(kind)
+    if want is not None and len(parts) != want:
         form = {"uniform": "uniform:a:b", "normal": "normal:mu:sigma", "grid": "grid:a:b:n"}[kind]
         raise UspsError(where, f"must be {form}, got {short(spec_text)}")
-    args = tuple(_number(where, p) for p in parts)
-    if kind == "uniform" and not args[0] < args[1]:
-        raise UspsError(where, "uniform:a:b needs a < b")
-    if kind == "normal" and not args[1] > 0:
-        raise UspsError(where, "normal:mu:sigma needs sigma > 0")
-    if kind == "grid" and not (args[2] >= 1 and args[2] == int(args[2]) and args[2] <= 10**6):
-        raise UspsError(where, "grid:a:b:n needs a whole n in [1, 10^6]")
-    return Vary(name, kind, args)
+    return Vary(name, kind, tuple(_number(where, p) for p in parts) if kind in KINDS else ())
 
 
 # --- where a NAME lands in a scenario ----------------------------------------------------------

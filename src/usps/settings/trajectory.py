@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from usps import spec
-from usps.validate import UspsError, finite, short
+from usps.validate import UspsError, finite, short, warn
 
 DEGREE = spec.WAYPOINT_DEGREE  # position: minimum crackle, C⁴ continuity imposed (C⁸ at the optimum)
 YAW_DEGREE = spec.YAW_DEGREE  # ψ_c: minimum jerk, C² imposed
@@ -85,6 +85,11 @@ def quadratic_program(values: np.ndarray, durations: np.ndarray, degree: int,
 RESIDUAL_TOL = 1e-9
 # each segment's duration (s): the cost's T^-(2 order - 1) stays far inside a double's range
 MIN_SEGMENT, MAX_SEGMENT = 1e-3, 1e6
+# how far the minimum-crackle optimum may leave the waypoints' bounding box, in its largest side (at least MIN_SIDE):
+# beyond WARNED it is said, beyond REFUSED (1 s next to 9 s segments reach 57) it is not the route its waypoints
+# describe and is refused. Random routes (2-5 points in a 10 m cube, segments of 0.5-5 s): median 0.3, 29 % beyond 1,
+# 7 % beyond 10 (of 1 000); the README's route 0.79
+WARNED_EXCURSION, REFUSED_EXCURSION, MIN_SIDE = 1.0, 10.0, 0.1
 
 
 def min_derivative_spline(values: np.ndarray, durations: np.ndarray, degree: int, continuity: int) -> np.ndarray:
@@ -215,6 +220,30 @@ class Waypoints:
         object.__setattr__(self, "knots", tuple(float(v) for v in t))
         object.__setattr__(self, "coefficients", coefficients)
         object.__setattr__(self, "yaw_coefficients", min_derivative_spline(yaw, durations, YAW_DEGREE, 2))
+        side = max(float(np.ptp(p, axis=0).max()), MIN_SIDE)
+        overshoot = self.excursion
+        timing = "times" if self.times is not None else "speed"
+        if overshoot > REFUSED_EXCURSION * side:
+            raise UspsError(timing, f"make a reference that leaves the waypoints' box by {overshoot:.3g} m, more than "
+                                    f"{REFUSED_EXCURSION:g} times its largest side ({side:.3g} m): give neighbouring "
+                                    "segments closer durations")
+        if overshoot > WARNED_EXCURSION * side:  # one text for all: said once, not once per route of a sweep
+            warn(f"waypoints with these {timing}", "make a reference that leaves the waypoints' box by more than its "
+                                                   "largest side (Waypoints.excursion says how far)")
+
+    @property
+    def excursion(self) -> float:
+        """How far (m) q_d leaves the waypoints' bounding box, per axis at its worst: from the real roots of q_d' on
+        each segment (the extrema of each polynomial), not from samples."""
+        box_low, box_high = np.min(self.points, axis=0), np.max(self.points, axis=0)
+        worst = 0.0
+        for segment in self.coefficients:
+            for axis, c in enumerate(segment):
+                roots = np.polynomial.polynomial.polyroots(c[1:] * np.arange(1, len(c)))
+                taus = [0.0, 1.0, *(r.real for r in roots if abs(r.imag) < 1e-9 and 0.0 < r.real < 1.0)]
+                q = np.polynomial.polynomial.polyval(np.array(taus), c)
+                worst = max(worst, float(q.max() - box_high[axis]), float(box_low[axis] - q.min()))
+        return worst
 
     @property
     def duration(self) -> float:
