@@ -264,3 +264,9 @@ def test_the_c_tick_refuses_bad_arguments_with_a_status_and_touches_nothing():
     x[spec.PAYLOAD_STATE.index("g1")] = 0.0
     assert c.usps_flight_controller_step(ocfg, fc, 0.0, 0.0, xb, cb, out) == code["USPS_E_CONFIG"]  # h = 0
     assert bytes(ffi.buffer(fc)) == bytes(ffi.buffer(fresh))
+
+
+def test_a_controller_of_a_rate_that_is_no_rate_is_refused_when_made():
+    sc = _scenario("fig2a", {"loop": {"control_rate_hz": 5e-324}, "estimator": {"disturbance": "observer"}})
+    with pytest.raises(UspsError, match="loop.control_rate_hz = 4.94066e-324 Hz: its period is beyond a double"):
+        usps.Controller(sc, "pd")

@@ -398,7 +398,8 @@ def test_cli_refuses_a_bad_flight_table_in_one_line(tmp_path, capsys):
      "commands.filter_bandwidth", "x the control period = 2"),
     ({"loop": {"control_rate_hz": 100.0}, "estimator": {"disturbance": "observer", "compensate": False},
       "commands": {"derivatives": "filter"}}, "estimator.compensate", "would reach neither"),
-    ({"loop": {"control_rate_hz": 5e-324}}, "loop.control_rate_hz", "more than 1e+09 integration steps"),
+    ({"loop": {"control_rate_hz": 5e-324}}, "loop.control_rate_hz", "its period is beyond a double"),
+    ({"loop": {"control_rate_hz": 1e-300}}, "loop.control_rate_hz", "more than 1e+09 integration steps"),
 ])
 def test_settings_that_cannot_work_together_are_refused(tables, field, words):
     with pytest.raises(UspsError) as e:

@@ -218,6 +218,8 @@ def build(table: str, values: dict[str, object]) -> Any:
 def check(cfg: Any) -> None:
     """The rules that join tables or the plant: a SimConfig calls it on construction."""
     payload = cfg.gains.has_payload
+    if cfg.loop.control_rate_hz > 0 and not math.isfinite(cfg.loop.period):
+        raise UspsError("loop.control_rate_hz", f"= {cfg.loop.control_rate_hz:g} Hz: its period is beyond a double")
     if cfg.noise is not None and cfg.noise.on:
         cfg.noise.sigmas(payload)
         if not cfg.loop.control_rate_hz > 0:
