@@ -432,3 +432,45 @@ def test_x0_given_with_a_scenario_is_its_initial_state():
     assert np.array_equal(r.x[0], x)
     named = sim.simulate("fig2a", x0={"qz": 1.25}, duration=0.1)
     assert np.array_equal(named.x, r.x)
+
+
+# every public callable of `usps`, each keyword in turn given values of the wrong kind
+BAD_VALUES = [None, "abc", 10**400, math.nan, -1, True, [1, "a"], {"a": 1}, np.zeros(3), b"x", object()]
+
+
+def test_every_public_callable_refuses_a_wrong_value_by_name():
+    import inspect
+    import warnings
+
+    import usps
+
+    found, tried = [], set()
+    for name in (n for n in usps.__all__ if n not in ("spec", "sweep", "UspsError", "CError")):
+        obj = getattr(usps, name)
+        if not callable(obj):
+            continue
+        keywords = [p.name for p in inspect.signature(obj).parameters.values()
+                    if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+        tried.add(name)
+        for key in keywords:
+            for value in BAD_VALUES:
+                kw: dict = {key: value}
+                if name in ("simulate", "Controller") and key != "scenario":
+                    kw = {"scenario": "fig2a", **kw}
+                if name == "simulate":
+                    kw.setdefault("duration", 0.05)
+                if name == "Waypoints" and key != "points":
+                    kw = {"points": [[0, 0, 0], [1, 0, 0]], "times": [0, 1], **kw}
+                try:
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")
+                        obj(**kw)
+                except (UspsError, usps.CError):
+                    pass
+                except TypeError as e:  # Python's own for a keyword a signature does not take alone
+                    if "required" not in str(e):
+                        found.append(f"{name}({key}={value!r:.20}): {type(e).__name__}: {e}")
+                except Exception as e:
+                    found.append(f"{name}({key}={value!r:.20}): {type(e).__name__}: {e}")
+    assert found == []
+    assert {"simulate", "Controller", "Waypoints", "Params", "Gains", "SimConfig", "Loop", "Noise"} <= tried

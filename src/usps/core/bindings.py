@@ -26,7 +26,7 @@ Outputs = dict[str, np.ndarray]
 
 def _module(precision: str) -> ModuleType:
     names = {"double": "usps._cusps", "single": "usps._cusps_single"}
-    if precision not in names:
+    if not isinstance(precision, str) or precision not in names:
         raise UspsError("precision", "must be 'double' or 'single'")
     return importlib.import_module(names[precision])
 
@@ -474,6 +474,8 @@ _LIBS: dict[str, Lib] = {}
 
 def lib(precision: str = "double") -> Lib:
     """The shared Lib of one precision ("double" or "single")."""
+    if not isinstance(precision, str):
+        raise UspsError("precision", f"must be 'double' or 'single', got {short(precision)}")
     if precision not in _LIBS:
         _LIBS[precision] = Lib(precision)
     return _LIBS[precision]

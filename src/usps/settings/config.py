@@ -82,7 +82,7 @@ class Gains:
         for s in spec.settings_of("gains"):  # their rows in spec.MODEL_SETTINGS, errors named by the bare key
             if s.kind != "bool":
                 object.__setattr__(self, s.key, flight.check_value(s, getattr(self, s.key), s.key))
-        if self.compensate not in (0, 1):  # bool, or the spec's 0 / 1
+        if isinstance(self.compensate, np.ndarray) or self.compensate not in (0, 1):  # bool, or the spec's 0 / 1
             raise UspsError("compensate", f"must be true or false, got {short(self.compensate)}")
         object.__setattr__(self, "compensate", bool(self.compensate))
 

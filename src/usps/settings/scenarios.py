@@ -141,6 +141,9 @@ class Scenario:
     def config(self, controller: str | None = None, saturation: str | None = None, params: dict | None = None,
                gains: dict | None = None) -> SimConfig:
         """The validated SimConfig, with overrides by name (params: PARAM_NAMES; gains: GAIN_NAMES)."""
+        for given, what in ((controller, "controller"), (saturation, "saturation")):
+            if given is not None and not isinstance(given, str):
+                raise UspsError(what, f"must be a name, got {short(given)}")
         p = {**self.params, **(params or {})}
         J = p.pop("J", Params().J)
         J = [J] * 3 if isinstance(J, float) else list(J)  # a scalar J means the same on each axis
