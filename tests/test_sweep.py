@@ -290,3 +290,17 @@ def test_a_damaged_or_orphaned_sweep_folder_is_named_never_adopted(tmp_path):
     with pytest.raises(UspsError) as e:
         sweep.run("fig2a", ["kc2=grid:1:3:2"], **args)
     assert "sweep.json is missing" in e.value.rule
+
+
+def test_a_folder_whose_sweep_ran_nothing_takes_a_corrected_sweep(tmp_path, monkeypatch):
+    def engine_down(*a, **k):
+        raise UspsError("--scheduler", "cannot reach tcp://nowhere:1")
+
+    monkeypatch.setattr(sweep, "_engine", engine_down)
+    with pytest.raises(UspsError, match="cannot reach"):
+        sweep.run("fig2a", ["kc1=grid:1:3:2"], out=tmp_path, duration=0.5)
+    monkeypatch.undo()
+    summary = sweep.run("fig2a", ["kc1=grid:1:3:3"], out=tmp_path, duration=0.5)  # another grid: nothing to mix
+    assert summary["runs"] == 3 and json.loads((tmp_path / "sweep.json").read_text())["runs"] == 3
+    with pytest.raises(UspsError, match="holds another sweep"):  # once it has runs, the folder is that sweep's
+        sweep.run("fig2a", ["kc1=grid:1:3:4"], out=tmp_path, duration=0.5)

@@ -450,8 +450,10 @@ def run(scenario: str | os.PathLike[str] | scenarios.Scenario, varies: Sequence[
         except (OSError, UnicodeDecodeError, json.JSONDecodeError):
             raise UspsError("--out", f"{meta_path} is damaged (not the JSON a sweep writes): delete {out} to run "
                                      "the sweep again, or use another folder") from None
-        if held != signature:
+        if held != signature and done_ranges(runs_dir):
             raise UspsError("--out", f"{out} holds another sweep (its sweep.json differs): use another folder")
+        if held != signature:  # a sweep that stopped before its first chunk left nothing to mix with: start anew
+            files.write_text(meta_path, json.dumps(signature, indent=1) + "\n")
     elif done_ranges(runs_dir):
         raise UspsError("--out", f"{runs_dir} holds chunk files but {meta_path.name} is missing: they cannot be told "
                                  "to belong to this sweep; delete them or use another folder")
