@@ -390,3 +390,21 @@ def test_help_gives_units_and_defaults(capsys):
 def test_a_misspelled_name_gets_the_nearest_one(args, hint, tmp_path, capsys):
     code, err = run(["simulate", *args, "--out", str(tmp_path / "r.csv")], capsys)
     assert code == 2 and hint in err and err.count("\n") == 1, err
+
+
+def test_version_misspelled_options_and_unwritable_outputs_in_one_line(tmp_path, capsys):
+    from usps._version import __version__
+
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.strip() == f"usps {__version__}"
+    with pytest.raises(SystemExit) as e:
+        cli.main(["simulate", "--scenaro", "fig2a", "--out", str(tmp_path / "r.csv")])
+    assert e.value.code == 2 and "unknown option --scenaro (did you mean --scenario?)" in capsys.readouterr().err
+    for command in (["simulate", "--scenario", "fig2a", "--out", str(tmp_path / "no" / "r.csv")],
+                    ["animate", "--scenario", "fig2a", "--out", str(tmp_path / "no" / "a.gif")]):
+        code, err = cli.main(command), capsys.readouterr().err
+        assert code == 2 and err.strip().endswith("is not a folder (create it first)") and err.count("\n") == 1
+    code = cli.main(["sweep", "--vary", "kc9=grid:1:2:2", "--out", str(tmp_path / "s"), "--duration", "0.1"])
+    assert code == 2 and "--vary kc9 is not a parameter, gain, setting or initial-state name (did you mean kc" in \
+        capsys.readouterr().err

@@ -29,7 +29,38 @@ def _run_output(path: str) -> pathlib.Path:
     out = pathlib.Path(path)
     if out.suffix not in RUN_FORMATS:
         raise UspsError("--out", f"must end in {' or '.join(RUN_FORMATS)} (the format), got {short(out.name)}")
+    return _writable_file(out)
+
+
+def _writable_file(out: pathlib.Path) -> pathlib.Path:
+    """A file path whose folder exists and can be written, checked before anything is computed."""
+    import os
+
+    folder = out.parent if str(out.parent) else pathlib.Path(".")
+    if out.is_dir():
+        raise UspsError("--out", f"{short(str(out), 60)} is a folder: give a file name")
+    if not folder.is_dir():
+        raise UspsError("--out", f"{short(str(folder), 60)} is not a folder (create it first)")
+    if not os.access(folder, os.W_OK):
+        raise UspsError("--out", f"{short(str(folder), 60)} cannot be written")
     return out
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the nearest option named when one is misspelled (--scenaro: did you mean --scenario?)."""
+
+    argv: list[str] = []
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        known = [o for action in self._actions for o in action.option_strings]
+        for token in _Parser.argv:
+            option = token.split("=", 1)[0]
+            if option.startswith("--") and option not in known:
+                hint = suggest(option, known)
+                if hint:
+                    message = f"unknown option {option}{hint}"
+                    break
+        super().error(message)
 
 
 @contextlib.contextmanager
@@ -133,6 +164,7 @@ def cmd_animate(a: argparse.Namespace) -> int:
 
     if pathlib.Path(a.out).suffix not in (".gif", ".mp4"):
         raise UspsError("--out", f"must end in .gif or .mp4, got {short(pathlib.Path(a.out).name)}")
+    _writable_file(pathlib.Path(a.out))
     if a.speed is None or not 0.1 <= a.speed <= 100:
         raise UspsError("--speed", "must be a number in [0.1, 100] (times real time)")
     plots.check_video(a.out)  # an .mp4 without an encoder is refused before simulating
@@ -229,10 +261,12 @@ class _DefaultsShown(argparse.HelpFormatter):
 
 def parser() -> argparse.ArgumentParser:
     from usps import spec
+    from usps._version import __version__
 
-    ap = argparse.ArgumentParser(prog="usps", description="UAV slung-payload simulation through the generated C. "
-                                 "SI units throughout; angles in radians on input (plots show degrees).")
-    sub = ap.add_subparsers(dest="command", required=True)
+    ap = _Parser(prog="usps", description="UAV slung-payload simulation through the generated C. "
+                 "SI units throughout; angles in radians on input (plots show degrees).")
+    ap.add_argument("--version", action="version", version=f"usps {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     fmt = _DefaultsShown
     controllers = f"payload: {', '.join(spec.PAYLOAD_CONTROLLERS)}; UAV: {', '.join(spec.UAV_CONTROLLERS)} " \
                   "(default: the scenario's)"
@@ -311,6 +345,7 @@ def _one_line_warning(message: Warning | str, category: type[Warning], filename:
 
 
 def main(argv: list[str] | None = None) -> int:
+    _Parser.argv = list(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)
     warnings.showwarning = _one_line_warning
     try:

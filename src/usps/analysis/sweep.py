@@ -25,6 +25,7 @@ import numpy as np
 from usps import files, spec
 from usps.files import PathLike, Progress
 from usps.settings import scenarios
+from usps.settings.config import EULER_RATES, RATE_ALIASES
 from usps.sim.run import check_step_size, steps
 from usps.validate import UspsError, finite, short, suggest
 
@@ -150,6 +151,12 @@ def _target(name: str, sc: scenarios.Scenario) -> Any:
         except UspsError as e:
             raise UspsError(f"--vary {name}", e.rule) from None
         return table, key, axis
+    names = spec.PAYLOAD_STATE + tuple(RATE_ALIASES) + EULER_RATES
+    if base not in names:  # not a field anywhere: the nearest of every name a NAME can be
+        every = (scenarios.PARAM_NAMES + scenarios.GAIN_NAMES + ("disturbance", "thrust_max", "torque_max")
+                 + spec.PAYLOAD_STATE)
+        raise UspsError(f"--vary {name}", f"is not a parameter, gain, setting or initial-state name"
+                                          f"{suggest(base, every)}")
     return "initial", base, axis
 
 
