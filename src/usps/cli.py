@@ -51,7 +51,7 @@ class _Parser(argparse.ArgumentParser):
 
     argv: list[str] = []
 
-    def error(self, message: str) -> Any:  # type: ignore[override]
+    def error(self, message: str) -> Any:
         known = [o for action in self._actions for o in action.option_strings]
         for token in _Parser.argv:
             option = token.split("=", 1)[0]

@@ -151,8 +151,8 @@ def _target(name: str, sc: scenarios.Scenario) -> Any:
         except UspsError as e:
             raise UspsError(f"--vary {name}", e.rule) from None
         return table, key, axis
-    names = spec.PAYLOAD_STATE + tuple(RATE_ALIASES) + EULER_RATES
-    if base not in names:  # not a field anywhere: the nearest of every name a NAME can be
+    initial_names = spec.PAYLOAD_STATE + tuple(RATE_ALIASES) + EULER_RATES
+    if base not in initial_names:  # not a field anywhere: the nearest of every name a NAME can be
         every = (scenarios.PARAM_NAMES + scenarios.GAIN_NAMES + ("disturbance", "thrust_max", "torque_max")
                  + spec.PAYLOAD_STATE)
         raise UspsError(f"--vary {name}", f"is not a parameter, gain, setting or initial-state name"
