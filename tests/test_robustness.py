@@ -474,3 +474,16 @@ def test_every_public_callable_refuses_a_wrong_value_by_name():
                     found.append(f"{name}({key}={value!r:.20}): {type(e).__name__}: {e}")
     assert found == []
     assert {"simulate", "Controller", "Waypoints", "Params", "Gains", "SimConfig", "Loop", "Noise"} <= tried
+
+
+def test_the_fast_paths_name_a_wrong_argument():
+    L = bindings.lib()
+    with pytest.raises(UspsError, match="function 'usps_nope' is not a generated function"):
+        L.call("usps_nope", np.zeros(3))
+    with pytest.raises(UspsError, match="is not a generated function"):
+        L.packed(3)
+    packed = L.packed("usps_fdyn")
+    for z in ([0.0] * 17, np.zeros(34)[::2], np.zeros(17, dtype=np.float32), np.zeros(16), "abc", None):
+        with pytest.raises(UspsError, match="packed input must be a contiguous double NumPy array of 17 entries"):
+            packed(z)
+    assert packed(np.zeros(17)).shape == (5,)

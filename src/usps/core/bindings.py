@@ -18,7 +18,7 @@ import numpy.typing as npt
 from usps import spec
 from usps.settings.config import Gains, Params, SimConfig
 from usps.settings.trajectory import Waypoints
-from usps.validate import UspsError, short
+from usps.validate import UspsError, short, suggest
 
 CData = Any  # a cffi pointer or struct: cffi has no static types
 Outputs = dict[str, np.ndarray]
@@ -61,6 +61,10 @@ class Lib:
         sig = self._casadi.get(name)
         if sig is None:
             lib = self.lib
+            if not isinstance(name, str) or not hasattr(lib, f"{name}_n_in"):
+                known = sorted(n[:-len("_n_in")] for n in dir(lib) if n.endswith("_n_in"))
+                raise UspsError(f"function {short(name)}", f"is not a generated function{suggest(name, known)}; "
+                                                          f"known: {', '.join(known)}")
             n_in, n_out = getattr(lib, f"{name}_n_in")(), getattr(lib, f"{name}_n_out")()
             shape = lambda s: (s[0], s[1])  # noqa: E731
             sig = ([shape(getattr(lib, f"{name}_sparsity_in")(i)) for i in range(n_in)],
@@ -106,9 +110,14 @@ class Lib:
         from_buffer, call_packed, n_args, dtype = ffi.from_buffer, self.lib.usps_call_packed, len(sizes), self.dtype
 
         def call(z: np.ndarray) -> np.ndarray:
-            if z.size != n_in or z.dtype != dtype:
-                raise UspsError(name, f"packed input must be a {self.precision} array of {n_in} entries")
-            call_packed(fn, from_buffer("usps_real[]", z), offsets, n_args, out_c)
+            try:  # the checks cost nothing on the fast path: a wrong argument fails one of them
+                if z.size != n_in or z.dtype != dtype:
+                    raise TypeError
+                buffer = from_buffer("usps_real[]", z)
+            except (AttributeError, TypeError, ValueError):
+                raise UspsError(name, f"packed input must be a contiguous {self.precision} NumPy array of {n_in} "
+                                      f"entries, got {short(z)}") from None
+            call_packed(fn, buffer, offsets, n_args, out_c)
             return view
 
         return call
