@@ -270,3 +270,21 @@ def test_a_controller_of_a_rate_that_is_no_rate_is_refused_when_made():
     sc = _scenario("fig2a", {"loop": {"control_rate_hz": 5e-324}, "estimator": {"disturbance": "observer"}})
     with pytest.raises(UspsError, match="loop.control_rate_hz = 4.94066e-324 Hz: its period is beyond a double"):
         usps.Controller(sc, "pd")
+
+
+def test_a_refused_step_leaves_the_integrator_and_the_told_disturbance_as_they_were():
+    x = np.zeros(spec.N_UAV_STATE)
+    x[spec.UAV_STATE.index("qz")] = 1.0
+    bad = x.copy()
+    bad[0] = np.nan  # reaches the C, which refuses it
+    ctrl, twin = usps.Controller("fig3b", "pid"), usps.Controller("fig3b", "pid")
+    for c in (ctrl, twin):
+        c.step(0.0, x)
+    with pytest.raises(usps.CError, match="USPS_E_NONFINITE"):
+        ctrl.step(0.1, bad, d=[0.5, 0.0, 0.0])
+    assert np.array_equal(ctrl.disturbance, twin.disturbance)
+    F, tau = ctrl.step(0.2, x)
+    F2, tau2 = twin.step(0.2, x)
+    assert F == F2 and np.array_equal(tau, tau2)
+    assert np.array_equal(ctrl.integrator, twin.integrator) and np.any(ctrl.integrator != 0)
+    assert np.array_equal(ctrl.step(0.3, x)[1], twin.step(0.3, x)[1])

@@ -151,22 +151,31 @@ CONTROLLER_TABLES = st.fixed_dictionaries({}, optional={
 })
 
 
+uav_states = st.one_of(st.lists(st.floats(-3, 3), min_size=12, max_size=12).map(np.array), states)
+steady_times = st.lists(st.floats(0, 0.05), min_size=1, max_size=6).map(lambda d: list(np.cumsum(d)))
+
+
 @SOME
-@given(CONTROLLER_TABLES, st.lists(st.tuples(times, states), min_size=1, max_size=6))
-def test_a_controller_refuses_by_name_and_a_refused_step_changes_nothing(tables, steps):
+@given(CONTROLLER_TABLES, st.sampled_from([("payload", "pd"), ("uav", "pid")]), st.data())
+def test_a_controller_refuses_by_name_and_a_refused_step_changes_nothing(tables, plant, data):
     """Any scenario tables and any (t, x) sequence: each step is a finite command, UspsError or CError; and a
     refused step leaves the controller as it was (the valid steps alone give the same commands)."""
     import warnings
 
     import usps
 
+    family, controller = plant
+    if family == "uav":
+        tables = {**tables, "controller_model": {}, "params": {"m_p": 0.0}}
     try:
-        sc = scenarios.from_dict("fuzz", {"family": "payload", "initial": {"qz": 1.0}, **tables})
+        sc = scenarios.from_dict("fuzz", {"family": family, "initial": {"qz": 1.0}, **tables})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", usps.validate.UspsWarning)
-            ctrl, clean = usps.Controller(sc, "pd"), usps.Controller(sc, "pd")
+            ctrl, clean = usps.Controller(sc, controller), usps.Controller(sc, controller)
     except UspsError:
         return
+    at = data.draw(st.one_of(steady_times, st.lists(times, min_size=1, max_size=6)))
+    steps = [(t, data.draw(uav_states if family == "uav" else states)) for t in at]
     for t, x in steps:
         try:
             F, tau = ctrl.step(t, x)
@@ -177,6 +186,7 @@ def test_a_controller_refuses_by_name_and_a_refused_step_changes_nothing(tables,
         assert np.isfinite(F) and np.all(np.isfinite(tau))
         F2, tau2 = clean.step(t, x)
         assert F == F2 and np.array_equal(tau, tau2)
+        assert np.array_equal(ctrl.integrator, clean.integrator)
 
 
 coordinates = st.one_of(st.floats(-5, 5), numbers, st.booleans(), st.text(max_size=3))

@@ -81,6 +81,8 @@ class Controller:
         self._d = np.zeros(3, dtype=lib.dtype)
         buf = ffi.from_buffer
         self._xb, self._cb = buf("usps_real[]", self._x), buf("usps_real[]", self._chibar)
+        self._x_applied = np.zeros_like(self._x)  # the state of the last step the observer predicted from
+        self._x_applied_b = buf("usps_real[]", self._x_applied)
         self._d_told = np.frombuffer(ffi.buffer(self._fc.d), dtype=lib.dtype)
         self._d_default = self._d_told.copy()
         self._tau = np.frombuffer(ffi.buffer(self._out.tau), dtype=lib.dtype)
@@ -97,30 +99,41 @@ class Controller:
         (m/s², 3) the command derivatives should account for; None: the scenario's (zero when it is unknown,
         the estimate with the observer, which then refuses d)."""
         t = finite("t", t)
-        self._copy_in("x", x, self._x, f"{len(self._x)} numbers ({', '.join(self.state_names)})")
         last = self._t_last
         if last is not None and (t < last or (t == last and self._ticked)):
             raise UspsError("t", f"= {t:g} s must be later than the last step's {last:g} s" +
                             (" (the observer and the command filter advance once per step)" if t == last else "")
                             + ": time does not go back (reset() to start again)")
+        if d is not None and self._observer:
+            raise UspsError("d", "is estimated by the scenario's observer ([estimator] disturbance = \"observer\"): "
+                                 "leave it out")
         if d is not None:
-            if self._observer:
-                raise UspsError("d", "is estimated by the scenario's observer ([estimator] disturbance = "
-                                     "\"observer\"): leave it out")
             self._copy_in("d", d, self._d, "3 numbers")
+        self._copy_in("x", x, self._x, f"{len(self._x)} numbers ({', '.join(self.state_names)})")
+        # what this step changes outside C memory, kept so that a refused step changes nothing (C leaves its own
+        # alone); copied only where it changes
+        told, d_told = self._told_d, (self._d_told.copy() if d is not None or self._told_d else None)
+        advance = last is not None and t > last and not self._payload
+        chibar = self._chibar.copy() if advance else None
+        if d is not None:
             self._d_told[:] = self._d
             self._told_d = True
         elif self._told_d:  # back to the scenario's after a step that was told another
             self._d_told[:] = self._d_default
             self._told_d = False
-        if last is not None and t > last and not self._payload:
-            # (31): χ̄ advances by the time since the last step, with the rate that step computed
+        if advance and last is not None:  # (31): χ̄ advances by the time since the last step, at that step's rate
             self._chibar += (t - last) * self._dchibar
         h = t - last if last is not None else (self._period or 1.0)
         status = self._step(self._cfg, self._fc, t, h, self._xb, self._cb, self._out)
         if status == 0 and self._observer:
             status = self._applied(self._cfg, self._fc, self._xb, self._out.F)
+            self._x_applied[:] = self._x
         if status != 0:
+            self._told_d = told
+            if d_told is not None:
+                self._d_told[:] = d_told
+            if chibar is not None:
+                self._chibar[:] = chibar
             raise bindings.CError(status, f"Controller.step at t = {t:g} s")
         self._t_last = t
         return float(self._out.F), self._tau.astype(float)
@@ -130,7 +143,7 @@ class Controller:
         returned (rotor saturation, a delay): the observer predicts with it. Without the observer: no effect."""
         if self._t_last is None:
             raise UspsError("thrust_applied", "comes after a step()")
-        status = self._applied(self._cfg, self._fc, self._xb, finite("F", F))
+        status = self._applied(self._cfg, self._fc, self._x_applied_b, finite("F", F))
         if status != 0:
             raise bindings.CError(status, "Controller.thrust_applied")
 
