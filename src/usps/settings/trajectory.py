@@ -228,8 +228,9 @@ class Waypoints:
                                     f"{REFUSED_EXCURSION:g} times its largest side ({side:.3g} m): give neighbouring "
                                     "segments closer durations")
         if overshoot > WARNED_EXCURSION * side:  # one text for all: said once, not once per route of a sweep
-            warn(f"waypoints with these {timing}", "make a reference that leaves the waypoints' box by more than its "
-                                                   "largest side (Waypoints.excursion says how far)")
+            warn("waypoints with these times" if self.times is not None else "waypoints at this speed",
+                 "make a reference that leaves the waypoints' box by more than its largest side (Waypoints.excursion "
+                 "says how far)")
 
     @property
     def excursion(self) -> float:
