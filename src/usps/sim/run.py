@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cmath
 import csv
 import dataclasses
 import json
@@ -205,8 +206,9 @@ def fastest_modes(cfg: SimConfig) -> dict[str, float]:
     """|λ| (rad/s) of the model's fastest known modes: the attitude loop (17) and the position loop taken with
     α = 1, the tether pendulum, and the flight-like loop's motor lag and command filter."""
 
-    def pd(k1: float, k2: float) -> float:  # s² + k2 s + k1
-        return max(abs(r) for r in np.roots([1.0, k2, k1]))
+    def pd(k1: float, k2: float) -> float:  # the larger |root| of s² + k2 s + k1, in closed form
+        r = cmath.sqrt(k2 * k2 - 4.0 * k1)
+        return max(abs((-k2 + r) / 2.0), abs((-k2 - r) / 2.0))
 
     k, p = cfg.gains, cfg.params
     m = p.m_q + p.m_p if k.has_payload else p.m_q
