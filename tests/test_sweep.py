@@ -304,3 +304,24 @@ def test_a_folder_whose_sweep_ran_nothing_takes_a_corrected_sweep(tmp_path, monk
     assert summary["runs"] == 3 and json.loads((tmp_path / "sweep.json").read_text())["runs"] == 3
     with pytest.raises(UspsError, match="holds another sweep"):  # once it has runs, the folder is that sweep's
         sweep.run("fig2a", ["kc1=grid:1:3:4"], out=tmp_path, duration=0.5)
+
+
+def test_each_column_carries_its_unit_and_one_axis_keeps_the_others(tmp_path):
+    import pyarrow.parquet as pq
+
+    sc = scenarios.from_dict("units", {"family": "payload", "loop": {"control_rate_hz": 100.0},
+                                       "controller_model": {"l": 1.0}})
+    varies = ["m_p=uniform:0.1:0.3", "initial.g1=uniform:-0.1:0.1", "kc1[0]=choice:1,3", "disturbance[0]=grid:0:0.1:2",
+              "disturbance[1]=choice:0.2", "Jxx=uniform:0.01:0.02", "controller_model.l=uniform:0.9:1.1",
+              "initial.dqx=uniform:0:1"]
+    sweep.run(sc, varies, n=2, out=tmp_path, duration=0.1)
+    chunk = sorted((tmp_path / "runs").iterdir())[0]
+    units = {f.name: f.metadata[b"unit"].decode() for f in pq.read_schema(chunk)}
+    assert units == {"run": "", "m_p": "kg", "initial.g1": "rad", "kc1[0]": "", "disturbance[0]": "m/s^2",
+                     "disturbance[1]": "m/s^2", "Jxx": "kg m^2", "controller_model.l": "m", "initial.dqx": "m/s",
+                     "status": "", "status_name": "", "stop_time": "s", "settling_time": "s", "final_error": "m",
+                     "max_swing": "rad", "min_tension": "N", "converged": ""}
+    # varying one axis of a field the scenario leaves at its default keeps the default's other axes (the paper's
+    # gains, here), and two axes of one vector both hold
+    one = sweep.apply(sc, {"kc1[0]": 3.0, "disturbance[0]": 0.1, "disturbance[1]": 0.2})
+    assert one.gains["kc1"] == (3.0, 2.0, 2.0) and one.disturbance == (0.1, 0.2, 0.0)

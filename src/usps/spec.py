@@ -162,6 +162,14 @@ N_REFERENCE = 3 * len(REFERENCE) + len(REFERENCE_YAW)
 # axis, psi_c(t) = psi0 + psi_rate t
 TRAJECTORY_VECTORS = ("center", "amplitude", "omega", "phase", "velocity")
 TRAJECTORY_SCALARS = ("psi0", "psi_rate")
+# their SI units, and those of a waypoint reference's fields
+TRAJECTORY_UNITS = {"center": "m", "amplitude": "m", "omega": "rad/s", "phase": "rad", "velocity": "m/s",
+                    "psi0": "rad", "psi_rate": "rad/s", "waypoints": "m", "times": "s", "speed": "m/s", "yaw": "rad"}
+# the scenario's top-level vectors and limits
+TOP_UNITS = {"disturbance": "m/s^2", "thrust_max": "N", "torque_max": "N m"}
+# what a sweep records per run (usps.analysis.sweep), with its unit ("" for counts, flags and names)
+SWEEP_RESULT_UNITS = {"run": "", "status": "", "status_name": "", "stop_time": "s", "settling_time": "s",
+                      "final_error": "m", "max_swing": "rad", "min_tension": "N", "converged": ""}
 # waypoint references: at most this many segments (the C coefficient table is fixed-size, no heap),
 # degree-9 polynomials per axis (C⁴ rest-to-rest minimum crackle) and degree 5 for ψ_c (C²)
 MAX_SEGMENTS = 16

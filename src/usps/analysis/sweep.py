@@ -180,12 +180,31 @@ def apply(sc: scenarios.Scenario, values: dict) -> scenarios.Scenario:
         else:
             value = float(value)
         if table is None:
-            top[key] = _set(value, axis, getattr(sc, key))
+            top[key] = _set(value, axis, top.get(key, getattr(sc, key)))
         elif table in tables:
-            tables[table][key] = _set(value, axis, tables[table].get(key))
+            old = tables[table].get(key)
+            tables[table][key] = _set(value, axis, _in_effect(sc, table, key) if old is None and axis is not None
+                                      else old)
         else:
-            flight.setdefault(table, {})[key] = _set(value, axis, flight.get(table, {}).get(key))
+            old = flight.get(table, {}).get(key)
+            flight.setdefault(table, {})[key] = _set(value, axis, _in_effect(sc, table, key)
+                                                     if old is None and axis is not None else old)
     return dataclasses.replace(sc, **tables, flight=flight, **top)
+
+
+def _in_effect(sc: scenarios.Scenario, table: str, key: str) -> Any:
+    """The value a field the scenario does not set has in its configuration (a gain's default for its controller,
+    the plant's inertia for the controller's model), so that varying one axis keeps the others; None if unknown."""
+    try:
+        cfg = sc.config()
+    except UspsError:
+        return None
+    holder = {"params": cfg.params, "gains": cfg.gains, "trajectory": cfg.trajectory,
+              "controller_model": cfg.controller_model or cfg.params}.get(table, getattr(cfg, table, None))
+    if holder is None:  # a flight table the scenario does not have: its row's default
+        row = next((r for r in spec.settings_of(table) if r.key == key), None) if table in spec.SETTING_TABLES else None
+        return None if row is None else row.default
+    return getattr(holder, key, None)
 
 
 # --- the plan ---------------------------------------------------------------------------------
@@ -254,8 +273,23 @@ def field_names(varies: Sequence[Vary], sc: scenarios.Scenario) -> dict[tuple, s
     return seen
 
 
-RESULT_COLUMNS = ("run", "status", "status_name", "stop_time", "settling_time", "final_error", "max_swing",
-                  "min_tension", "converged")
+RESULT_COLUMNS = tuple(spec.SWEEP_RESULT_UNITS)
+
+
+def unit_of(name: str, sc: scenarios.Scenario) -> str:
+    """The SI unit of a varied NAME's values, as its column's Parquet metadata says."""
+    table, key, _ = _target(name, sc)
+    if table is None:
+        return spec.TOP_UNITS.get(key, "")
+    if table == "initial":
+        return spec.state_unit(RATE_ALIASES.get(key, key)) if key not in EULER_RATES else "rad/s"
+    if table == "trajectory":
+        return spec.TRAJECTORY_UNITS.get(key, "")
+    rows = {s.name: s.unit for s in spec.MODEL_SETTINGS + spec.SETTINGS}
+    table = "params" if table == "controller_model" else table  # the controller's model has the plant's names
+    return rows.get("params.J", "") if key in spec.INERTIA else rows.get(f"{table}.{key}", "")
+
+
 _CHECK_BLOCK = 4096
 
 
@@ -359,7 +393,9 @@ def run_chunk(plan: Plan, start: int, stop: int) -> Any:
                "final_error": final_error, "max_swing": out["max_swing"].astype(float),
                "min_tension": out["min_tension"].astype(float),
                "converged": (status == 0) & (final_error < plan.settle_tol)}
-    return pa.table(columns)
+    units = {**spec.SWEEP_RESULT_UNITS, **{v.name: unit_of(v.name, plan.scenario) for v in plan.varies}}
+    table = pa.table(columns)
+    return table.cast(pa.schema([f.with_metadata({"unit": units[f.name]}) for f in table.schema]))
 
 
 # --- running it -------------------------------------------------------------------------------
