@@ -422,5 +422,5 @@ def test_wind_without_drag_is_said_in_one_line(tmp_path, capsys):
 
 def test_a_step_of_zero_or_a_rate_of_nothing_is_refused_by_name():
     for dt in (0, -1.0, float("nan"), "0.1", None):
-        with pytest.raises(UspsError, match="^dt must be a number > 0"):
+        with pytest.raises(UspsError, match="^dt must be (> 0|finite|a number)"):
             Loop(control_rate_hz=100.0).check_step(dt)

@@ -7,14 +7,6 @@
 
 #include <stddef.h>
 
-static int finite_n(const usps_real* v, int n) {
-  int i;
-  for (i = 0; i < n; ++i) {
-    if (!isfinite(v[i])) return 0;
-  }
-  return 1;
-}
-
 static int period_check(usps_real h, usps_real bandwidth) {
   if (!isfinite(h) || !isfinite(bandwidth)) return USPS_E_NONFINITE;
   return h > 0 && bandwidth > 0 ? USPS_OK : USPS_E_CONFIG;
@@ -38,7 +30,8 @@ int usps_observer_update(usps_observer* o, const usps_real* v, usps_real h, usps
   int i, status = period_check(h, bandwidth);
   if (o == NULL || v == NULL) return USPS_E_NULL;
   if (status != USPS_OK) return status;
-  if (!finite_n(v, 3) || !finite_n(o->dhat, 3) || !finite_n(o->v_prev, 3) || !finite_n(o->a_prev, 3)) {
+  if (!usps_all_finite(v, 3) || !usps_all_finite(o->dhat, 3) || !usps_all_finite(o->v_prev, 3) ||
+      !usps_all_finite(o->a_prev, 3)) {
     return USPS_E_NONFINITE;
   }
   if (!o->primed) return USPS_OK;
@@ -50,7 +43,7 @@ int usps_observer_update(usps_observer* o, const usps_real* v, usps_real h, usps
   arg[5] = &bandwidth;
   res[0] = next;
   usps_call(usps_dob_update, arg, res);
-  if (!finite_n(next, 3)) return USPS_E_NONFINITE;
+  if (!usps_all_finite(next, 3)) return USPS_E_NONFINITE;
   for (i = 0; i < 3; ++i) o->dhat[i] = next[i];
   return USPS_OK;
 }
@@ -63,14 +56,14 @@ int usps_observer_predict(usps_observer* o, const usps_params* p, int with_paylo
   int status = usps_params_check(p, with_payload);
   if (o == NULL || x == NULL) return USPS_E_NULL;
   if (status != USPS_OK) return status;
-  if (!finite_n(x, n) || !isfinite(F)) return USPS_E_NONFINITE;
+  if (!usps_all_finite(x, n) || !isfinite(F)) return USPS_E_NONFINITE;
   USPS_PARAMS_PACK(pv, p);
   arg[0] = x;
   arg[1] = &F;
   arg[2] = pv;
   res[0] = a;
   usps_call(with_payload ? usps_model_accel_payload : usps_model_accel_uav, arg, res);
-  if (!finite_n(a, 3)) return USPS_E_NONFINITE;
+  if (!usps_all_finite(a, 3)) return USPS_E_NONFINITE;
   for (i = 0; i < 3; ++i) {
     o->v_prev[i] = x[v + i];
     o->a_prev[i] = a[i];
@@ -97,7 +90,8 @@ int usps_command_filter_step(usps_command_filter* f, usps_command* cmd, usps_rea
   int i, status = period_check(h, bandwidth);
   if (f == NULL || cmd == NULL) return USPS_E_NULL;
   if (status != USPS_OK) return status;
-  if (!finite_n(cmd->theta_c, 3) || !finite_n(f->theta, 3) || !finite_n(f->rate, 3) || !finite_n(f->input, 3)) {
+  if (!usps_all_finite(cmd->theta_c, 3) || !usps_all_finite(f->theta, 3) || !usps_all_finite(f->rate, 3) ||
+      !usps_all_finite(f->input, 3)) {
     return USPS_E_NONFINITE;
   }
   if (!f->primed) {
@@ -117,7 +111,9 @@ int usps_command_filter_step(usps_command_filter* f, usps_command* cmd, usps_rea
     res[1] = rate;
     res[2] = accel;
     usps_call(usps_cmdfilter_step, arg, res);
-    if (!finite_n(theta, 3) || !finite_n(rate, 3) || !finite_n(accel, 3)) return USPS_E_NONFINITE;
+    if (!usps_all_finite(theta, 3) || !usps_all_finite(rate, 3) || !usps_all_finite(accel, 3)) {
+      return USPS_E_NONFINITE;
+    }
   }
   for (i = 0; i < 3; ++i) {
     f->theta[i] = theta[i];

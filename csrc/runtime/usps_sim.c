@@ -507,24 +507,17 @@ int usps_flight_controller_reset(const usps_sim_config* cfg, usps_flight_control
   return status;
 }
 
-static int all_finite(const usps_real* v, int n) {
-  int i;
-  for (i = 0; i < n; ++i) {
-    if (!isfinite(v[i])) return 0;
-  }
-  return 1;
-}
-
 int usps_flight_controller_step(const usps_sim_config* cfg, usps_flight_controller* fc, usps_real t, usps_real h,
                                 const usps_real* x_measured, const usps_real* chibar, usps_control* out) {
   usps_flight_controller next;
   usps_control c;
-  int payload, status = usps_sim_check(cfg);
+  int payload, n, status = usps_sim_check(cfg);
   if (status != USPS_OK) return status;
   payload = usps_controller_has_payload(cfg->gains.controller);
+  n = payload ? USPS_N_PAYLOAD_STATE : USPS_N_UAV_STATE;
   if (fc == NULL || x_measured == NULL || out == NULL || (!payload && chibar == NULL)) return USPS_E_NULL;
-  if (!isfinite(t) || !isfinite(h) || !all_finite(x_measured, payload ? USPS_N_PAYLOAD_STATE : USPS_N_UAV_STATE) ||
-      (!payload && !all_finite(chibar, USPS_N_CHIBAR)) || !all_finite(fc->d, 3)) {
+  if (!isfinite(t) || !isfinite(h) || !usps_all_finite(x_measured, n) ||
+      (!payload && !usps_all_finite(chibar, USPS_N_CHIBAR)) || !usps_all_finite(fc->d, 3)) {
     return USPS_E_NONFINITE;
   }
   next = *fc;
@@ -541,7 +534,7 @@ int usps_flight_controller_applied(const usps_sim_config* cfg, usps_flight_contr
   if (status != USPS_OK) return status;
   if (fc == NULL || x_measured == NULL) return USPS_E_NULL;
   if (!isfinite(F_applied) ||
-      !all_finite(x_measured, usps_controller_has_payload(cfg->gains.controller) ? USPS_N_PAYLOAD_STATE
+      !usps_all_finite(x_measured, usps_controller_has_payload(cfg->gains.controller) ? USPS_N_PAYLOAD_STATE
                                                                                 : USPS_N_UAV_STATE)) {
     return USPS_E_NONFINITE;
   }

@@ -24,11 +24,17 @@ CData = Any  # a cffi pointer or struct: cffi has no static types
 Outputs = dict[str, np.ndarray]
 
 
+_MODULES = {"double": "usps._cusps", "single": "usps._cusps_single"}
+
+
+def _precision(precision: object) -> str:
+    if not isinstance(precision, str) or precision not in _MODULES:
+        raise UspsError("precision", f"must be 'double' or 'single', got {short(precision)}")
+    return precision
+
+
 def _module(precision: str) -> ModuleType:
-    names = {"double": "usps._cusps", "single": "usps._cusps_single"}
-    if not isinstance(precision, str) or precision not in names:
-        raise UspsError("precision", "must be 'double' or 'single'")
-    return importlib.import_module(names[precision])
+    return importlib.import_module(_MODULES[_precision(precision)])
 
 
 class CError(RuntimeError):
@@ -483,8 +489,6 @@ _LIBS: dict[str, Lib] = {}
 
 def lib(precision: str = "double") -> Lib:
     """The shared Lib of one precision ("double" or "single")."""
-    if not isinstance(precision, str):
-        raise UspsError("precision", f"must be 'double' or 'single', got {short(precision)}")
-    if precision not in _LIBS:
+    if _precision(precision) not in _LIBS:
         _LIBS[precision] = Lib(precision)
     return _LIBS[precision]

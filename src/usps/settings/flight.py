@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from dataclasses import MISSING, fields
 from typing import Any
 
 from usps import spec
-from usps.validate import UspsError, choice, finite, seed, short, suggest, switch, triple, warn, whole
+from usps.validate import UspsError, choice, finite, positive, seed, suggest, switch, triple, warn, whole
 
 # the C loop counts a period's integration steps in an int (usps_sim.c refuses more than 1e9)
 MAX_TICK_STEPS = 1e9
@@ -91,9 +90,7 @@ class Loop(_table("loop")):  # type: ignore[misc]
         """The control period must be a whole number of integration steps dt."""
         if not self.control_rate_hz > 0:
             return
-        if isinstance(dt, bool) or not isinstance(dt, numbers.Real) or not 0 < dt < math.inf:
-            raise UspsError("dt", f"must be a number > 0 (s), got {short(dt)}")
-        ratio = self.period / dt
+        ratio = self.period / positive("dt", dt)
         if not ratio < MAX_TICK_STEPS:
             raise UspsError("loop.control_rate_hz", f"= {self.control_rate_hz:g} Hz: its period {self.period:g} s is "
                                                     f"more than {MAX_TICK_STEPS:g} integration steps dt = {dt:g} s")

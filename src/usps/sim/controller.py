@@ -28,6 +28,7 @@ from usps.validate import UspsError, finite, short, warn
 CONTROLLER_TABLES = ("params", "gains", "controller_model", "estimator", "commands", "")
 _LOOP_ONLY_TOP = ("thrust_max", "torque_max", "stop_on_slack")
 _LOOP_TABLES = ("wind", "drag", "noise", "actuators")
+_LIMITS = ("thrust_max", "torque_max")  # 0: unlimited
 
 
 class Controller:
@@ -50,7 +51,7 @@ class Controller:
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
         for name in overrides:  # the names simulate() takes; the loop's own are the external loop's business
             table, _ = scenarios.resolve(name) if name not in scenarios.FLIGHT_TABLES else (name, "")
-            if table not in CONTROLLER_TABLES or name in _LOOP_ONLY_TOP or name in ("loop", "control_rate_hz"):
+            if table not in CONTROLLER_TABLES or name in _LOOP_ONLY_TOP:
                 raise UspsError(name, "has no effect on a Controller: it is a setting of the simulated loop "
                                       "(the external loop sets its rate, delay, sensors and actuators)")
         if trajectory is not None and not isinstance(trajectory, (Trajectory, Waypoints)):
@@ -61,7 +62,7 @@ class Controller:
         self.config = config
         loop_side = [f"[{t}]" for t in _LOOP_TABLES if getattr(config, t) is not None]
         loop_side += ["loop.delay_periods"] if config.loop.delay_periods else []
-        loop_side += [n for n in _LOOP_ONLY_TOP[:2] if np.any(np.asarray(getattr(config, n)) > 0)]
+        loop_side += [n for n in _LIMITS if np.any(np.asarray(getattr(config, n)) > 0)]
         if loop_side:
             warn(f"Controller({sc.name!r}): {', '.join(loop_side)}", "are the simulated loop's: a Controller runs "
                  "the controller side of a tick, the external loop supplies the rest")
@@ -92,7 +93,6 @@ class Controller:
         self._period = config.loop.period
         self._step, self._applied = c.usps_flight_controller_step, c.usps_flight_controller_applied
         self._t_last: float | None = None
-        self._told_d = False  # the last step was told a d of the caller's
 
     def step(self, t: float, x: npt.ArrayLike, d: npt.ArrayLike | None = None) -> tuple[float, np.ndarray]:
         """(F, tau) at time t (s) for the measured plant state x. d: the disturbance acceleration on the UAV
@@ -110,17 +110,12 @@ class Controller:
         if d is not None:
             self._copy_in("d", d, self._d, "3 numbers")
         self._copy_in("x", x, self._x, f"{len(self._x)} numbers ({', '.join(self.state_names)})")
-        # what this step changes outside C memory, kept so that a refused step changes nothing (C leaves its own
-        # alone); copied only where it changes
-        told, d_told = self._told_d, (self._d_told.copy() if d is not None or self._told_d else None)
+        # what this step changes outside C memory (the told d, χ̄) is kept, so that a refused step changes nothing
+        told = None if self._observer else self._d_told.copy()
+        if told is not None:  # told the caller's d, or the scenario's (the observer writes its own)
+            self._d_told[:] = self._d if d is not None else self._d_default
         advance = last is not None and t > last and not self._payload
         chibar = self._chibar.copy() if advance else None
-        if d is not None:
-            self._d_told[:] = self._d
-            self._told_d = True
-        elif self._told_d:  # back to the scenario's after a step that was told another
-            self._d_told[:] = self._d_default
-            self._told_d = False
         if advance and last is not None:  # (31): χ̄ advances by the time since the last step, at that step's rate
             self._chibar += (t - last) * self._dchibar
         h = t - last if last is not None else (self._period or 1.0)
@@ -129,9 +124,8 @@ class Controller:
             status = self._applied(self._cfg, self._fc, self._xb, self._out.F)
             self._x_applied[:] = self._x
         if status != 0:
-            self._told_d = told
-            if d_told is not None:
-                self._d_told[:] = d_told
+            if told is not None:
+                self._d_told[:] = told
             if chibar is not None:
                 self._chibar[:] = chibar
             raise bindings.CError(status, f"Controller.step at t = {t:g} s")
@@ -170,7 +164,6 @@ class Controller:
         self._chibar[:] = 0.0
         self._lib.lib.usps_flight_controller_reset(self._cfg, self._fc)
         self._t_last = None
-        self._told_d = False
 
     @property
     def integrator(self) -> np.ndarray:
