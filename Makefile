@@ -14,7 +14,7 @@ endif
 # SymPy's output must not depend on hash randomisation: regeneration is byte-identical
 export PYTHONHASHSEED := 0
 
-.PHONY: derive test deps demo toolchain firmware fuzz bench clean
+.PHONY: derive test deps demo toolchain firmware fuzz bench wheel docs clean
 
 # Debian packages the tests need: the Cortex-M4F cross compiler, newlib, QEMU, clang with its
 # sanitizer/libFuzzer runtime, valgrind (installed only when one is missing; CI runs as root)
@@ -46,7 +46,7 @@ test: toolchain deps
 
 # the paper's figures, metrics and an animation in out/
 demo: $(BOOTSTRAP)
-	$(PY) -m pip install --quiet '.[plot]'
+	$(PY) -m pip install --quiet .
 	$(PY) -m usps.cli report --out out
 	$(PY) -m usps.cli animate --scenario fig2a --controller pd --duration 20 --out out/fig2a_pd.gif
 
@@ -65,5 +65,18 @@ bench: toolchain deps
 	$(PY) -m pip install --quiet 'symforce==0.12.0'
 	$(PY) tests/bench/bench.py
 
+# sdist and wheel in dist/, the wheel repaired to a manylinux tag in dist/wheelhouse/ (auditwheel, patchelf)
+WHEEL_TOOLS := build>=1.2 auditwheel>=6.0 patchelf>=0.17
+wheel: $(BOOTSTRAP)
+	$(PY) -c "import build, auditwheel, patchelf" 2>/dev/null || $(PY) -m pip install --quiet $(WHEEL_TOOLS)
+	rm -rf dist
+	$(PY) -m build --outdir dist .
+	PATH="$(dir $(abspath $(PY))):$$PATH" $(PY) -m auditwheel repair --wheel-dir dist/wheelhouse dist/usps-*.whl
+
+# the documentation site (MkDocs, API reference from the docstrings) in out/site; warnings are errors
+docs: $(BOOTSTRAP)
+	$(PY) -m pip install --quiet '.[docs]'
+	$(PY) -m mkdocs build --strict --site-dir out/site
+
 clean:
-	rm -rf build out .pytest_cache src/*.egg-info
+	rm -rf build dist out .pytest_cache src/*.egg-info

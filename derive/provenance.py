@@ -29,7 +29,13 @@ def pins() -> dict[str, str]:
 
 
 def tool_versions() -> dict[str, str]:
-    return {name: metadata.version(name) for name in pins()}
+    """{tool: installed version, or "not installed"} for the pinned tools."""
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+    return {name: version(name) for name in pins()}
 
 
 def check_pins() -> None:
@@ -58,7 +64,9 @@ def input_hash() -> str:
         h.update(b"\0")
         h.update(path.read_bytes())
         h.update(b"\0")
-    for name, version in tool_versions().items():
+    # the pins, not what is installed: generation refuses other versions (check_pins), and `--stale` must work
+    # without SymPy installed
+    for name, version in pins().items():
         h.update(f"{name}=={version}\n".encode())
     return h.hexdigest()[:16]
 

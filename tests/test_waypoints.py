@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from usps import cli, sim, spec
 from usps.core import bindings
@@ -47,12 +49,16 @@ def test_is_the_minimum_of_its_quadratic_program():
     from usps.settings.trajectory import quadratic_program
 
     durations = np.diff(W.knots)
+    # the route turns back along x and y at both interior waypoints and along z at the third: the velocity along
+    # that axis is zero there (one more constraint each), the softest of the box-keeping choices
+    stops = {0: [1, 1], 1: [1, 1], 2: [0, 1]}
     for axis in range(3):
-        H, A, b = quadratic_program([p[axis] for p in POINTS], durations, spec.WAYPOINT_DEGREE, 4)
+        H, A, b = quadratic_program([p[axis] for p in POINTS], durations, spec.WAYPOINT_DEGREE, 4,
+                                    np.array(stops[axis]))
         c = W.coefficients[:, axis].ravel()
         assert np.abs(A @ c - b).max() < 1e-9
         N = null_space(A)
-        assert N.shape[1] == 4 * (len(POINTS) - 1) - 4  # the freedom the optimiser had
+        assert N.shape[1] == 4 * (len(POINTS) - 1) - 4 - sum(stops[axis])  # the freedom the optimiser had
         assert np.abs(N.T @ H @ c).max() < 1e-9 * np.abs(H @ c).max()
         assert np.linalg.eigvalsh(N.T @ H @ N).min() > 0
 
@@ -131,8 +137,6 @@ def test_waypoints_in_the_batch_api_and_single_precision():
     (dict(points=[[0, 0, 0], [1, 0, 0]], times=[0, 1e300]), "each must last 0.001 s to 1e+06 s"),
     (dict(points=[[0, 0, 0], [1, 0, 0]], speed=1e-300), "speed give segments of 1e+300 s"),
     (dict(points=[[0, 0, 0], [1, 0, 0]], speed=10**400), "speed must be a number in the range of a double"),
-    (dict(points=[[0, 0, 0], [1, 0, 0], [2, 0, 0]], times=[0, 0.001, 1]), "too uneven for an accurate spline"),
-    (dict(points=[[0, 0, 0], [1, 0, 0], [2, 1, 0]], times=[0, 1, 101]), "too uneven for an accurate spline"),
 ])
 def test_what_cannot_be_a_route_is_refused_by_name(kwargs, message):
     with pytest.raises(UspsError) as e:
@@ -159,18 +163,50 @@ def test_a_route_is_evaluated_at_a_time_or_refuses_by_name(t):
         W.yaw_at(t)
 
 
-def test_a_reference_far_outside_its_waypoints_box_is_refused_and_one_outside_it_is_said():
-    from usps.validate import UspsWarning
+def box_excursion(w, samples=20001):
+    """How far a dense sampling of q_d leaves the waypoints' box, in its largest side: an independent measure."""
+    t = np.linspace(w.knots[0], w.knots[-1], samples)
+    q = np.array([w.eval(x)[0] for x in t])
+    box = np.array(w.points)
+    side = max(np.ptp(box, axis=0).max(), 0.1)
+    return max((q - box.max(axis=0)).max(), (box.min(axis=0) - q).max(), 0.0) / side
 
-    assert 0.78 < W.excursion < 0.80  # the minimum-crackle optimum overshoots the README route (issue 29's goal)
-    with pytest.raises(UspsError, match="leaves the waypoints' box by 56.2 m, more than 10 times"):
-        Waypoints([[0, 0, 0], [1, 0, 0], [2, 0, 0]], times=[0, 1, 10])
-    with pytest.warns(UspsWarning, match="leaves the waypoints' box by more than its largest side"):
-        w = Waypoints([[0, 0, 0], [1, 0, 0], [2, 1, 0]], times=[0, 1, 5])
-    assert 2.0 < w.excursion < 20.0
+
+def test_the_readme_route_and_uneven_segments_stay_in_their_box():
+    # the unconstrained minimum-crackle optimum left these boxes by 0.79 of the side and by 56 m on a 2 m route
+    assert W.excursion < 1e-12 and box_excursion(W) < 1e-12
+    uneven = Waypoints([[0, 0, 0], [1, 0, 0], [2, 0, 0]], times=[0, 1, 10])
+    assert box_excursion(uneven) <= 0.1
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.integers(2, 6), st.integers(0, 2**32 - 1))
+def test_random_routes_stay_within_their_box_plus_ten_percent(n, seed):
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(-5, 5, (n, 3))
+    times = np.concatenate([[0.0], np.cumsum(rng.uniform(0.3, 6.0, n - 1))])
+    w = Waypoints(points, times=times)
+    assert box_excursion(w, 4001) <= 0.1
+    for t, p in zip(w.knots, points):  # still through its waypoints
+        assert np.abs(w.eval(t)[0] - p).max() <= 1e-9 * max(1.0, np.abs(points).max())
+
+
+@pytest.mark.parametrize("points, times", [([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [0, 0.001, 1]),
+                                           ([[0, 0, 0], [1, 0, 0], [2, 1, 0]], [0, 1, 101])])
+def test_segments_too_uneven_for_one_spline_stop_at_their_waypoints_accurately(points, times):
+    """The joint spline of these misses its constraints by more than 1e-9 (it was refused); stopped at each waypoint
+    every segment is its own well-conditioned polynomial."""
+    w = Waypoints(points, times=times)
+    for t, p in zip(w.knots, points):
+        assert np.abs(w.eval(t)[0] - p).max() <= 1e-9
+    for k in range(1, 5):
+        assert np.abs(one_sided(w, 0, k, 1.0)).max() <= 1e-9 * 1e3**k and np.abs(one_sided(w, 1, k, 0.0)).max() <= 1e-6
+    assert box_excursion(w) <= 1e-12
+
+
+def test_the_excursion_is_the_polynomials_extremum():
+    w = Waypoints([[0.2, 1.7, 1.7], [1.8, 0.9, 0.5], [0.0, 1.3, 1.4]], times=[0, 4, 6])
     # the excursion is the polynomials' extremum, not a sample's: dense sampling never finds more
-    t = np.linspace(0, 12, 24001)
-    q = np.array([W.eval(x)[0] for x in t])
-    box = np.array(POINTS)
-    sampled = max((q - box.max(axis=0)).max(), (box.min(axis=0) - q).max())
-    assert sampled <= W.excursion + 1e-12 and sampled > W.excursion - 1e-6
+    sampled = box_excursion(w, 24001) * 1.8  # the box's largest side
+    assert 0.02 * 1.8 < w.excursion < 0.1 * 1.8  # this one overshoots a little (within the margin)
+    assert sampled <= w.excursion + 1e-12 and sampled > w.excursion - 1e-6

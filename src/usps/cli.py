@@ -1,4 +1,4 @@
-"""The `usps` command: simulate, report, animate, sweep, scenarios."""
+"""The `usps` command: simulate, report, animate, sweep, scenarios, export-c."""
 
 from __future__ import annotations
 
@@ -219,8 +219,8 @@ def default_varies(sc: scenarios.Scenario, controller: str | None, spread: float
     gamma_max = finite("--gamma-max", gamma_max)
     if not 0 < spread <= 1e3:
         raise UspsError("--spread", "must be a number in (0, 1000] (m)")
-    if not 0 < gamma_max < 85:
-        raise UspsError("--gamma-max", "must be a number in (0, 85) (deg)")
+    if not 0 < gamma_max < math.radians(85.0):
+        raise UspsError("--gamma-max", "must be a number in (0, 1.48) (rad; 85 deg, inside the chart's pi/2)")
     s2 = dataclasses.replace(sc, controller=controller) if controller else sc
     cfg = s2.config()
     x0 = s2.initial_state(cfg)
@@ -228,9 +228,17 @@ def default_varies(sc: scenarios.Scenario, controller: str | None, spread: float
     out = [f"initial.{q}=uniform:{float(x0[names.index(q)] - spread)!r}:{float(x0[names.index(q)] + spread)!r}"
            for q in ("qx", "qy", "qz")]
     if cfg.gains.has_payload:
-        g = math.radians(gamma_max)
+        g = gamma_max
         out += [f"initial.g1=uniform:{-g!r}:{g!r}", f"initial.g2=uniform:{-g!r}:{g!r}"]
     return out
+
+
+def cmd_export_c(a: argparse.Namespace) -> int:
+    from usps import export_c
+
+    written = export_c.export(a.dir)
+    print(f"wrote {len(written)} files to {a.dir} (C99, no heap; {export_c.EXAMPLE} is a bare-metal example)")
+    return 0
 
 
 def cmd_scenarios(a: argparse.Namespace) -> int:
@@ -320,7 +328,8 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--seed", type=int, help="seed of the draws (>= 0; default: 0): the same seed gives the same "
                                             "runs on every engine, worker count and chunk size")
     w.add_argument("--spread", type=float, default=0.5, help="± initial position without --vary (m)")
-    w.add_argument("--gamma-max", type=float, default=10.0, help="± initial swing angles without --vary (deg)")
+    w.add_argument("--gamma-max", type=float, default=math.radians(10.0),
+                   help="± initial swing angles without --vary (rad)")
     w.add_argument("--duration", type=float, help="simulated time per run (s; default: the scenario's)")
     w.add_argument("--dt", type=float, help="RK4 step (s; default: the scenario's)")
     w.add_argument("--engine", default="threads", help="threads (the batch C API in this process) or dask")
@@ -332,6 +341,11 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--out", required=True, help="output folder: runs/*.parquet, summary.json, sweep.png "
                                                 "(heatmap.png for 2-D grids); the same command resumes")
     w.set_defaults(func=cmd_sweep)
+
+    e = sub.add_parser("export-c", help="write the generated C sources and headers an integrator copies, flat in "
+                                        "DIR, with a bare-metal example", formatter_class=fmt)
+    e.add_argument("dir", metavar="DIR", help="output folder (created if missing)")
+    e.set_defaults(func=cmd_export_c)
 
     c = sub.add_parser("scenarios", help="list the built-in scenarios, or print one as TOML to copy and edit")
     c.add_argument("name", nargs="?", help="a built-in scenario to print")

@@ -305,6 +305,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m usps.firmware")
     ap.add_argument("--out", type=pathlib.Path, default=ROOT / "out" / "firmware")
     a = ap.parse_args(argv)
+    if not (FIRMWARE / "main.c").exists():
+        print("usps.firmware: needs the repository (its csrc/ and generated/): run it from a checkout of usps; "
+              "an installed package exports its C with `usps export-c DIR`", file=sys.stderr)
+        return 2
     report = build_all(a.out)
     write_report(report, a.out)
     print((a.out / "report.md").read_text())
