@@ -70,7 +70,8 @@ def test_the_manylinux_wheel_runs_and_exports_c_in_a_fresh_venv(dist: pathlib.Pa
         return subprocess.run(list(args), cwd=work, env=env, capture_output=True, text=True)
 
     r = run(usps, "simulate", "--scenario", "fig2a", "--duration", "1", "--out", "run.csv")
-    assert r.returncode == 0 and "101 samples" in r.stdout, r.stderr
+    assert r.returncode == 0 and "101 samples" in r.stderr, r.stderr
+    assert len((work / "run.csv").read_text().splitlines()) == 102  # the header and 101 samples
     r = run(usps, "export-c", "c")
     assert r.returncode == 0, r.stderr
     sources = sorted((work / "c").glob("*.c"))

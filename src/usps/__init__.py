@@ -6,7 +6,7 @@ those below it:
 
 0. ``usps.spec`` (the declarative spec), ``usps.validate`` (``UspsError`` and the validators), ``usps.files``;
 1. ``usps.settings``: the validated settings of a run (parameters, gains, references, the flight-like tables,
-   scenarios);
+   scenarios); ``usps.convert``: another simulator's state to usps's and back;
 2. ``usps.core``: the generated C and its bindings;
 3. ``usps.sim``: ``simulate``, ``Controller`` and the independent NumPy reference;
 4. ``usps.analysis``: metrics, the report, plots and sweeps;
@@ -43,6 +43,7 @@ _API = {
     "CError": ("usps.core.bindings", "CError"),
     "sweep": ("usps.analysis.sweep", None),
     "spec": ("usps.spec", None),
+    "convert": ("usps.convert", None),
 }
 
 __all__ = sorted(_API) + ["__version__"]
