@@ -115,9 +115,7 @@ def payload_state(position: npt.ArrayLike, velocity: npt.ArrayLike, *, body_rate
     to world, or ``quaternion`` (w, x, y, z) of it), its body rates (FLU, rad/s), and the cable: its direction ``n``
     (and ``n_dot``), or the payload's position (and velocity) with the tether length ``l``."""
     q, v, w = _vector("position", position, 3), _vector("velocity", velocity, 3), _vector("body_rates", body_rates, 3)
-    if (R is None) == (quaternion is None):
-        raise UspsError("R", "or quaternion: give exactly one attitude")
-    theta = euler_from_rotation(R if R is not None else rotation_from_quaternion(quaternion))
+    theta = _attitude(R, quaternion)
     if (n is None) == (payload_position is None):
         raise UspsError("n", "or payload_position: give exactly one cable description")
     if n is not None:
@@ -138,11 +136,16 @@ def payload_state(position: npt.ArrayLike, velocity: npt.ArrayLike, *, body_rate
 def uav_state(position: npt.ArrayLike, velocity: npt.ArrayLike, *, body_rates: npt.ArrayLike,
               R: npt.ArrayLike | None = None, quaternion: npt.ArrayLike | None = None) -> np.ndarray:
     """usps's 12-entry payload-free state (``usps.spec.UAV_STATE``) from the same UAV quantities."""
-    if (R is None) == (quaternion is None):
-        raise UspsError("R", "or quaternion: give exactly one attitude")
-    theta = euler_from_rotation(R if R is not None else rotation_from_quaternion(quaternion))
-    return np.concatenate([_vector("position", position, 3), _vector("velocity", velocity, 3), theta,
+    return np.concatenate([_vector("position", position, 3), _vector("velocity", velocity, 3), _attitude(R, quaternion),
                            _vector("body_rates", body_rates, 3)])
+
+
+def _attitude(R: npt.ArrayLike | None, quaternion: npt.ArrayLike | None) -> np.ndarray:
+    if R is not None and quaternion is None:
+        return euler_from_rotation(R)
+    if quaternion is not None and R is None:
+        return euler_from_rotation(rotation_from_quaternion(quaternion))
+    raise UspsError("R", "or quaternion: give exactly one attitude")
 
 
 def parts(x: npt.ArrayLike, l: float | None = None) -> dict[str, Any]:
