@@ -185,6 +185,17 @@ def test_convergence_is_judged_against_the_moving_reference(tmp_path):
     assert summary["converged"] == 8
 
 
+def test_the_summary_says_what_converged_means_and_keeps_the_parquets_units(tmp_path):
+    summary = sweep.run("fig2a", ["initial.g1=uniform:-0.2:0.2"], n=6, out=tmp_path, duration=30.0, dt=0.01,
+                        settle_tol=0.5)
+    t = sweep.read(tmp_path)
+    assert "settle_tol = 0.5 m" in summary["converged_means"] and summary["settle_tol_m"] == 0.5
+    ok = (np.asarray(t.column("status")) == 0) & (np.asarray(t.column("final_error")) < 0.5)
+    assert summary["converged"] == ok.sum() and 0 < ok.sum()
+    assert t.schema.field("max_swing").metadata[b"unit"] == b"rad"
+    assert summary["max_swing_rad"]["max"] == np.asarray(t.column("max_swing")).max()
+
+
 def test_sweep_table_in_toml(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text('family = "payload"\nduration = 3.0\n[initial]\nqz = 1.5\n[trajectory]\ncenter = [0.5, 1, 2.5]\n'

@@ -155,10 +155,13 @@ def sweep_histograms(t: Any, path: PathLike) -> None:
     err = np.asarray(t.column("final_error"))
     axes[1].hist(np.log10(np.maximum(err, 1e-16)), bins=40, color="C1")
     axes[1].set(xlabel="log10 final error [m]", ylabel="runs", title="final |q - q_d|")
-    axes[2].hist(np.degrees(np.asarray(t.column("max_swing"))), bins=40, color="C2")
-    axes[2].set(xlabel="max |gamma| [deg]", ylabel="runs", title="max swing")
+    axes[2].hist(np.asarray(t.column("max_swing")), bins=40, color="C2")
+    axes[2].set(xlabel="max |gamma| [rad]", ylabel="runs", title="max swing")  # the Parquet's and summary's unit
+    from matplotlib.ticker import MaxNLocator
+
     for ax in axes:
         ax.grid(alpha=0.3)
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # counts of runs
     _finish(plt, fig, path)
 
 
@@ -181,10 +184,12 @@ def sweep_heatmap(t: Any, x_name: str, y_name: str, path: PathLike) -> None:
     dx = (xs[-1] - xs[0]) / max(len(xs) - 1, 1) or 1.0  # pixels centred on the grid values
     dy = (ys[-1] - ys[0]) / max(len(ys) - 1, 1) or 1.0
     extent = [xs[0] - dx / 2, xs[-1] + dx / 2, ys[0] - dy / 2, ys[-1] + dy / 2]
-    for ax, data, label in ((axes[0], mean, "mean settling time [s]"), (axes[1], ok / count, "converged fraction")):
+    titles = ("mean settling time [s] (blank: no run converged)", "converged fraction")
+    for ax, data, label, title in ((axes[0], mean, "mean settling time [s]", titles[0]),
+                                   (axes[1], ok / count, "converged fraction", titles[1])):
         im = ax.imshow(data, origin="lower", aspect="auto", extent=extent, interpolation="nearest")
         fig.colorbar(im, ax=ax, label=label)
-        ax.set(xlabel=x_name, ylabel=y_name, title=label)
+        ax.set(xlabel=x_name, ylabel=y_name, title=title)
     _finish(plt, fig, path)
 
 

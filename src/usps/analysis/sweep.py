@@ -603,20 +603,26 @@ def _stats(x: Any) -> dict[str, float] | None:
             "p95": float(np.percentile(x, 95)), "min": float(x.min()), "max": float(x.max())}
 
 
+# what `converged` means, in every sweep's summary.json and the docs
+CONVERGED = ("status 0 (ok: the run flew its whole duration inside the model's domain) and final_error, |q - q_d| "
+             "at the end, below settle_tol = {tol:g} m")
+
+
 def write_summary(out: PathLike, plan: Plan, partial: bool) -> dict:
     """out/summary.json and the plots, from the chunks on disk."""
     out = pathlib.Path(out)
     t = read(out)
     n = 0 if t is None else t.num_rows
     summary = {"runs": n, "requested": plan.total, "partial": partial or n < plan.total,
-               "vary": [v.name for v in plan.varies], "grid_shape": list(plan.shape), "n_per_point": plan.n}
+               "vary": [v.name for v in plan.varies], "grid_shape": list(plan.shape), "n_per_point": plan.n,
+               "converged_means": CONVERGED.format(tol=plan.settle_tol), "settle_tol_m": plan.settle_tol}
     if t is not None:
         conv = np.asarray(t.column("converged"))
         summary.update({
             "converged": int(conv.sum()),
             "settling_time_s": _stats(np.asarray(t.column("settling_time"))[conv]),
             "final_error_m": _stats(np.asarray(t.column("final_error"))),
-            "max_swing_deg": _stats(np.degrees(np.asarray(t.column("max_swing")))),
+            "max_swing_rad": _stats(np.asarray(t.column("max_swing"))),
             "min_tension_N": _stats(np.asarray(t.column("min_tension"))),
         })
         from usps.analysis import plots
