@@ -175,7 +175,8 @@ SWEEP_RESULT_UNITS = {"run": "", "status": "", "status_name": "", "stop_time": "
 MAX_SEGMENTS = 16
 WAYPOINT_DEGREE = 9
 YAW_DEGREE = 5
-# the paper's references: Fig. 2 set point, Fig. 3 helix (Section V-A), Fig. 4 experiment (Section V-B)
+# the paper's references: Fig. 2 set point, Fig. 3 climbing oscillation in the plane x = y (Section V-A),
+# Fig. 4 experiment (Section V-B)
 FIG2_TARGET = (0.5, 1.0, 2.5)
 # Section V-B, the experiment (Fig. 4): q_d = (1, 0.5, 1.6) m with (18) and (20), and what the paper measured
 FIG4_TARGET = (1.0, 0.5, 1.6)

@@ -36,6 +36,15 @@ def _plt() -> Any:
     return plt
 
 
+def _legend_outside(ax: Any, **kw: Any) -> None:
+    """The legend beside the axes, never over the data."""
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, **kw)
+
+
+# one line style per controller of a figure: curves that coincide stay distinguishable (solid under dashed)
+STYLES = ("-", "--", ":", "-.")
+
+
 def label(res: Result) -> str:
     """A run's legend: its equation number and name, "(18) PD"."""
     return spec.controller(res.config.gains.equation).label
@@ -45,16 +54,15 @@ def fig2(runs: dict[Any, Result], path: PathLike) -> None:
     """Positions and swing angles vs time; runs: {(case, controller): Result}."""
     plt = _plt()
     cases = sorted({c for c, _ in runs})
-    fig, axes = plt.subplots(len(cases), 2, figsize=(12, 4 * len(cases)), squeeze=False)
-    styles = {0: "-", 1: "--", 2: ":", 3: "-."}
+    fig, axes = plt.subplots(len(cases), 2, figsize=(15, 4 * len(cases)), squeeze=False)
     for row, case in enumerate(cases):
         ctrls = [k for c, k in runs if c == case]
         for j, ctrl in enumerate(ctrls):
             r = runs[(case, ctrl)]
             for i, axis in enumerate("xyz"):
-                axes[row, 0].plot(r.t, r.position[:, i], styles[j % 4], color=f"C{i}", label=f"q_{axis} {label(r)}")
+                axes[row, 0].plot(r.t, r.position[:, i], STYLES[j % 4], color=f"C{i}", label=f"q_{axis} {label(r)}")
             for i in range(2):
-                axes[row, 1].plot(r.t, np.degrees(r.x[:, 3 + i]), styles[j % 4], color=f"C{i + 3}",
+                axes[row, 1].plot(r.t, np.degrees(r.x[:, 3 + i]), STYLES[j % 4], color=f"C{i + 3}",
                                   label=f"gamma_{i + 1} {label(r)}")
         r = runs[(case, ctrls[0])]
         for i in range(3):
@@ -62,7 +70,7 @@ def fig2(runs: dict[Any, Result], path: PathLike) -> None:
         axes[row, 0].set(title=f"{case}: UAV position", xlabel="t [s]", ylabel="m")
         axes[row, 1].set(title=f"{case}: swing angles", xlabel="t [s]", ylabel="deg")
         for ax in axes[row]:
-            ax.legend(fontsize=9, ncol=2)
+            _legend_outside(ax, fontsize=8)
             ax.grid(alpha=0.3)
     _finish(plt, fig, path)
 
@@ -70,13 +78,13 @@ def fig2(runs: dict[Any, Result], path: PathLike) -> None:
 def error_norms(runs: dict[Any, Result], path: PathLike, title: str) -> None:
     """|q − q_d| of each run on a log scale; runs: {name: Result}."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(9, 4.5))
-    for name, r in runs.items():
+    fig, ax = plt.subplots(figsize=(11, 4.5))
+    for k, (name, r) in enumerate(runs.items()):
         e = np.linalg.norm(r.position - r.qd, axis=1)
-        ax.semilogy(r.t, np.maximum(e, 1e-12), lw=1.2, label=f"{name}: {label(r)}")
+        ax.semilogy(r.t, np.maximum(e, 1e-12), STYLES[k % 4], lw=1.2, label=f"{name}: {label(r)}")
     ax.set(xlabel="t [s]", ylabel="|q - q_d| [m]", title=title)
     ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=9, ncol=2)
+    _legend_outside(ax, fontsize=8)
     _finish(plt, fig, path)
 
 
@@ -87,22 +95,23 @@ def fig3(runs: dict[Any, Result], path: PathLike) -> None:
     fig = plt.figure(figsize=(6 * len(cases), 5.5))
     for k, case in enumerate(cases):
         ax = fig.add_subplot(1, len(cases), k + 1, projection="3d")
-        first = True
-        for ctrl in [c for cc, c in runs if cc == case]:
+        ctrls = [c for cc, c in runs if cc == case]
+        qd = runs[(case, ctrls[0])].qd
+        ax.plot(*qd.T, color="k", lw=2.5, alpha=0.25, label="reference q_d")
+        for j, ctrl in enumerate(ctrls):
             r = runs[(case, ctrl)]
-            if first:
-                ax.plot(*r.qd.T, "k--", lw=1, label="reference q_d")
-                first = False
-            ax.plot(*r.position.T, lw=1.2, label=label(r))
-        ax.set(title=case, xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
-        ax.legend(fontsize=10)
+            ax.plot(*r.position.T, STYLES[j % 4], lw=1.2, label=f"{label(r)} (UAV path q)")
+        plane = "\nq_d moves in the vertical plane x = y" if np.allclose(qd[:, 0], qd[:, 1]) else ""
+        ax.set(title=f"{case}: UAV path q against the reference q_d{plane}", xlabel="x [m]", ylabel="y [m]",
+               zlabel="z [m]")
+        ax.legend(fontsize=9, loc="upper left", bbox_to_anchor=(0.0, 0.0))
     _finish(plt, fig, path)
 
 
 def fig4(runs: dict[Any, Result], path: PathLike) -> None:
     """As the paper's Fig. 4: position errors and swing angles of each run; runs: {label: Result}."""
     plt = _plt()
-    fig, axes = plt.subplots(len(runs), 2, figsize=(12, 3.6 * len(runs)), squeeze=False)
+    fig, axes = plt.subplots(len(runs), 2, figsize=(14, 3.6 * len(runs)), squeeze=False)
     for row, (name, r) in enumerate(runs.items()):
         e = r.position - r.qd
         for i, axis in enumerate("xyz"):
@@ -113,7 +122,7 @@ def fig4(runs: dict[Any, Result], path: PathLike) -> None:
         axes[row, 0].set(title=f"{name}: position errors", xlabel="t [s]", ylabel="m")
         axes[row, 1].set(title=f"{name}: swing angles", xlabel="t [s]", ylabel="deg")
         for ax in axes[row]:
-            ax.legend(fontsize=9)
+            _legend_outside(ax, fontsize=8)
             ax.grid(alpha=0.3)
     _finish(plt, fig, path)
 
@@ -252,8 +261,10 @@ def animate(res: Result, path: PathLike, fps: int = 15, speed: float = 2.0, trai
     idx = np.unique(np.searchsorted(t, np.arange(t[0], t[-1] + 1e-9, frame_dt)).clip(0, len(t) - 1))
     has_payload = res.config.gains.has_payload
     theta = res.x[:, spec.state_slices(has_payload)["Theta"]]
-    # arms drawn arm_scale times their length, so the attitude reads at the scale of the flight
-    arm = 0.2 * arm_scale
+    # arms drawn arm_scale times their length (the scenario's [actuators] arm, else a 0.2 m one), so the attitude
+    # reads at the scale of the flight; the legend says so
+    arm_length = res.config.actuators.arm_length if res.config.actuators is not None else 0.2
+    arm = arm_length * arm_scale
     rotors = np.array([[r.x, r.y, 0.0] for r in spec.ROTORS]) * arm / np.sqrt(2)
     if has_payload:
         l = res.config.params.l
@@ -273,11 +284,13 @@ def animate(res: Result, path: PathLike, fps: int = 15, speed: float = 2.0, trai
         ax.plot(res.qd[:, i], res.qd[:, j], "k--", lw=0.8, label="q_d")
         target, = ax.plot([], [], "kx", ms=10, mew=2, label="target q_d(t)")
         trail, = ax.plot([], [], "C0-", lw=1, alpha=0.6, label=f"UAV, last {trail_s:g} s")
-        arms = [ax.plot([], [], "-", color="C0" if k == 0 else "C2", lw=2.5)[0] for k in range(2)]  # CCW pair, CW pair
+        arms = [ax.plot([], [], "-", color=colour, lw=2.5, label=key)[0]
+                for colour, key in (("C0", f"arm of rotors 1, 2 (CCW); {arm_length:g} m arms drawn {arm_scale:g}x"),
+                                    ("C2", "arm of rotors 3, 4 (CW)"))]
         hub, = ax.plot([], [], "C0o", ms=5)
         tether, = ax.plot([], [], "k-", lw=1)
         payload, = ax.plot([], [], "C3o", ms=8, label="payload" if has_payload else None)
-        ax.legend(loc="upper left", fontsize=9)
+        ax.legend(loc="upper left", fontsize=8)
         artists.append((i, j, target, trail, arms, hub, tether, payload))
     clock = axes[0].text(0.98, 0.02, "", transform=axes[0].transAxes, ha="right", va="bottom", fontsize=11)
     fig.suptitle(f"{res.scenario}: {spec.controller(res.config.gains.equation).label}, {speed:g}x real time")
