@@ -1,4 +1,4 @@
-"""The quad-X actuator layer: allocation and its inverse against a matrix built here from the README picture,
+"""The quad-X actuator layer: allocation and its inverse against a matrix built here from the firmware guide's picture,
 saturation priority checked for optimality with linear programs, and no NaN on any input."""
 
 import math

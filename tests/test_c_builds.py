@@ -47,13 +47,14 @@ def test_no_double_in_single_precision_objects(tmp_path):
 
 
 def readme_tick_example():
-    text = (GENERATED.parent / "README.md").read_text()
+    """The per-tick example of the firmware guide."""
+    text = (GENERATED.parent / "docs" / "firmware.md").read_text()
     start = text.index("```c", text.index("Per control tick")) + len("```c")
     return text[start:text.index("```", start)]
 
 
 @pytest.mark.parametrize("lang", ["c99", "c++17"])
-def test_readme_per_tick_example_compiles(tmp_path, lang):
+def test_the_firmware_guides_per_tick_example_compiles(tmp_path, lang):
     cpp = lang.startswith("c++")
     src = tmp_path / ("tick.cpp" if cpp else "tick.c")
     src.write_text(readme_tick_example())

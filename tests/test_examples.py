@@ -1,4 +1,4 @@
-"""Every example runs as the README says (`python -m usps.examples.<name>`) and shows what its docstring claims."""
+"""Every example runs as the Python guide says (`python -m usps.examples.<name>`), showing what its docstring claims."""
 
 import subprocess
 import sys

@@ -121,7 +121,7 @@ def test_payload_mass_error_gives_the_static_offset(m_p_believed, kc1):
 
 
 def test_unknown_disturbance_is_measurable():
-    # the README's number: Fig. 3(b) with (28) ends 0.097 m off when told d, 0.62 m when not
+    # the flight-loop guide's number: Fig. 3(b) with (28) ends 0.097 m off when told d, 0.62 m when not
     cfg, x0, sc = setup("fig3b", "pd")
     told = sim.simulate(cfg, x0=x0, duration=sc.duration, dt=sc.dt)
     untold = sim.simulate(dataclasses.replace(cfg, disturbance_known=False), x0=x0, duration=sc.duration, dt=sc.dt)

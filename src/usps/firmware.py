@@ -48,7 +48,7 @@ COST_CEILING = {18: 2000, 20: 2300}
 # the same step at large angles (cycles.c: swing and roll/pitch 0.9 rad, heading 2 rad), where every sine and
 # cosine takes the full reduction: its worst case; regression ceilings a little above what is measured now
 LARGE_ANGLE_CEILING = {18: 2300, 20: 2450}
-# budgets stated in the README (single precision, USPS_ONLY_CONTROLLER=18)
+# budgets stated in docs/firmware.md (single precision, USPS_ONLY_CONTROLLER=18)
 BUDGET = {"control_flash": 8 * 1024, "control_stack": 1024}
 FORBIDDEN = re.compile(r"^(malloc|calloc|realloc|free|_malloc_r|_free_r|printf|puts|putchar|fopen|fwrite|fprintf|"
                        r"write|_write|sprintf|snprintf|exit|abort)$")
