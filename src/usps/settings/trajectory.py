@@ -8,8 +8,8 @@ reference must be C⁴. ``Waypoints`` solves, per axis, the minimum-crackle prob
 
 an equality-constrained QP solved in closed form (its KKT system, by LU with partial pivoting). Left alone the
 optimum (C⁸ inside) overshoots: the route of docs/references.md left its waypoints' box by 0.79 of the box's
-side, and uneven segments by 56 times. So each axis stops where its waypoints turn back (``turning_points``), softest first
-(``bounded_spline``): its velocity zero at those waypoints (higher derivatives still continuous); else its velocity
+side, and uneven segments by 56 times. So each axis stops where its waypoints turn back (``turning_points``),
+softest first (``bounded_spline``): its velocity zero at those waypoints (higher derivatives still continuous); else its velocity
 zero at every waypoint; else derivatives 1…4 zero where it turns; else at every waypoint, where each segment is
 the monotone rest-to-rest polynomial and the excursion is zero. The first that keeps the axis within the box
 extended by BOX_MARGIN of the box's largest side is kept, so every route's reference stays there. The price, in
