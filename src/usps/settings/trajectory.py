@@ -7,14 +7,14 @@ reference must be C⁴. ``Waypoints`` solves, per axis, the minimum-crackle prob
     subject to q(t_i) = p_i, q⁽ᵏ⁾ continuous at the interior knots (k = 1…4), q⁽ᵏ⁾ = 0 (k = 1…4) at both ends,
 
 an equality-constrained QP solved in closed form (its KKT system, by LU with partial pivoting). Left alone the
-optimum (C⁸ inside) overshoots: the route of docs/references.md left its waypoints' box by 0.79 of the box's
-side, and uneven segments by 56 times. So each axis stops where its waypoints turn back (``turning_points``),
-softest first (``bounded_spline``): its velocity zero at those waypoints (higher derivatives still continuous); else its velocity
-zero at every waypoint; else derivatives 1…4 zero where it turns; else at every waypoint, where each segment is
-the monotone rest-to-rest polynomial and the excursion is zero. The first that keeps the axis within the box
-extended by BOX_MARGIN of the box's largest side is kept, so every route's reference stays there. The price, in
-peak |jerk| and |snap| against the unconstrained optimum: 1.9× and 2.9× on that route; a median 1.9× and
-2.9× on random routes (2-5 points in a 10 m cube, 0.5-5 s segments; 90th percentile 4.5× and 17×).
+optimum (C⁸ inside) overshoots: the route of docs/references.md left its waypoints' box by 0.79 of the box's side,
+and uneven segments by 56 times. So each axis stops where its waypoints turn back (``turning_points``), softest
+first (``bounded_spline``): its velocity zero at those waypoints (higher derivatives still continuous); else its
+velocity zero at every waypoint; else derivatives 1…4 zero where it turns; else at every waypoint, where each
+segment is the monotone rest-to-rest polynomial and the excursion is zero. The first that keeps the axis within the
+box extended by BOX_MARGIN of the box's largest side is kept, so every route's reference stays there. The price, in
+peak |jerk| and |snap| against the unconstrained optimum: 1.9× and 2.9× on that route; a median 1.9× and 2.9× on
+random routes (2-5 points in a 10 m cube, 0.5-5 s segments; 90th percentile 4.5× and 17×).
 ψ_c, when yaw waypoints are given, is the minimum-jerk C² spline of degree 5 the same way (unbounded).
 Each segment is written in its normalised time τ = (t − t_i)/T_i ∈ [0, 1], which keeps the system well
 conditioned for any segment length. Before the first and after the last waypoint the reference rests there.
