@@ -372,7 +372,7 @@ def test_help_gives_units_and_defaults(capsys):
     for command, expected in (("simulate", ["(s; default: the scenario's)", "output sample period (s) (default: 0.01)",
                                             "(rad)", ".csv, .npz or .parquet"]),
                               ("sweep", ["random draws per grid point (default: 1000, or 1 with only grids)",
-                                         "(>= 0; default: 0)", "(default: 2)", "(deg) (default: 10.0)",
+                                         "(>= 0; default: 0)", "(default: 2)", "(rad; default: 0.1745, 10 deg)",
                                          "uniform:a:b", "(default: threads)"])):
         with pytest.raises(SystemExit):
             cli.main([command, "--help"])

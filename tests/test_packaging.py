@@ -72,6 +72,15 @@ def test_the_manylinux_wheel_runs_and_exports_c_in_a_fresh_venv(dist: pathlib.Pa
     r = run(usps, "simulate", "--scenario", "fig2a", "--duration", "1", "--out", "run.csv")
     assert r.returncode == 0 and "101 samples" in r.stderr, r.stderr
     assert len((work / "run.csv").read_text().splitlines()) == 102  # the header and 101 samples
+    # the main job with no extras: the figures, an animation, a sweep (matplotlib and pyarrow are dependencies)
+    for args in (["report", "--out", "report"], ["animate", "--scenario", "fig2a", "--duration", "2", "--out", "a.gif"],
+                 ["sweep", "--scenario", "fig2a", "--n", "4", "--duration", "2", "--out", "sweep"]):
+        r = run(usps, *args)
+        assert r.returncode == 0 and "Traceback" not in r.stderr, (args, r.stderr[-2000:])
+    assert (work / "report" / "fig2.png").exists() and (work / "a.gif").exists()
+    assert (work / "sweep" / "summary.json").exists()
+    r = run(usps, "sweep", "--scenario", "fig2a", "--n", "4", "--engine", "dask", "--out", "sweep2")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "usps[dask]" in r.stderr, r.stderr  # an extra named
     r = run(usps, "export-c", "c")
     assert r.returncode == 0, r.stderr
     sources = sorted((work / "c").glob("*.c"))
@@ -83,6 +92,17 @@ def test_the_manylinux_wheel_runs_and_exports_c_in_a_fresh_venv(dist: pathlib.Pa
         assert r.returncode == 0 and "run: status 0 (ok) stop_step 6000" in r.stdout, r.stdout
     r = run(str(py), "-m", "usps.firmware")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "needs the repository" in r.stderr, r.stderr
+
+
+@pytest.mark.slow
+def test_the_sdist_installs_into_a_fresh_venv(dist: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    (sdist,) = dist.glob("usps-*.tar.gz")
+    py = fresh_venv(tmp_path / "venv")
+    r = subprocess.run([str(py), "-m", "pip", "install", "--quiet", str(sdist)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    code = "import usps; r = usps.simulate('fig2a', 'pd', duration=1.0); print(r.status_name)"
+    r = subprocess.run([str(py), "-c", code], cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "USPS_OK", r.stderr[-2000:]
 
 
 def test_derive_stale_needs_no_sympy(tmp_path: pathlib.Path) -> None:

@@ -191,7 +191,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         if scenarios.resolve(name) in varied:
             raise UspsError(f"--param {name}", "is varied by --vary too: every run would replace it; give one of them")
     if not varies:  # the classic Monte Carlo: initial position ± spread, swing ± gamma_max
-        varies = default_varies(sc, a.controller, a.spread, a.gamma_max)
+        varies = default_varies(sc, a.controller, a.spread, math.radians(10.0) if a.gamma_max is None else a.gamma_max)
     kw = {**toml, **{k: v for k, v in (("n", a.n), ("seed", a.seed), ("chunk", a.chunk)) if v is not None}}
     if "n" not in kw and not (a.vary or sc.sweep.get("vary")):
         kw["n"] = 1000
@@ -328,8 +328,8 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--seed", type=int, help="seed of the draws (>= 0; default: 0): the same seed gives the same "
                                             "runs on every engine, worker count and chunk size")
     w.add_argument("--spread", type=float, default=0.5, help="± initial position without --vary (m)")
-    w.add_argument("--gamma-max", type=float, default=math.radians(10.0),
-                   help="± initial swing angles without --vary (rad)")
+    w.add_argument("--gamma-max", type=float, help="± initial swing angles without --vary (rad; default: 0.1745, "
+                                                   "10 deg)")
     w.add_argument("--duration", type=float, help="simulated time per run (s; default: the scenario's)")
     w.add_argument("--dt", type=float, help="RK4 step (s; default: the scenario's)")
     w.add_argument("--engine", default="threads", help="threads (the batch C API in this process) or dask")
