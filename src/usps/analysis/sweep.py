@@ -469,6 +469,8 @@ def run(scenario: str | os.PathLike[str] | scenarios.Scenario, varies: Sequence[
         for name, value in (("--workers", workers), ("--scheduler", scheduler), ("client", client)):
             if value is not None:
                 raise UspsError(name, "is a setting of --engine dask: it has no effect with --engine threads")
+    else:
+        _needs_dask()  # before any work: no progress bar, no folder for a sweep that cannot start
     settle_tol = finite("settle_tol", settle_tol)
     if not settle_tol > 0:
         raise UspsError("settle_tol", f"must be > 0 (m), got {settle_tol:g}")
@@ -548,11 +550,17 @@ def _engine(engine: str, plan: Plan, chunks: list[tuple[int, int]], threads: int
     yield from _dask(plan, chunks, workers, scheduler, client)
 
 
-def _dask(plan: Plan, chunks: list[tuple[int, int]], workers: int | None, scheduler: str | None, client: Any) -> Any:
+def _needs_dask() -> None:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        import dask.distributed  # noqa: F401
     except ImportError:
         raise UspsError("--engine", "dask needs dask.distributed: pip install 'usps[dask]'") from None
+
+
+def _dask(plan: Plan, chunks: list[tuple[int, int]], workers: int | None, scheduler: str | None, client: Any) -> Any:
+    _needs_dask()
+    from dask.distributed import Client, LocalCluster, as_completed
+
     cluster = None
     own = client is None
     if own:
