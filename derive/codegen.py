@@ -142,6 +142,10 @@ _LITERAL_RE = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?)(?![\w.])")
 _WORK_SIGNATURE = "(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)"
 
 
+_PRE_C99_RE = re.compile(r"/\* Pre-c99 compatibility \*/\n#if __STDC_VERSION__ < 199901L\n.*?\n#else\n(.*?)\n#endif\n",
+                         re.S)
+
+
 def portable_c(code: str) -> str:
     """CasADi C → code whose precision is set by usps_real.h (the one precision switch).
 
@@ -149,10 +153,13 @@ def portable_c(code: str) -> str:
     * libm calls become usps_sin, usps_sqrt, …, which map to sinf, sqrtf, … there;
     * unused CasADi calling-convention arguments are cast to void (-Wextra clean);
     * CasADi's small helpers become static (no extra global symbols);
-    * CasADi's one reserved macro name (_CASADI_...) is renamed.
+    * CasADi's one reserved macro name (_CASADI_...) is renamed;
+    * CasADi's pre-C99 fallbacks are dropped (C99 is the contract).
     """
     # identifiers with a leading underscore and a capital are reserved in C and C++
     code = code.replace("_CASADI_NAMESPACE_CONCAT", "USPS_CASADI_NAMESPACE_CONCAT")
+    # the generated C is C99: CasADi's pre-C99 branch only tests an undefined macro in C++ (-Wundef)
+    code = _PRE_C99_RE.sub(r"\1\n", code)
     out = []
     for line in code.splitlines():
         stripped = line.lstrip()

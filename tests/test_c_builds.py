@@ -34,6 +34,15 @@ def test_headers_compile_as_cpp(tmp_path):
     assert r.returncode == 0, r.stderr
 
 
+def test_sources_compile_as_cpp_with_undefined_macros_refused(tmp_path):
+    """A C++ firmware build compiles the generated sources as C++; -Wundef there caught CasADi's pre-C99 test of
+    __STDC_VERSION__, which C++ does not define."""
+    r = subprocess.run(["g++", "-x", "c++", "-std=c++17", "-Wall", "-Wextra", "-Wundef", "-Werror", "-O2", "-c",
+                        f"-I{GENERATED}", *(str(GENERATED / src) for src in SOURCES)], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert r.returncode == 0 and not r.stderr.strip(), r.stderr[-4000:]
+
+
 @pytest.mark.slow
 def test_no_double_in_single_precision_objects(tmp_path):
     """With USPS_SINGLE_PRECISION no double-precision libm call or conversion is left in the code."""

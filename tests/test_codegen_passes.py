@@ -108,3 +108,11 @@ def test_every_pass_still_finds_what_it_rewrites_in_casadis_printed_form():
         assert out != code, f"pass {p.name} ({p.rewrites}) found nothing to rewrite in CasADi's printed C"
         code = out
     assert code == codegen.apply_passes(codegen.casadi_c([step], step.name(), step.name())[0], kernel=True)
+
+
+def test_casadis_pre_c99_fallback_is_dropped():
+    from derive.codegen import portable_c
+
+    src = ("static casadi_real casadi_expm1(casadi_real x) {\n/* Pre-c99 compatibility */\n"
+           "#if __STDC_VERSION__ < 199901L\n  return exp(x)-1;\n#else\n  return expm1(x);\n#endif\n}\n")
+    assert portable_c(src) == "static casadi_real casadi_expm1(casadi_real x) {\n  return usps_expm1(x);\n}\n"
