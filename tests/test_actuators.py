@@ -90,6 +90,22 @@ def test_rotor_thrusts_stay_within_limits_for_any_finite_demand(F, tau):
     assert np.all((out["normalized"] >= 0) & (out["normalized"] <= 1)) and np.isfinite(out["F"])
 
 
+@pytest.mark.parametrize("precision", ["double", "single"])
+@pytest.mark.parametrize("scale", [1e3, 1e9, 1e20, 1e30])
+def test_a_demand_beyond_reach_gets_the_rotors_of_one_just_beyond_it(precision, scale):
+    """Beyond the rotors' reach the priority stages give the same rotors for any larger demand (every rotor at its
+    limit, roll/pitch scaled by direction, yaw cut to what is left), so a huge demand must give what a moderate one
+    beyond reach gives in double precision, not rounding residue (1e9 N gave every rotor 0 in single)."""
+    lib = bindings.lib(precision)
+    q = lib.quad(ARM, K_YAW, TMAX)
+    for F, tau in ((100.0, [0.0, 0.0, 0.0]), (100.0, [2.0, 1.0, 2.0]), (-100.0, [0.0, 0.0, 0.0]),
+                   (-100.0, [3.0, 0.0, -2.0]), (100.0, [-2.0, 3.0, 0.0])):
+        expected = L.allocate(Q, F, tau)[1]["thrust"]  # double, moderately beyond reach
+        status, out = lib.allocate(q, F * scale / 100.0, [t * scale / 100.0 for t in tau])
+        assert status == OK
+        assert np.allclose(out["thrust"], expected, atol=TMAX * (1e-12 if precision == "double" else 2e-6)), (F, tau)
+
+
 def test_degenerate_input_is_a_status_never_nan():
     codes = spec.STATUS_CODE
     for F, tau in ((math.nan, [0, 0, 0]), (1.0, [0, math.inf, 0])):

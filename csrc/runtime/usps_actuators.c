@@ -89,6 +89,15 @@ int usps_allocate(const usps_quad* q, usps_real F, const usps_real* tau, usps_ro
     for (i = 0; i < USPS_N_ROTORS; ++i) rp[i] *= tmax / span;
     r.saturated |= USPS_ALLOC_ROLL_PITCH_REDUCED;
   }
+  /* A demand beyond the rotors' reach is clamped to just beyond it: the stages below give the same rotors for
+   * any larger demand (every rotor is shifted to its limit, the yaw cut to what is left), but a huge collective
+   * or yaw part would cancel catastrophically against the limits there (1e9 N gave every rotor 0 in single
+   * precision). |rp| <= tmax now, so a collective above 2 tmax or below -tmax, or a yaw part above tmax per
+   * rotor, leaves no rotor inside its range either way. */
+  for (i = 0; i < USPS_N_ROTORS; ++i) {
+    coll[i] = min2(max2(coll[i], -tmax), USPS_R(2.0) * tmax);
+    yaw[i] = min2(max2(yaw[i], -tmax), tmax);
+  }
   for (i = 0; i < USPS_N_ROTORS; ++i) base[i] = coll[i] + rp[i];
   /* 2.-3. the smallest collective shift s, then the largest yaw fraction alpha in [0, 1]. The yaw part moves
    *    the CCW and the CW rotors by -w and +w (w = alpha c, c its full size): with u = s - w and v = s + w
