@@ -94,7 +94,7 @@ def test_output_untouched_on_null_input_and_written_on_ok():
     assert control_with(out=out) == S["USPS_OK"] and not untouched(out)
 
 
-def test_pd_18_refuses_beyond_6_5_m_below_while_the_saturated_ones_still_command():
+def test_pd_18_refuses_beyond_6_5_m_above_its_target_while_the_saturated_ones_still_command():
     """(18) F_cz = m_t g − k_c1 e_z − k_c2 v_z ≤ 0 once e_z ≥ m_t g / k_c1 = 6.48 m (paper gains)."""
     P = Params()
     limit = (P.m_q + P.m_p) * P.g / 2.0
