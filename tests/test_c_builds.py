@@ -111,3 +111,12 @@ def test_templates_keep_only_generated_glue():
     """Hand-written C lives in csrc/runtime/; the C templates hold the spec-driven glue (at most 700 lines)."""
     lines = sum(len(p.read_text().splitlines()) for p in (ROOT / "derive" / "templates").glob("*.c.j2"))
     assert lines <= 700, lines
+
+
+def test_every_public_header_states_the_frame_contract():
+    for name in ("usps_types.h", "usps_controller.h", "usps_sim.h", "usps_actuators.h", "usps_estimators.h",
+                 "usps_paper_config.h"):
+        text = (GENERATED / name).read_text()
+        for fact in ("world ENU (x east, y north, z up)", "body FLU (x forward", "ZYX Euler angles",
+                     "psi from east counter-clockwise", "PX4's quad-X numbering"):
+            assert fact in text, (name, fact)
