@@ -66,7 +66,8 @@ bench: toolchain deps
 	$(PY) tests/bench/bench.py
 
 # sdist and wheel in dist/, the wheel repaired to a manylinux tag in dist/wheelhouse/ (auditwheel, patchelf)
-WHEEL_TOOLS := build>=1.2 auditwheel>=6.0 patchelf>=0.17
+# pyproject's wheel extra, without installing usps itself
+WHEEL_TOOLS = $$($(PY) -c "import tomllib; print(' '.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['optional-dependencies']['wheel']))")
 wheel: $(BOOTSTRAP)
 	$(PY) -c "import build, auditwheel, patchelf" 2>/dev/null || $(PY) -m pip install --quiet $(WHEEL_TOOLS)
 	rm -rf dist

@@ -6,12 +6,17 @@ the firmware example, under usps/c/, so an installed package needs no checkout f
 
 import pathlib
 import shutil
+import sys
 
 from setuptools import setup
 from setuptools.command.build_py import build_py
 
 ROOT = pathlib.Path(__file__).resolve().parent
-EXPORTED = [*sorted((ROOT / "generated").glob("*.[ch]")), ROOT / "csrc" / "firmware" / "main.c"]
+sys.path.insert(0, str(ROOT / "src"))
+from usps.export_c import EXAMPLE  # noqa: E402  (the example's exported name, stated once)
+
+EXPORTED = {**{p.name: p for p in sorted((ROOT / "generated").glob("*.[ch]"))},
+            EXAMPLE: ROOT / "csrc" / "firmware" / "main.c"}
 
 
 class BuildPyWithC(build_py):
@@ -19,8 +24,8 @@ class BuildPyWithC(build_py):
         super().run()
         target = pathlib.Path(self.build_lib) / "usps" / "c"
         target.mkdir(parents=True, exist_ok=True)
-        for path in EXPORTED:
-            shutil.copyfile(path, target / ("usps_firmware_example.c" if path.parent.name == "firmware" else path.name))
+        for name, path in EXPORTED.items():
+            shutil.copyfile(path, target / name)
 
 
 setup(cffi_modules=["src/usps/core/_build_ffi.py:ffi_double", "src/usps/core/_build_ffi.py:ffi_single"],

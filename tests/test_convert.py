@@ -85,6 +85,10 @@ def test_straight_below_is_zero_swing_and_the_axes_swing_as_documented():
                                    payload_position=[0, 0, -1], l=0.5), "payload_position"),
     (lambda: convert.payload_state([0, 0, 0], [0, 0, 0], body_rates=[0, 0, 0], n=[0, 0, -1]), "R"),
     (lambda: convert.payload_state([0, 0], [0, 0, 0], body_rates=[0, 0, 0], R=np.eye(3), n=[0, 0, -1]), "position"),
+    (lambda: convert.payload_state([0, 0, 0], [0, 0, 0], body_rates=[0, 0, 0], R=np.eye(3), n=[0, 0, -1],
+                                   payload_velocity=[0, 0, 0]), "payload_velocity"),
+    (lambda: convert.payload_state([0, 0, 0], [0, 0, 0], body_rates=[0, 0, 0], R=np.eye(3),
+                                   payload_position=[0, 0, -1], l=1.0, n_dot=[0, 0, 0]), "n_dot"),
     (lambda: convert.parts([0.0] * 15), "x"),
     (lambda: convert.parts([float("nan")] * 16), "x"),
 ])

@@ -22,6 +22,7 @@ EXIT_STOPPED = 3  # the run left the model's domain: samples so far written, the
 EXIT_INTERRUPTED = 130  # Ctrl-C: what finished is kept (and marked partial), nothing half-written replaces a file
 
 RUN_FORMATS = (".csv", ".npz", ".parquet")
+GAMMA_MAX = math.radians(10.0)  # sweep's default ± initial swing without --vary (rad)
 
 
 def _run_output(path: str) -> pathlib.Path:
@@ -191,7 +192,7 @@ def cmd_sweep(a: argparse.Namespace) -> int:
         if scenarios.resolve(name) in varied:
             raise UspsError(f"--param {name}", "is varied by --vary too: every run would replace it; give one of them")
     if not varies:  # the classic Monte Carlo: initial position ± spread, swing ± gamma_max
-        varies = default_varies(sc, a.controller, a.spread, math.radians(10.0) if a.gamma_max is None else a.gamma_max)
+        varies = default_varies(sc, a.controller, a.spread, a.gamma_max)
     kw = {**toml, **{k: v for k, v in (("n", a.n), ("seed", a.seed), ("chunk", a.chunk)) if v is not None}}
     if "n" not in kw and not (a.vary or sc.sweep.get("vary")):
         kw["n"] = 1000
@@ -328,8 +329,9 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--seed", type=int, help="seed of the draws (>= 0; default: 0): the same seed gives the same "
                                             "runs on every engine, worker count and chunk size")
     w.add_argument("--spread", type=float, default=0.5, help="± initial position without --vary (m)")
-    w.add_argument("--gamma-max", type=float, help="± initial swing angles without --vary (rad; default: 0.1745, "
-                                                   "10 deg)")
+    w.add_argument("--gamma-max", type=float, default=GAMMA_MAX,
+                   help=f"± initial swing angles without --vary (rad; default: %(default).4f, "
+                        f"{math.degrees(GAMMA_MAX):g} deg)")
     w.add_argument("--duration", type=float, help="simulated time per run (s; default: the scenario's)")
     w.add_argument("--dt", type=float, help="RK4 step (s; default: the scenario's)")
     w.add_argument("--engine", default="threads", help="threads (the batch C API in this process) or dask")

@@ -118,6 +118,11 @@ def payload_state(position: npt.ArrayLike, velocity: npt.ArrayLike, *, body_rate
     theta = _attitude(R, quaternion)
     if (n is None) == (payload_position is None):
         raise UspsError("n", "or payload_position: give exactly one cable description")
+    unused = [k for k, v in (("payload_velocity", payload_velocity), ("l", l)) if v is not None] if n is not None \
+        else (["n_dot"] if n_dot is not None else [])
+    if unused:
+        raise UspsError(unused[0], "belongs to the other cable description (n, n_dot or payload_position, "
+                                   "payload_velocity, l): it would have no effect")
     if n is not None:
         gamma, gamma_dot = swing_from_cable(n, n_dot)
     else:

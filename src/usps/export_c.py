@@ -13,18 +13,16 @@ from importlib import resources
 
 from usps.validate import UspsError, short
 
+# csrc/firmware/main.c under the name it has in the package (setup.py reads it from here)
 EXAMPLE = "usps_firmware_example.c"
 
 
 def sources() -> list[pathlib.Path]:
-    """The files to export: the package's copy, or a checkout's generated/ when run from the source tree."""
+    """The files to export: the installed package's copy (usps is always installed, never run from src/)."""
     packaged = pathlib.Path(str(resources.files("usps") / "c"))
-    if packaged.is_dir():
-        return sorted(packaged.glob("*.[ch]"))
-    root = pathlib.Path(__file__).resolve().parents[2]
-    if (root / "generated" / "usps_sim.c").exists():
-        return sorted((root / "generated").glob("*.[ch]")) + [root / "csrc" / "firmware" / "main.c"]
-    raise UspsError("export-c", "this installation carries no C sources (reinstall usps from a wheel or sdist)")
+    if not packaged.is_dir():
+        raise UspsError("export-c", "this installation carries no C sources (reinstall usps from a wheel or sdist)")
+    return sorted(packaged.glob("*.[ch]"))
 
 
 def export(folder: str | pathlib.Path) -> list[pathlib.Path]:
@@ -39,11 +37,7 @@ def export(folder: str | pathlib.Path) -> list[pathlib.Path]:
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for path in files:
-        target = out / _name(path)
+        target = out / path.name
         shutil.copyfile(path, target)
         written.append(target)
     return written
-
-
-def _name(path: pathlib.Path) -> str:
-    return EXAMPLE if path.name == "main.c" else path.name

@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from usps import files, spec
+from usps import convert, files, spec
 from usps.core import bindings
 from usps.files import PathLike, Progress
 from usps.settings.config import Trajectory
@@ -229,14 +229,6 @@ def reference(traj: Trajectory | Waypoints, path: PathLike, t_end: float | None 
     _finish(plt, fig, path)
 
 
-def _rotation(phi: float, theta: float, psi: float) -> np.ndarray:
-    """R = R_z(ψ) R_y(θ) R_x(φ) (paper eq. 3), for drawing the body."""
-    cf, sf, ct, st, cp, sp = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi)
-    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-                     [-st, ct * sf, ct * cf]])
-
-
 def check_video(path: PathLike) -> None:
     """Refuses an .mp4 before any work when there is no encoder."""
     if str(path).endswith(".mp4"):
@@ -267,9 +259,8 @@ def animate(res: Result, path: PathLike, fps: int = 15, speed: float = 2.0, trai
     arm = arm_length * arm_scale
     rotors = np.array([[r.x, r.y, 0.0] for r in spec.ROTORS]) * arm / np.sqrt(2)
     if has_payload:
-        l = res.config.params.l
-        g1, g2 = res.x[:, spec.PAYLOAD["gamma"]].T
-        p = q + l * np.stack([np.sin(g1) * np.cos(g2), np.sin(g2), -np.cos(g1) * np.cos(g2)], axis=1)
+        n = np.array([convert.cable_direction(g) for g in res.x[:, spec.PAYLOAD["gamma"]]])
+        p = q + res.config.params.l * n
         pts = np.vstack([q, p, res.qd])
     else:
         p = None
@@ -299,7 +290,7 @@ def animate(res: Result, path: PathLike, fps: int = 15, speed: float = 2.0, trai
 
     def frame(k: int) -> Any:
         s = idx[k]
-        R = _rotation(*theta[s])
+        R = convert.rotation_from_euler(theta[s])
         ends = q[s] + rotors @ R.T  # rotor positions in the inertial frame: arms 1-2 and 3-4 cross at the hub
         out = []
         for i, j, target, trail, arms, hub, tether, payload in artists:

@@ -558,8 +558,7 @@ def _needs_dask() -> None:
 
 
 def _dask(plan: Plan, chunks: list[tuple[int, int]], workers: int | None, scheduler: str | None, client: Any) -> Any:
-    _needs_dask()
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, LocalCluster, as_completed  # run() checked that it is there
 
     cluster = None
     own = client is None

@@ -35,6 +35,7 @@ from usps.validate import UspsError, finite, short
 
 DEGREE = spec.WAYPOINT_DEGREE  # position: minimum crackle, C⁴ continuity imposed (C⁸ at the optimum)
 YAW_DEGREE = spec.YAW_DEGREE  # ψ_c: minimum jerk, C² imposed
+CONTINUITY = (DEGREE - 1) // 2  # q_d's derivatives 1…4 continuous: the controller needs q_d up to its 4th
 
 
 def _derivative_row(degree: int, order: int, tau: float) -> np.ndarray:
@@ -127,15 +128,15 @@ def bounded_spline(values: np.ndarray, durations: np.ndarray, side: float) -> np
     turns = turning_points(values) * 1
     # the order of the derivatives stopped at each interior knot, softest first: velocity where the axis turns, then
     # velocity at every knot, then derivatives 1-4 where it turns
-    softest_first = (turns, np.ones_like(turns), 4 * turns)
+    softest_first = (turns, np.ones_like(turns), CONTINUITY * turns)
     for stops in softest_first:
         try:
-            c = min_derivative_spline(values, durations, DEGREE, 4, stops)
+            c = min_derivative_spline(values, durations, DEGREE, CONTINUITY, stops)
         except UspsError:  # too uneven for this one to be accurate: a stiffer one is better conditioned
             continue
         if axis_excursion(c, float(values.min()), float(values.max())) <= BOX_MARGIN * side:
             return c
-    return min_derivative_spline(values, durations, DEGREE, 4, np.full(len(values) - 2, 4))
+    return min_derivative_spline(values, durations, DEGREE, CONTINUITY, np.full(len(values) - 2, CONTINUITY))
 
 
 def min_derivative_spline(values: np.ndarray, durations: np.ndarray, degree: int, continuity: int,
