@@ -57,16 +57,16 @@ def paper_outputs() -> dict[str, str]:
 
 
 DYNAMICS_SOURCE = ("derive/dynamics.py, derive/actuators.py, derive/aero.py, derive/wind.py, derive/estimators.py, "
-                   "derive/model.py")
+                   "derive/px4.py, derive/model.py")
 
 
 def dynamics_outputs() -> dict[str, str]:
     """One file per dynamics function (usps_<name>.c/.h, documented), and usps_dynamics.h including every header."""
-    from derive import actuators, aero, codegen, dynamics, estimators, wind
+    from derive import actuators, aero, codegen, dynamics, estimators, px4, wind
 
     files, headers = {}, []
     for f, doc in dynamics.functions() + actuators.functions() + aero.functions() + wind.functions() + \
-            estimators.functions():
+            estimators.functions() + px4.functions():
         files.update(codegen.generate([f], f.name(), f.name(), DYNAMICS_SOURCE, doc=codegen.function_doc(f, doc)))
         headers.append(f.name() + ".h")
     files["usps_dynamics.h"] = render("usps_dynamics.h.j2", banner=provenance.c_banner(DYNAMICS_SOURCE),
@@ -83,7 +83,7 @@ def precision_header() -> dict[str, str]:
 
 def c_api_context() -> Any:
     """What the C templates need, all of it read from spec.py and the kernels themselves."""
-    from derive import controllers
+    from derive import controllers, px4
     from usps import spec
 
     by_key = controllers.kernels()
@@ -112,6 +112,7 @@ def c_api_context() -> Any:
         random_channels=spec.RANDOM_CHANNELS, dryden_min_altitude=spec.DRYDEN_MIN_ALTITUDE,
         dryden_min_airspeed=spec.DRYDEN_MIN_AIRSPEED,
         waypoint_degree=spec.WAYPOINT_DEGREE, yaw_degree=spec.YAW_DEGREE,
+        px4_mix=px4.mix_literals(),
     )
 
 
@@ -135,6 +136,14 @@ def flight_fields() -> list[tuple[str, str, str]]:
             for ctype, name, doc in out]
 
 
+def flight_choices() -> list[tuple[str, int]]:
+    """(USPS_<FIELD>_<CHOICE>, index) of every choice a usps_flight field takes as it is."""
+    from usps import spec
+
+    return [(f"USPS_{s.c.upper()}_{choice.upper().replace('-', '_')}", i) for s in spec.SETTINGS
+            if s.kind == "choice" and s.c is not None and "." not in s.c for i, choice in enumerate(s.choices)]
+
+
 def flight_checks() -> tuple[list[str], list[str]]:
     """What C can check of each field a setting fills as it is, whatever the table: finite, and its range where
     a zero field (the table off) is inside it; the rules of an on table stay with the C that implements it."""
@@ -146,13 +155,13 @@ def flight_checks() -> tuple[list[str], list[str]]:
             continue
         field = f"f->{s.c}"
         if s.kind == "real":
-            finite.append(f"!isfinite({field})")
+            finite.append(f"!usps_isfinite({field})")
             if s.minimum is not None and not s.strict:
                 ranges.append(f"{field} < USPS_R({float(s.minimum)!r})")
             if s.maximum is not None:
                 ranges.append(f"{field} > USPS_R({float(s.maximum)!r})")
         elif s.kind == "vector":
-            finite += [f"!isfinite({field}[{i}])" for i in range(3)]
+            finite += [f"!usps_isfinite({field}[{i}])" for i in range(3)]
         elif s.kind == "int":  # an int setting has both bounds (spec.Setting)
             assert s.minimum is not None and s.maximum is not None, s.name
             ranges.append(f"{field} < {int(s.minimum)} || {field} > {int(s.maximum)}")
@@ -163,6 +172,7 @@ def flight_checks() -> tuple[list[str], list[str]]:
 
 def controller_outputs() -> dict[str, str]:
     from derive import codegen, controllers
+    from usps import spec
 
     by_key, inner, ctx = c_api_context()
     kernels = [f for group in by_key.values() for f in group] + [inner]
@@ -170,8 +180,10 @@ def controller_outputs() -> dict[str, str]:
     files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner),
                              kernel=True)
     for (equation, saturation), (step, command, position) in by_key.items():
+        family = spec.controller(equation).family
         files.update(codegen.generate([step], step.name(), step.name(), source, kernel=True,
-                                      doc=controllers.kernel_doc(step, equation, saturation, True)))
+                                      doc=controllers.kernel_doc(step, equation, saturation, True),
+                                      composed_of=(command, inner, controllers.step_wiring(family))))
         files.update(codegen.generate([command], command.name(), command.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(command, equation, saturation, False)))
         files.update(codegen.generate([position], position.name(), position.name(), source, kernel=True,
@@ -183,6 +195,7 @@ def controller_outputs() -> dict[str, str]:
     ctx["sz_iw"] = max(int(f.sz_iw()) for f in kernels) if uses_work else 0
     ctx["kernel_headers"] = [f.name() + ".h" for f in kernels]
     ctx["flight_fields"] = flight_fields()
+    ctx["flight_choices"] = flight_choices()
     ctx["flight_finite"], ctx["flight_ranges"] = flight_checks()
     for name in ("usps_types.h", "usps_layout.h", "usps_controller.h", "usps_controller.c", "usps_sim.h",
                  "usps_paper_config.h", "usps_actuators.h", "usps_estimators.h"):

@@ -188,9 +188,10 @@ _SIGN_RE = re.compile(r"^\s*(a\d+)=casadi_sign\((a\d+)\);$")
 
 def signed_power(code: str) -> str:
     """sig^a(v) = sign(v)|v|^a (17) as CasADi prints it,
-        s=casadi_sign(v); v=casadi_fabs(v); …; v=usps_pow(v,e); s=(s*v);
-    → s=usps_sig_pow(v,e) where the power stood. In double usps_sig_pow is those operations (usps_real.h,
-    bit for bit); in single one call keeps the sign in a bit instead of a compare, a branch and a multiply.
+        s=casadi_sign(v); w=casadi_fabs(v); …; P=usps_pow(w,e); R=(s*P);
+    (w, P, R may reuse v and s, as CasADi does where it reuses variables) → R=usps_sig_pow(v,e) where the power
+    stood. In double usps_sig_pow is those operations (usps_real.h, bit for bit); in single one call keeps the
+    sign in a bit instead of a compare, a branch and a multiply.
 
     Refuses (AssertionError) any other power: the kernels' only powers are those of sig^a, and the fast
     power is defined for them alone."""
@@ -201,18 +202,25 @@ def signed_power(code: str) -> str:
         if not m:
             continue
         s, v = m.groups()
-        assert lines[i + 1].strip() == f"{v}=casadi_fabs({v});", f"sign without |v|: {line}"
+        absolute = re.match(rf"^\s*(a\d+)=casadi_fabs\({v}\);$", lines[i + 1])
+        assert absolute, f"sign without |v|: {line}"
+        w = absolute.group(1)
         j = next(k for k in range(i + 2, len(lines)) if "usps_pow(" in lines[k])
-        power = re.match(rf"^(\s*){v}=usps_pow\({v},(a\d+)\);$", lines[j])
-        assert power and lines[j + 1].strip() in (f"{s}=({s}*{v});", f"{s}=({v}*{s});"), f"not sig^a: {lines[j]}"
-        # v keeps its signed value now: nothing in between may read or write it or s, nor read v after
-        assert not any(re.search(rf"\b({s}|{v})\b", lines[k]) for k in range(i + 2, j)), f"v or s in use: {line}"
-        assert _dead_after(lines, v, j + 2), f"|v|^a read again: {line}"
-        lines[j] = f"{power.group(1)}{s}=usps_sig_pow({v},{power.group(2)});"
+        power = re.match(rf"^(\s*)(a\d+)=usps_pow\({w},(a\d+)\);$", lines[j])
+        assert power, f"not sig^a: {lines[j]}"
+        indent, P, e = power.groups()
+        product = re.match(rf"^\s*(a\d+)=\(({s}\*{P}|{P}\*{s})\);$", lines[j + 1])
+        assert product, f"not sig^a: {lines[j + 1]}"
+        R = product.group(1)
+        # v keeps its signed value to the power's line; s, |v| and |v|^a are read by nothing else
+        assert not any(re.search(rf"\b({s}|{v}|{w})\b", lines[k]) for k in range(i + 2, j)), f"in use: {line}"
+        # the dropped lines no longer assign s, |v| or |v|^a: none may be read after the product
+        assert all(_dead_after(lines, u, j + 2) for u in {s, w, P} - {R}), f"sign(v), |v| or |v|^a read again: {line}"
+        lines[j] = f"{indent}{R}=usps_sig_pow({v},{e});"
         drop.update((i, i + 1, j + 1))
     out = [line for k, line in enumerate(lines) if k not in drop]
     assert not any("usps_pow(" in line for line in out), "a power that is not sig^a"
-    return _unused_helpers_dropped("\n".join(out) + "\n")
+    return _declared_only_used(_unused_helpers_dropped("\n".join(out) + "\n"))
 
 
 def _unused_helpers_dropped(code: str) -> str:
@@ -233,7 +241,8 @@ _OUTPUT_RE = re.compile(r"^(\s*)res\[\d+\]\[\d+\]=(a\d+);$")
 
 def finite_outputs(code: str) -> str:
     """The kernel's return value: 0 iff every output it wrote is finite, from the zero sum z += v * 0 taken as
-    each value is stored (NaN and inf make it NaN), while the value is still in a register; the caller then
+    each value is stored (NaN and inf make it NaN), while the value is still in a register, tested by its bits
+    (usps_isfinite: no compiler assumption about NaN folds it); the caller then
     reads none of them back to check. The outputs themselves are unchanged."""
     lines = code.splitlines()
     for i, line in enumerate(lines):
@@ -241,7 +250,7 @@ def finite_outputs(code: str) -> str:
             lines[i] += "\n  casadi_real usps_z=USPS_R(0.);"
             end = next(k for k in range(i + 1, len(lines)) if lines[k].startswith("}"))
             assert lines[end - 1] == "  return 0;", lines[end - 1]
-            lines[end - 1] = "  return usps_z <= USPS_R(0.) ? 0 : 1;"
+            lines[end - 1] = "  return usps_isfinite(usps_z) ? 0 : 1;"
             continue
         out = _OUTPUT_RE.match(line)
         if out:
@@ -275,26 +284,32 @@ def hoisted_pointers(code: str) -> str:
 
 _TRIG_RE = re.compile(r"^(\s*)(a\d+)=usps_(sin|cos|tan)\((a\d+)\);$")
 _ASSIGN_RE = re.compile(r"^\s*(a\d+)=")
+_NAME_RE = re.compile(r"\b(?:a\d+|usps_[sc]\d+)\b")  # a work variable or a fused sine/cosine
 _FUNCTION_RE = re.compile(r"^static int casadi_f\d+\(.*\) \{$")
 
 
 def _trig_groups(lines: list[str]) -> list[tuple[int, int, list[int]]]:
     """[(first, second, tans)]: line indices of sin(v) and cos(v) (either order) with v unchanged from the
-    first to the second, and of the tan(v) after them while v is still unchanged."""
+    first to the second, and of every tan(v) while v is unchanged, before them or after: a kernel that computes
+    tan(v) before sin(v) must still get s/c, or it differs in single precision from one that computes it after
+    (the attitude loop alone against the whole step)."""
     groups: list[tuple[int, int, list[int]]] = []
     open_: dict[str, tuple[int, str]] = {}
     done: dict[str, tuple[int, int, list[int]]] = {}
+    early: dict[str, list[int]] = {}  # tan(v) seen before any sin(v), cos(v) of this value of v
     for i, line in enumerate(lines):
         if _FUNCTION_RE.match(line):
-            open_, done = {}, {}
+            open_, done, early = {}, {}, {}
         m = _TRIG_RE.match(line)
         if m:
             _, target, fn, v = m.groups()
             if fn == "tan":
                 if v in done:
                     done[v][2].append(i)
+                elif target != v:
+                    early.setdefault(v, []).append(i)
             elif v in open_ and open_[v][1] != fn:
-                groups.append((open_.pop(v)[0], i, []))
+                groups.append((open_.pop(v)[0], i, early.pop(v, [])))
                 done[v] = groups[-1]
             elif target != v:
                 open_[v] = (i, fn)
@@ -302,6 +317,7 @@ def _trig_groups(lines: list[str]) -> list[tuple[int, int, list[int]]]:
         if a:  # v changes: what follows is trigonometry of a new value
             open_.pop(a.group(1), None)
             done.pop(a.group(1), None)
+            early.pop(a.group(1), None)
     return sorted(groups)
 
 
@@ -312,8 +328,8 @@ def _matched(pattern: re.Pattern[str], line: str) -> re.Match[str]:
 
 
 def fused_sincos(code: str) -> str:
-    """sin(v) and cos(v) of one CasADi variable → one usps_sincos(v, &s, &c) where the first stood, and
-    tan(v) after them → usps_tan_sc(v, s, c).
+    """sin(v) and cos(v) of one CasADi variable → one usps_sincos(v, &s, &c) where the first of them or of the
+    tan(v) of that value stood, and each tan(v) → usps_tan_sc(v, s, c).
 
     In double precision usps_sincos and usps_tan_sc are the separate libm calls (bit for bit the same
     results); in single precision one argument reduction serves both, and tan is s/c (usps_real.h)."""
@@ -321,15 +337,14 @@ def fused_sincos(code: str) -> str:
     names: dict[int, list[str]] = {}
     for k, (first, second, tans) in enumerate(_trig_groups(lines)):
         s, c = f"usps_s{k}", f"usps_c{k}"
-        for i in (first, second):
+        at = min([first, *tans])
+        for i in (first, second, *tans):
             indent, target, fn, v = _matched(_TRIG_RE, lines[i]).groups()
-            fused = f"{indent}{target}={s if fn == 'sin' else c};"
-            lines[i] = f"{indent}usps_sincos({v}, &{s}, &{c});\n{fused}" if i == first else fused
-        for i in tans:
-            indent, target, _, v = _matched(_TRIG_RE, lines[i]).groups()
-            lines[i] = f"{indent}{target}=usps_tan_sc({v}, {s}, {c});"
+            value = {"sin": s, "cos": c, "tan": f"usps_tan_sc({v}, {s}, {c})"}[fn]
+            fused = f"{indent}{target}={value};"
+            lines[i] = f"{indent}usps_sincos({v}, &{s}, &{c});\n{fused}" if i == at else fused
         # declared at the top of the function that holds them
-        top = max(j for j in range(first) if _FUNCTION_RE.match(lines[j]))
+        top = max(j for j in range(at) if _FUNCTION_RE.match(lines[j]))
         names.setdefault(top, []).extend((s, c))
     for top, declared in names.items():
         lines[top] += "\n  casadi_real " + ", ".join(declared) + ";"
@@ -399,10 +414,10 @@ def fused_multiply_add(code: str) -> str:
 
 def _declared_only_used(code: str) -> str:
     """Drop work variables no statement mentions any more from CasADi's declarations (-Wunused clean)."""
-    used = collections.Counter(re.findall(r"\ba\d+\b", code))
+    used = collections.Counter(_NAME_RE.findall(code))
     out = []
     for line in code.splitlines():
-        m = re.match(r"^(\s*)casadi_real ((?:a\d+, )*a\d+);$", line)
+        m = re.match(r"^(\s*)casadi_real ((?:(?:a\d+|usps_[sc]\d+), )*(?:a\d+|usps_[sc]\d+));$", line)
         if m:
             names = [v for v in m.group(2).split(", ") if used[v] > 1]
             if not names:
@@ -429,7 +444,7 @@ PASSES = (
     Pass("portable_c", portable_c, "literals to USPS_R(x), libm calls to usps_*, unused arguments cast to void, "
          "CasADi's helpers static", "nothing: text it does not recognise is left as printed", False),
     Pass("fused_sincos", fused_sincos, "sin(v) and cos(v) of one unchanged variable to one usps_sincos, and tan(v) "
-         "after them to usps_tan_sc", "pairs across a new value of v", False),
+         "before or after them to usps_tan_sc", "pairs across a new value of v", False),
     Pass("fused_multiply_add", fused_multiply_add, "a product whose only use is one add to usps_fma",
          "products read again, or whose factors change before the add", False),
     Pass("unguarded", unguarded, "CasADi's NULL tests of argument and result pointers dropped",
@@ -445,10 +460,121 @@ PASSES = (
 
 def apply_passes(code: str, kernel: bool) -> str:
     """CasADi's printed C through every pass of PASSES in order (the kernel-only ones when kernel)."""
+    code = _text_passes(code)
+    return _kernel_passes(code) if kernel else code
+
+
+def _text_passes(code: str) -> str:
     for p in PASSES:
-        if kernel or not p.kernels_only:
+        if not p.kernels_only:
             code = p.rewrite(code)
     return code
+
+
+def _kernel_passes(code: str) -> str:
+    for p in PASSES:
+        if p.kernels_only:
+            code = p.rewrite(code)
+    return code
+
+
+# --- the one-call step: the two loops' statements, each value computed once ------------------------------
+
+_GUARDED_ARG_RE = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0")
+_STORE_RE = re.compile(r"^\s*if \(res\[(\d+)\]!=0\) res\[\1\]\[(\d+)\]=(a\d+);$")
+_SINCOS_RE = re.compile(r"^\s*usps_sincos\((a\d+), &(usps_s\d+), &(usps_c\d+)\);$")
+
+
+def _body(code: str) -> tuple[int, int, list[str]]:
+    """(first, last, lines): the statements of the one CasADi function in code, lines[first:last]."""
+    lines = code.splitlines()
+    head = [k for k, line in enumerate(lines) if _FUNCTION_RE.match(line)]
+    assert len(head) == 1, "one function per kernel file"
+    end = next(k for k in range(head[0], len(lines)) if lines[k] == "}")
+    assert lines[end - 1] == "  return 0;", lines[end - 1]
+    return head[0] + 1, end - 1, lines
+
+
+def composed_step(step_c: str, command_c: str, attitude_c: str, command_args: dict[int, int],
+                  attitude_args: dict[tuple[int, int], str], attitude_res: dict[int, int]) -> str:
+    """The one-call step's C: the position loop's statements, then the attitude loop's reading the commands the
+    position loop stored, with every statement whose value an earlier one already computed dropped (the
+    trigonometry of Θ, Θ̇ = Π ω). Each output is then the very arithmetic of the split loops, so the same bits
+    in every precision and under any fma contraction: CasADi's symbolic composition would instead simplify
+    across the boundary (a - (-b) → a + b, which reorders sums), and fuse or round differently.
+
+    All three texts have been through the text passes (step_c for its wrapper alone); command_args renumbers the
+    position loop's arguments for the step's, attitude_args gives each attitude argument (index, entry) the
+    step's C expression: "arg[0][10]" or "res" for the command the position loop stores there (the same
+    index), attitude_res renumbers its results."""
+    c_first, c_last, c_lines = _body(command_c)
+    a_first, a_last, a_lines = _body(attitude_c)
+    command = c_lines[c_first:c_last]
+    offset = 1 + max(int(v[1:]) for v in re.findall(r"\ba\d+\b", "\n".join(command)))
+    trig = 1 + max([int(v) for v in re.findall(r"\busps_[sc](\d+)\b", "\n".join(command))] + [-1])
+    stored = {(int(m.group(1)), int(m.group(2))): m.group(3) for m in map(_STORE_RE.match, command) if m}
+
+    def position(m: re.Match[str]) -> str:
+        n = command_args[int(m.group(1))]
+        return f"arg[{n}]? arg[{n}][{m.group(2)}] : 0"
+
+    def attitude_arg(m: re.Match[str]) -> str:
+        i, k = int(m.group(1)), int(m.group(2))
+        where = attitude_args[(i, k)]
+        if where == "res":
+            return stored[(i, k)]
+        n, entry = re.fullmatch(r"arg\[(\d+)\]\[(\d+)\]", where).groups()  # type: ignore[union-attr]
+        return f"arg[{n}]? arg[{n}][{entry}] : 0"
+
+    def renamed(line: str) -> str:
+        line = re.sub(r"\ba(\d+)\b", lambda m: f"a{int(m.group(1)) + offset:03d}", line)
+        line = re.sub(r"\busps_([sc])(\d+)\b", lambda m: f"usps_{m.group(1)}{int(m.group(2)) + trig}", line)
+        line = re.sub(r"^(\s*if \(res\[)(\d+)(\]!=0\) res\[)\d+\]",
+                      lambda m: f"{m.group(1)}{attitude_res[int(m.group(2))]}{m.group(3)}"
+                                f"{attitude_res[int(m.group(2))]}]", line)
+        return _GUARDED_ARG_RE.sub(attitude_arg, line)
+
+    merged = [_GUARDED_ARG_RE.sub(position, line) for line in command]
+    merged += [renamed(line) for line in a_lines[a_first:a_last]]
+
+    declarations, statements = [], []
+    alias: dict[str, str] = {}
+    seen: dict[str, str] = {}
+    assigned: set[str] = set()
+    for line in merged:
+        stripped = line.strip()
+        if stripped.startswith("casadi_real "):
+            declarations.append(line)
+            continue
+        if stripped.startswith("(void)"):
+            continue
+        line = _NAME_RE.sub(lambda m: alias.get(m.group(0), m.group(0)), line)
+        sc = _SINCOS_RE.match(line)
+        if sc:
+            v, s, c = sc.groups()
+            if f"sincos {v}" in seen:
+                alias[s], alias[c] = seen[f"sincos {v}"].split()
+                continue
+            seen[f"sincos {v}"] = f"{s} {c}"
+            statements.append(line)
+            continue
+        a = re.match(r"^\s*(a\d+)=(.*);$", line)
+        if a:
+            target, rhs = a.groups()
+            assert target not in assigned, f"a kernel printed with variable reuse: {line}"
+            assigned.add(target)
+            if re.fullmatch(r"a\d+|usps_[sc]\d+", rhs):  # a copy: an attitude argument that is a command
+                alias[target] = rhs
+                continue
+            if rhs in seen:
+                alias[target] = seen[rhs]
+                continue
+            seen[rhs] = target
+        statements.append(line)
+    lines = step_c.splitlines()
+    s_first, s_last, _ = _body(step_c)
+    body = ["  (void)arg; (void)res; (void)iw; (void)w; (void)mem;", *declarations, *statements]
+    return _declared_only_used("\n".join(lines[:s_first] + body + lines[s_last:]) + "\n")
 
 
 def documented(*builders: Callable[[], Any]) -> list[tuple[Function, str]]:
@@ -511,11 +637,13 @@ def casadi_c(functions: list[Function], basename: str, prefix: str) -> tuple[str
 
 
 def generate(functions: list[Function], basename: str, prefix: str, source: str, doc: str = "",
-             kernel: bool = False) -> dict[str, str]:
+             kernel: bool = False, composed_of: tuple[Function, Function, dict[str, Any]] | None = None
+             ) -> dict[str, str]:
     """Emit ``basename``.c/.h for CasADi functions, through PASSES; returns {filename: text}.
 
     doc: the header's docstring (what the functions compute, their inputs and outputs); the header
-    always states each function's operation count.
+    always states each function's operation count. composed_of: (command, attitude, how their arguments map)
+    for the one-call step, whose body is then theirs (composed_step).
     """
     c_text, h_text = casadi_c(functions, basename, prefix)
     banner = provenance.c_banner(source)
@@ -524,5 +652,11 @@ def generate(functions: list[Function], basename: str, prefix: str, source: str,
     h = (banner + f"#ifndef {guard}\n#define {guard}\n\n#include \"usps_real.h\"\n\n" + doc
          + "/* Operation counts per call:\n" + ops + " */\n\n" + portable_c(h_text)
          + f"\n#endif /* {guard} */\n")
-    c = banner + f"#include \"{basename}.h\"\n" + apply_passes(c_text, kernel)
+    if composed_of:
+        command, attitude, maps = composed_of
+        position_c, attitude_c = (_text_passes(casadi_c([f], f.name(), f.name())[0]) for f in (command, attitude))
+        body = composed_step(_text_passes(c_text), position_c, attitude_c, **maps)
+        c = banner + f"#include \"{basename}.h\"\n" + (_kernel_passes(body) if kernel else body)
+    else:
+        c = banner + f"#include \"{basename}.h\"\n" + apply_passes(c_text, kernel)
     return {basename + ".c": c, basename + ".h": h}

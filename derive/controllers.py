@@ -96,7 +96,7 @@ def command_kernel(family: str, equation: int, saturation: str) -> Function:
 
     outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar)])
     return ca.Function(command_name(family, equation, saturation), [x, chibar, ref, d_known, p, gains], outs,
-                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT)
+                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT, KERNEL_OPTIONS)
 
 
 def position_kernel(command: Function, family: str, equation: int, saturation: str) -> Function:
@@ -107,7 +107,7 @@ def position_kernel(command: Function, family: str, equation: int, saturation: s
     zero = ca.SX.zeros(3)
     outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, zero, zero, dchibar)])
     return ca.Function(position_name(family, equation, saturation), [x, chibar, ref, d_known, p, gains], outs,
-                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT)
+                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT, KERNEL_OPTIONS)
 
 
 def step_kernel(command: Function, attitude: Function, family: str, equation: int, saturation: str) -> Function:
@@ -119,7 +119,25 @@ def step_kernel(command: Function, attitude: Function, family: str, equation: in
     torque = attitude(x[blocks["Theta"]], x[blocks["omega"]], cmd[2], cmd[3], cmd[4], Jd, gains)
     outs = ca.cse([ca.densify(o) for o in (*cmd, *torque)])
     return ca.Function(kernel_name(family, equation, saturation), [x, chibar, ref, d_known, p, Jd, gains], outs,
-                       ["x", "chibar", "r", "d", "p", "J", "k"], COMMAND_OUT + TORQUE_OUT)
+                       ["x", "chibar", "r", "d", "p", "J", "k"], COMMAND_OUT + TORQUE_OUT, KERNEL_OPTIONS)
+
+
+def step_wiring(family: str) -> dict[str, Any]:
+    """How the one-call step's C is the two loops' (derive/codegen.py composed_step): the position loop's
+    arguments (x, χ̄, r, d, p, k) in the step's (x, χ̄, r, d, p, J, k), each attitude argument (Θ, ω, Θ_c, Θ̇_c, Θ̈_c,
+    J, k) as the step reads it, and the attitude results (τ̂, τ) after the commands."""
+    blocks = spec.state_slices(family == "payload")
+    theta, omega = blocks["Theta"].start, blocks["omega"].start
+    wiring: dict[tuple[int, int], str] = {}
+    for i in range(3):
+        wiring[(0, i)] = f"arg[0][{theta + i}]"
+        wiring[(1, i)] = f"arg[0][{omega + i}]"
+        wiring[(5, i)] = f"arg[5][{i}]"
+        for command in (2, 3, 4):  # Θ_c, Θ̇_c, Θ̈_c: what the position loop stores in its results 2, 3, 4
+            wiring[(command, i)] = "res"
+    wiring.update({(6, k): f"arg[6][{k}]" for k in range(spec.N_GAINS)})
+    return {"command_args": {0: 0, 1: 1, 2: 2, 3: 3, 4: 4, 5: 6}, "attitude_args": wiring,
+            "attitude_res": {0: len(COMMAND_OUT), 1: len(COMMAND_OUT) + 1}}
 
 
 def attitude_kernel() -> Function:
@@ -134,8 +152,13 @@ def attitude_kernel() -> Function:
     tau = eq.input_transformation(b, att["W"], att["Wdot"], Thetadot, Jd, ddtheta_c, tau_hat)
     outs = ca.cse([ca.densify(o) for o in (tau_hat, tau)])
     return ca.Function(ATTITUDE_KERNEL, [Theta, w, theta_c, dtheta_c, ddtheta_c, Jd, gains], outs,
-                       ["Theta", "omega", "theta_c", "dtheta_c", "ddtheta_c", "J", "k"], TORQUE_OUT)
+                       ["Theta", "omega", "theta_c", "dtheta_c", "ddtheta_c", "J", "k"], TORQUE_OUT, KERNEL_OPTIONS)
 
+
+# printed without CasADi's reuse of work variables (each value its own local; the C compiler allocates the
+# registers): a factor then outlives every add its product feeds, so the fma pass fuses by the expression alone
+# and the one-call step rounds as the split loops do (derive/codegen.py fused_multiply_add)
+KERNEL_OPTIONS = {"live_variables": False}
 
 # what each loop returns: the fields of usps_command and usps_torque (usps_control holds both)
 COMMAND_OUT = ["Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "dchibar"]

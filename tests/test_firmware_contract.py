@@ -202,3 +202,59 @@ def test_builds_refuse_fast_math(tmp_path, flag):
     r = subprocess.run(["gcc", *STRICT, f"-I{GENERATED}", "-c", str(GENERATED / "usps_controller.c"), "-o",
                         str(tmp_path / "c.o")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
+
+
+NAN_PROGRAM = r"""
+#include <math.h>
+#include <stdio.h>
+#include "usps_actuators.h"
+#include "usps_controller.h"
+#include "usps_paper_config.h"
+
+int main(void) {
+  usps_sim_config c;
+  usps_control out;
+  usps_command cmd;
+  usps_torque tq;
+  usps_reference r = {{0}};
+  usps_real x[USPS_N_PAYLOAD_STATE] = {0}, chibar[3] = {0}, rate[3] = {1, 1, 1}, tau[3] = {0, 0, 0};
+  usps_real theta[3] = {0, 0, 0};
+  const usps_quad quad = {USPS_R(0.2), USPS_R(0.01), USPS_R(10.)};
+  usps_rotors rotors;
+  const usps_real bad[2] = {(usps_real)NAN, (usps_real)INFINITY};
+  int i, b, passed = 0, ok;
+  usps_paper_config(&c, 18);
+  ok = usps_control_payload(&c.params, &c.gains, &r, x, NULL, &out) == USPS_OK &&
+       usps_command_payload(&c.params, &c.gains, &r, x, NULL, &cmd) == USPS_OK;
+  for (b = 0; b < 2; ++b) {
+    for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) {
+      x[i] = bad[b];
+      passed += usps_control_payload(&c.params, &c.gains, &r, x, NULL, &out) != USPS_OK;
+      x[i] = 0;
+    }
+    theta[1] = bad[b];
+    passed += usps_attitude(&c.params, &c.gains, theta, x, &cmd, &tq) != USPS_OK;
+    theta[1] = 0;
+    passed += usps_integrator_step(chibar, rate, bad[b], NULL) != USPS_OK;
+    passed += usps_allocate(&quad, bad[b], tau, &rotors) != USPS_OK;
+  }
+  printf("%d %d %d\n", ok, passed, 2 * (USPS_N_PAYLOAD_STATE + 3));
+  return 0;
+}
+"""
+
+
+@pytest.mark.toolchain
+@pytest.mark.parametrize("precision", [[], ["-DUSPS_SINGLE_PRECISION"]], ids=["double", "single"])
+def test_clang_no_honor_nans_still_refuses_nan_and_inf(tmp_path, precision):
+    # clang's -fno-honor-nans folds isfinite(NaN) to true and defines no macro to refuse it by: the guards
+    # read the bits instead
+    src, exe = tmp_path / "nan.c", tmp_path / "nan"
+    src.write_text(NAN_PROGRAM)
+    build = subprocess.run(["clang", "-std=c99", "-O2", "-fno-honor-nans", *precision, f"-I{GENERATED}", str(src),
+                            *map(str, sorted(GENERATED.glob("*.c"))), "-lm", "-o", str(exe)],
+                           capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr[-3000:]
+    ok, refused, cases = map(int, subprocess.run([str(exe)], capture_output=True, text=True,
+                                                 check=True).stdout.split())
+    assert ok == 1 and refused == cases, f"{cases - refused} of {cases} non-finite inputs returned USPS_OK"

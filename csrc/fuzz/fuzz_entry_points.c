@@ -39,7 +39,7 @@ static usps_real take(reader* r, int* nonfinite) {
     case 1: v = (double)(int64_t)bits * 1e-18; break;              /* moderate, signed */
     default: v = (double)(bits % 2000001) / 1e6 - 1.0; break;      /* [-1, 1] */
   }
-  if (!isfinite((usps_real)v)) *nonfinite = 1;
+  if (!usps_isfinite((usps_real)v)) *nonfinite = 1;
   return (usps_real)v;
 }
 
@@ -51,7 +51,7 @@ static void fill(reader* r, usps_real* v, int n, int* nonfinite) {
 static int finite_all(const usps_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
-    if (!isfinite(v[i])) return 0;
+    if (!usps_isfinite(v[i])) return 0;
   }
   return 1;
 }
@@ -142,7 +142,7 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
                           : usps_control_uav(&cfg.params, &cfg.gains, &ref, x, x + USPS_N_UAV_STATE, d, &out);
     if (nonfinite) CHECK(status != USPS_OK);
     if (status == USPS_OK) {
-      CHECK(isfinite(out.F) && finite_all(out.tau, 3) && finite_all(out.theta_c, 3) && finite_all(out.Fc, 3));
+      CHECK(usps_isfinite(out.F) && finite_all(out.tau, 3) && finite_all(out.theta_c, 3) && finite_all(out.Fc, 3));
       CHECK(finite_all(out.dtheta_c, 3) && finite_all(out.ddtheta_c, 3));
     }
   } else {

@@ -12,7 +12,7 @@
 
 int usps_quad_check(const usps_quad* q) {
   if (q == NULL) return USPS_E_NULL;
-#define NONFINITE(name) || !isfinite(q->name)
+#define NONFINITE(name) || !usps_isfinite(q->name)
 #define NONPOSITIVE(name) || !(q->name > 0)
   if (0 USPS_QUAD_FIELDS(NONFINITE)) return USPS_E_NONFINITE;
   if (0 USPS_QUAD_FIELDS(NONPOSITIVE)) return USPS_E_PARAM;
@@ -47,7 +47,7 @@ int usps_wrench_of(const usps_quad* q, const usps_real* thrust, usps_real* F, us
   if (status != USPS_OK) return status;
   if (thrust == NULL || F == NULL || tau == NULL) return USPS_E_NULL;
   for (i = 0; i < USPS_N_ROTORS; ++i) {
-    if (!isfinite(thrust[i])) return USPS_E_NONFINITE;
+    if (!usps_isfinite(thrust[i])) return USPS_E_NONFINITE;
   }
   g[0] = q->arm_length;
   g[1] = q->yaw_coefficient;
@@ -69,7 +69,7 @@ int usps_allocate(const usps_quad* q, usps_real F, const usps_real* tau, usps_ro
   int i, status = usps_quad_check(q);
   if (status != USPS_OK) return status;
   if (tau == NULL || out == NULL) return USPS_E_NULL;
-  if (!isfinite(F) || !isfinite(tau[0]) || !isfinite(tau[1]) || !isfinite(tau[2])) return USPS_E_NONFINITE;
+  if (!usps_isfinite(F) || !usps_isfinite(tau[0]) || !usps_isfinite(tau[1]) || !usps_isfinite(tau[2])) return USPS_E_NONFINITE;
   tmax = q->rotor_thrust_max;
   wrench[0] = F;
   for (i = 0; i < 3; ++i) wrench[1 + i] = tau[i];
@@ -130,7 +130,7 @@ int usps_allocate(const usps_quad* q, usps_real F, const usps_real* tau, usps_ro
   }
   status = usps_wrench_of(q, r.thrust, &r.F, r.tau);
   if (status != USPS_OK) return status;
-  if (!isfinite(r.F) || !isfinite(r.tau[0]) || !isfinite(r.tau[1]) || !isfinite(r.tau[2])) return USPS_E_NONFINITE;
+  if (!usps_isfinite(r.F) || !usps_isfinite(r.tau[0]) || !usps_isfinite(r.tau[1]) || !usps_isfinite(r.tau[2])) return USPS_E_NONFINITE;
   *out = r;
   return USPS_OK;
 }

@@ -8,7 +8,7 @@
 #include <stddef.h>
 
 static int period_check(usps_real h, usps_real bandwidth) {
-  if (!isfinite(h) || !isfinite(bandwidth)) return USPS_E_NONFINITE;
+  if (!usps_isfinite(h) || !usps_isfinite(bandwidth)) return USPS_E_NONFINITE;
   return h > 0 && bandwidth > 0 ? USPS_OK : USPS_E_CONFIG;
 }
 
@@ -56,7 +56,7 @@ int usps_observer_predict(usps_observer* o, const usps_params* p, int with_paylo
   int status = usps_params_check(p, with_payload);
   if (o == NULL || x == NULL) return USPS_E_NULL;
   if (status != USPS_OK) return status;
-  if (!usps_all_finite(x, n) || !isfinite(F)) return USPS_E_NONFINITE;
+  if (!usps_all_finite(x, n) || !usps_isfinite(F)) return USPS_E_NONFINITE;
   USPS_PARAMS_PACK(pv, p);
   arg[0] = x;
   arg[1] = &F;

@@ -19,7 +19,7 @@ static inline void usps_call(usps_kernel f, const usps_real** arg, usps_real** r
 static inline int usps_all_finite(const usps_real* v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
-    if (!isfinite(v[i])) return 0;
+    if (!usps_isfinite(v[i])) return 0;
   }
   return 1;
 }

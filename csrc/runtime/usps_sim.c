@@ -67,17 +67,17 @@ static int waypoints_check(const usps_waypoints* w) {
   int i, axis, k;
   if (w->n_segments < 1 || w->n_segments > USPS_MAX_SEGMENTS) return USPS_E_CONFIG;
   for (i = 0; i <= w->n_segments; ++i) {
-    if (!isfinite(w->knots[i])) return USPS_E_NONFINITE;
+    if (!usps_isfinite(w->knots[i])) return USPS_E_NONFINITE;
     if (i > 0 && !(w->knots[i] > w->knots[i - 1])) return USPS_E_CONFIG;
   }
   for (i = 0; i < w->n_segments; ++i) {
     for (axis = 0; axis < 3; ++axis) {
       for (k = 0; k <= USPS_WAYPOINT_DEGREE; ++k) {
-        if (!isfinite(w->coef[i][axis][k])) return USPS_E_NONFINITE;
+        if (!usps_isfinite(w->coef[i][axis][k])) return USPS_E_NONFINITE;
       }
     }
     for (k = 0; k <= USPS_YAW_DEGREE; ++k) {
-      if (!isfinite(w->yaw[i][k])) return USPS_E_NONFINITE;
+      if (!usps_isfinite(w->yaw[i][k])) return USPS_E_NONFINITE;
     }
   }
   return USPS_OK;
@@ -89,15 +89,15 @@ int usps_trajectory_eval(const usps_trajectory* tr, usps_real t, usps_reference*
   if (tr->waypoints != NULL) {
     /* the segment count bounds every table access; the rest of the table is checked once per run */
     if (tr->waypoints->n_segments < 1 || tr->waypoints->n_segments > USPS_MAX_SEGMENTS) return USPS_E_CONFIG;
-    if (!isfinite(t)) return USPS_E_NONFINITE;
+    if (!usps_isfinite(t)) return USPS_E_NONFINITE;
     status = waypoints_eval(tr->waypoints, t, r);
     for (i = 0; i < 3 && status == USPS_OK; ++i) {
-      if (!isfinite(r->qd[i]) || !isfinite(r->dqd[i]) || !isfinite(r->ddqd[i]) || !isfinite(r->d3qd[i]) ||
-          !isfinite(r->d4qd[i])) {
+      if (!usps_isfinite(r->qd[i]) || !usps_isfinite(r->dqd[i]) || !usps_isfinite(r->ddqd[i]) || !usps_isfinite(r->d3qd[i]) ||
+          !usps_isfinite(r->d4qd[i])) {
         status = USPS_E_NONFINITE;
       }
     }
-    return status == USPS_OK && !(isfinite(r->psi_c) && isfinite(r->dpsi_c)) ? USPS_E_NONFINITE : status;
+    return status == USPS_OK && !(usps_isfinite(r->psi_c) && usps_isfinite(r->dpsi_c)) ? USPS_E_NONFINITE : status;
   }
   for (i = 0; i < 3; ++i) {
     usps_real a = tr->amplitude[i], w = tr->omega[i], c = USPS_R(0.0), s = USPS_R(0.0);
@@ -115,19 +115,19 @@ int usps_trajectory_eval(const usps_trajectory* tr, usps_real t, usps_reference*
   r->dpsi_c = tr->psi_rate;
   r->ddpsi_c = USPS_R(0.0);
   for (i = 0; i < 3; ++i) {
-    if (!isfinite(r->qd[i]) || !isfinite(r->dqd[i]) || !isfinite(r->ddqd[i]) || !isfinite(r->d3qd[i]) ||
-        !isfinite(r->d4qd[i])) {
+    if (!usps_isfinite(r->qd[i]) || !usps_isfinite(r->dqd[i]) || !usps_isfinite(r->ddqd[i]) || !usps_isfinite(r->d3qd[i]) ||
+        !usps_isfinite(r->d4qd[i])) {
       return USPS_E_NONFINITE;
     }
   }
-  return isfinite(r->psi_c) && isfinite(r->dpsi_c) ? USPS_OK : USPS_E_NONFINITE;
+  return usps_isfinite(r->psi_c) && usps_isfinite(r->dpsi_c) ? USPS_OK : USPS_E_NONFINITE;
 }
 
 /* Any part of the flight-like loop on (usps_sim_derivative is the ideal loop's x' alone). */
 static int flight_active(const usps_flight* f) {
   int i, on = f->control_period > 0 || f->control_period < 0 || f->delay_periods != 0 || f->controller_model != 0 ||
               f->disturbance_unknown != 0 || f->actuators != 0 || f->turbulence > 0 || f->turbulence < 0 ||
-              f->drag[0] > 0 || f->drag[0] < 0 || f->drag[1] > 0 || f->drag[1] < 0 || !isfinite(f->control_period) ||
+              f->drag[0] > 0 || f->drag[0] < 0 || f->drag[1] > 0 || f->drag[1] < 0 || !usps_isfinite(f->control_period) ||
               f->observer != 0 || f->command_filter != 0;
   for (i = 0; i < 3; ++i) on = on || f->wind_mean[i] > 0 || f->wind_mean[i] < 0;
   for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) on = on || f->noise[i] > 0 || f->noise[i] < 0;
@@ -137,12 +137,12 @@ static int flight_active(const usps_flight* f) {
 static int flight_check(const usps_flight* f, int has_payload) {
   int i, noisy = 0, status;
   /* the settings C takes as they are: their checks come with the layout (usps_layout.h, from the spec) */
-  if (!usps_flight_settings_finite(f) || !isfinite(f->control_period) || !isfinite(f->turbulence) ||
-      !isfinite(f->drag[0]) || !isfinite(f->drag[1])) {
+  if (!usps_flight_settings_finite(f) || !usps_isfinite(f->control_period) || !usps_isfinite(f->turbulence) ||
+      !usps_isfinite(f->drag[0]) || !usps_isfinite(f->drag[1])) {
     return USPS_E_NONFINITE;
   }
   for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) {
-    if (!isfinite(f->noise[i])) return USPS_E_NONFINITE;
+    if (!usps_isfinite(f->noise[i])) return USPS_E_NONFINITE;
     if (f->noise[i] < 0) return USPS_E_CONFIG;
     noisy = noisy || f->noise[i] > 0;
   }
@@ -176,8 +176,8 @@ int usps_sim_check(const usps_sim_config* cfg) {
   has_payload = usps_controller_has_payload(cfg->gains.controller);
   status = usps_params_check(&cfg->params, has_payload);
   if (status != USPS_OK) return status;
-#define NONFINITE_SCALAR(name) || !isfinite(cfg->traj.name)
-  if (!isfinite(cfg->thrust_max) USPS_TRAJECTORY_SCALARS(NONFINITE_SCALAR)) return USPS_E_NONFINITE;
+#define NONFINITE_SCALAR(name) || !usps_isfinite(cfg->traj.name)
+  if (!usps_isfinite(cfg->thrust_max) USPS_TRAJECTORY_SCALARS(NONFINITE_SCALAR)) return USPS_E_NONFINITE;
 #undef NONFINITE_SCALAR
   if (cfg->thrust_max < 0) return USPS_E_CONFIG;
   if (cfg->traj.waypoints != NULL) {
@@ -185,8 +185,8 @@ int usps_sim_check(const usps_sim_config* cfg) {
     if (status != USPS_OK) return status;
   }
   for (i = 0; i < 3; ++i) {
-#define NONFINITE_ENTRY(name) || !isfinite(cfg->traj.name[i])
-    if (!isfinite(cfg->d[i]) || !isfinite(cfg->torque_max[i]) USPS_TRAJECTORY_VECTORS(NONFINITE_ENTRY)) {
+#define NONFINITE_ENTRY(name) || !usps_isfinite(cfg->traj.name[i])
+    if (!usps_isfinite(cfg->d[i]) || !usps_isfinite(cfg->torque_max[i]) USPS_TRAJECTORY_VECTORS(NONFINITE_ENTRY)) {
       return USPS_E_NONFINITE;
     }
 #undef NONFINITE_ENTRY
@@ -516,7 +516,7 @@ int usps_flight_controller_step(const usps_sim_config* cfg, usps_flight_controll
   payload = usps_controller_has_payload(cfg->gains.controller);
   n = payload ? USPS_N_PAYLOAD_STATE : USPS_N_UAV_STATE;
   if (fc == NULL || x_measured == NULL || out == NULL || (!payload && chibar == NULL)) return USPS_E_NULL;
-  if (!isfinite(t) || !isfinite(h) || !usps_all_finite(x_measured, n) ||
+  if (!usps_isfinite(t) || !usps_isfinite(h) || !usps_all_finite(x_measured, n) ||
       (!payload && !usps_all_finite(chibar, USPS_N_CHIBAR)) || !usps_all_finite(fc->d, 3)) {
     return USPS_E_NONFINITE;
   }
@@ -533,7 +533,7 @@ int usps_flight_controller_applied(const usps_sim_config* cfg, usps_flight_contr
   int status = usps_sim_check(cfg);
   if (status != USPS_OK) return status;
   if (fc == NULL || x_measured == NULL) return USPS_E_NULL;
-  if (!isfinite(F_applied) ||
+  if (!usps_isfinite(F_applied) ||
       !usps_all_finite(x_measured, usps_controller_has_payload(cfg->gains.controller) ? USPS_N_PAYLOAD_STATE
                                                                                 : USPS_N_UAV_STATE)) {
     return USPS_E_NONFINITE;
@@ -550,13 +550,30 @@ static int controller_at(const flight_loop* lp, usps_real t, const usps_real* x,
   return status != USPS_OK ? status : command_of(lp->cfg, out);
 }
 
+/* [actuators] saturation = "px4": PX4's allocation (usps_px4_motors, no thrust curve) as rotor thrusts; it reports
+ * no `saturated` bits (usps_allocate's) */
+static int px4_rotors(const usps_quad* q, usps_real F, const usps_real* tau, usps_rotors* out) {
+  usps_rotors r;
+  int i, status = usps_px4_motors(q, USPS_R(0.), F, tau, r.normalized);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < USPS_N_ROTORS; ++i) r.thrust[i] = r.normalized[i] * q->rotor_thrust_max;
+  status = usps_wrench_of(q, r.thrust, &r.F, r.tau);
+  if (status != USPS_OK) return status;
+  r.saturated = 0;
+  *out = r;
+  return USPS_OK;
+}
+
 /* The wrench a controller output hands to the actuators: thrust_max / torque_max, then the allocation. */
 static int command_of(const usps_sim_config* cfg, command* out) {
+  const usps_flight* f = &cfg->flight;
   int i;
   out->F = out->c.F;
   if (cfg->thrust_max > 0 && out->F > cfg->thrust_max) out->F = cfg->thrust_max;
   for (i = 0; i < 3; ++i) out->tau[i] = clip(out->c.tau[i], cfg->torque_max[i]);
-  return cfg->flight.actuators ? usps_allocate(&cfg->flight.quad, out->F, out->tau, &out->rotors) : USPS_OK;
+  if (!f->actuators) return USPS_OK;
+  return f->saturation == USPS_SATURATION_PX4 ? px4_rotors(&f->quad, out->F, out->tau, &out->rotors)
+                                              : usps_allocate(&f->quad, out->F, out->tau, &out->rotors);
 }
 
 /* A control tick: measure (state + noise), estimate d, run the controller, queue its command, advance (31)'s
@@ -607,7 +624,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
   usps_real* res[1];
   int i, status;
   for (i = 0; i < lp->n_ext; ++i) {
-    if (!isfinite(x[i])) return USPS_E_NONFINITE;
+    if (!usps_isfinite(x[i])) return USPS_E_NONFINITE;
   }
   if (lp->ticks == 0) { /* continuous: the controller at every stage, on the true state */
     status = controller_at(lp, t, x, x + lp->n_plant, &now);
@@ -643,7 +660,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
   }
   for (i = 0; i < 3; ++i) xdot[lp->n_plant + i] = dchibar[i];
   for (i = 0; i < lp->n_ext; ++i) {
-    if (!isfinite(xdot[i])) return USPS_E_NONFINITE;
+    if (!usps_isfinite(xdot[i])) return USPS_E_NONFINITE;
   }
   if (log != NULL) {
     usps_reference r;
@@ -701,7 +718,7 @@ static int integrate(const usps_sim_config* cfg, uint64_t stream, usps_real* x, 
   int i, step, status;
   *n_samples = 0;
   *stop_step = 0;
-  if (!isfinite(dt) || !(dt > 0) || n_steps < 0 || every < 1) return USPS_E_CONFIG;
+  if (!usps_isfinite(dt) || !(dt > 0) || n_steps < 0 || every < 1) return USPS_E_CONFIG;
   status = usps_sim_check(cfg);
   if (status != USPS_OK) return status;
   status = loop_init(&lp, cfg, stream, dt);

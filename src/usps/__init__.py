@@ -44,6 +44,7 @@ _API = {
     "sweep": ("usps.analysis.sweep", None),
     "spec": ("usps.spec", None),
     "convert": ("usps.convert", None),
+    "px4": ("usps.px4", None),
 }
 
 __all__ = sorted(_API) + ["__version__"]

@@ -367,6 +367,10 @@ SETTINGS = (
             minimum=0.0, c="motor_time_constant"),
     Setting("actuators", "layout", "choice", "", "quad-x", "rotor layout (PX4's quad-X numbering)",
             choices=("quad-x",)),
+    Setting("actuators", "saturation", "choice", "", "priority", "what a demand beyond the rotors gives up: "
+            "priority (roll/pitch kept, then the thrust, raised if need be, then yaw; not PX4's default) or px4 "
+            "(PX4's allocation with MC_AIRMODE = 0: the thrust lowered, never raised; usps_px4_motors)",
+            choices=("priority", "px4"), c="saturation"),
     Setting("estimator", "disturbance", "choice", "", "none", "the disturbance observer (Chen et al. 2000) on the "
             "measured state, once per tick; its estimate is what the controller is told as d",
             choices=("none", "observer"),

@@ -438,6 +438,38 @@ class Lib:
                                          self.ffi.from_buffer("usps_real[]", tau))
         return status, float(F[0]), tau.astype(float)
 
+    # --- PX4's conventions (usps_px4_*) ------------------------------------------------
+
+    def px4_setpoints(self, quad: CData, F: float, tau: npt.ArrayLike) -> tuple[int, np.ndarray, np.ndarray]:
+        """usps_px4_setpoints: (status, thrust[3], torque[3]) in PX4's normalised FRD units."""
+        tau = _array("tau", tau, (3,), self.dtype)
+        thrust, torque = np.zeros(3, dtype=self.dtype), np.zeros(3, dtype=self.dtype)
+        status = self.lib.usps_px4_setpoints(quad, _number("F", F), self.ffi.from_buffer("usps_real[]", tau),
+                                             self.ffi.from_buffer("usps_real[]", thrust),
+                                             self.ffi.from_buffer("usps_real[]", torque))
+        return status, thrust.astype(float), torque.astype(float)
+
+    def px4_motors(self, quad: CData, thrust_model_factor: float, F: float, tau: npt.ArrayLike
+                   ) -> tuple[int, np.ndarray]:
+        """usps_px4_motors: (status, ActuatorMotors.control[0..3])."""
+        tau = _array("tau", tau, (3,), self.dtype)
+        control = np.zeros(spec.N_ROTORS, dtype=self.dtype)
+        status = self.lib.usps_px4_motors(quad, _number("thrust_model_factor", thrust_model_factor),
+                                          _number("F", F), self.ffi.from_buffer("usps_real[]", tau),
+                                          self.ffi.from_buffer("usps_real[]", control))
+        return status, control.astype(float)
+
+    def px4_state(self, position_ned: npt.ArrayLike, velocity_ned: npt.ArrayLike, q: npt.ArrayLike,
+                  angular_velocity: npt.ArrayLike) -> tuple[int, np.ndarray]:
+        """usps_px4_state: (status, the 12 UAV states)."""
+        args = [_array(name, v, (n,), self.dtype) for name, v, n in
+                (("position_ned", position_ned, 3), ("velocity_ned", velocity_ned, 3), ("q", q, 4),
+                 ("angular_velocity", angular_velocity, 3))]
+        x = np.zeros(spec.N_UAV_STATE, dtype=self.dtype)
+        status = self.lib.usps_px4_state(*(self.ffi.from_buffer("usps_real[]", a) for a in args),
+                                         self.ffi.from_buffer("usps_real[]", x))
+        return status, x.astype(float)
+
 
 # statuses the simulator returns before integrating anything: errors of the call, not outcomes of a run
 _CALL_ERRORS = {spec.STATUS_CODE[n] for n in ("USPS_E_NULL", "USPS_E_PARAM", "USPS_E_GAIN", "USPS_E_CONFIG")}

@@ -138,7 +138,8 @@ class Noise(_table("noise")):  # type: ignore[misc]
 
 class Actuators(_table("actuators")):  # type: ignore[misc]
     """[actuators]: the generated quad-X layer in the plant (allocation with per-rotor saturation to
-    [0, rotor_thrust_max], PX4's priority) and a first-order lag of each rotor's thrust."""
+    [0, rotor_thrust_max]: usps's priority, or PX4's MC_AIRMODE = 0 allocation with saturation = "px4") and a
+    first-order lag of each rotor's thrust."""
 
 
 class Estimator(_table("estimator")):  # type: ignore[misc]
