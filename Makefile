@@ -14,7 +14,7 @@ endif
 # SymPy's output must not depend on hash randomisation: regeneration is byte-identical
 export PYTHONHASHSEED := 0
 
-.PHONY: derive test deps demo toolchain firmware fuzz bench wheel docs clean
+.PHONY: derive test deps demo toolchain firmware pil fuzz bench wheel docs clean
 
 # Debian packages the tests need: the Cortex-M4F cross compiler, newlib, QEMU, clang with its
 # sanitizer/libFuzzer runtime, valgrind (installed only when one is missing; CI runs as root)
@@ -53,6 +53,11 @@ demo: $(BOOTSTRAP)
 # Cortex-M4F builds, budgets and the QEMU run of the firmware example: out/firmware/report.md
 firmware: toolchain deps
 	$(PY) -m usps.firmware --out out/firmware
+
+# processor-in-the-loop: Fig. 2(a) (18) flown 10 s at 200 Hz with the controller on an emulated Cortex-M4F,
+# against the host's single-precision run; last line `pil: N ticks, max |q - q_host| X m, worst tick W instructions`
+pil: toolchain deps
+	$(PY) -m usps.pil --scenario fig2a --controller pd --duration 10 --rate 200
 
 # longer fuzzing of the C entry points under ASan + UBSan (make test runs 30 s of it)
 FUZZ_SECONDS ?= 600

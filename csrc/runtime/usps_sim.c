@@ -192,6 +192,8 @@ int usps_sim_check(const usps_sim_config* cfg) {
 #undef NONFINITE_ENTRY
     if (cfg->torque_max[i] < 0) return USPS_E_CONFIG;
   }
+  /* an external controller runs at the ticks of the control rate: the continuous loop has none */
+  if (cfg->external.step != NULL && !(cfg->flight.control_period > 0)) return USPS_E_CONFIG;
   return flight_check(&cfg->flight, has_payload);
 }
 
@@ -581,6 +583,8 @@ static int command_of(const usps_sim_config* cfg, command* out) {
  * applied. */
 static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   const usps_flight* f = &lp->cfg->flight;
+  const usps_external_controller* ext = &lp->cfg->external;
+  usps_real F_applied;
   int i, status, depth = f->delay_periods + 1;
   command* cmd = &lp->queue[k % depth];
   usps_real z[4];
@@ -588,7 +592,9 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
     if (lp->noisy && i % 4 == 0) gaussians(lp->noise_key, USPS_CHANNEL_NOISE, (uint64_t)k, i / 4, z);
     lp->measured[i] = lp->noisy ? x[i] + f->noise[i] * z[i % 4] : x[i];
   }
-  status = flight_controller_step(lp->cfg, &lp->fc, t, f->control_period, lp->measured, x + lp->n_plant, &cmd->c);
+  status = ext->step != NULL ? ext->step(ext->ctx, t, f->control_period, lp->measured, x + lp->n_plant, &cmd->c)
+                             : flight_controller_step(lp->cfg, &lp->fc, t, f->control_period, lp->measured,
+                                                      x + lp->n_plant, &cmd->c);
   if (status == USPS_OK) status = command_of(lp->cfg, cmd);
   if (status != USPS_OK) return status;
   if (k == 0) {
@@ -596,8 +602,9 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   }
   /* the slot after this one holds the command of tick k - delay_periods (or tick 0's) */
   lp->applied = &lp->queue[(k + 1) % depth];
-  status = flight_controller_applied(lp->cfg, &lp->fc, lp->measured,
-                                     f->actuators ? lp->applied->rotors.F : lp->applied->F);
+  F_applied = f->actuators ? lp->applied->rotors.F : lp->applied->F;
+  status = ext->step != NULL ? (ext->applied != NULL ? ext->applied(ext->ctx, lp->measured, F_applied) : USPS_OK)
+                             : flight_controller_applied(lp->cfg, &lp->fc, lp->measured, F_applied);
   if (status != USPS_OK) return status;
   return lp->has_payload ? USPS_OK : usps_integrator_step(x + lp->n_plant, cmd->c.dchibar, f->control_period, NULL);
 }

@@ -350,14 +350,17 @@ class Lib:
         return status, xdot.astype(float), log.astype(float)
 
     def run(self, cfg: SimConfig, x0: npt.ArrayLike, dt: float, n_steps: int,
-            every: int = 1) -> tuple[int, int, np.ndarray, np.ndarray]:
+            every: int = 1, external: tuple[CData, CData] | None = None) -> tuple[int, int, np.ndarray, np.ndarray]:
         """usps_sim_run: returns (status, stop_step, x_log[n_samples, n_x], aux_log[n_samples, N_LOG]).
 
         A run that leaves the model's domain is an outcome (its status is returned, with the samples before
-        it); arguments the C refuses before integrating raise CError, as in ``batch``.
+        it); arguments the C refuses before integrating raise CError, as in ``batch``. external: the (step,
+        applied) callbacks of a flight controller outside the simulator (usps_external_controller; usps.pil).
         """
         _require(cfg, SimConfig, "cfg")
         s = self.sim_config(cfg)
+        if external is not None:
+            s.external.step, s.external.applied = external
         x0 = _array("x0", x0, (len(cfg.state_names),), self.dtype)
         n_steps, every = _count("n_steps", n_steps, 0), _count("every", every, 1)
         capacity = n_steps // every + 1
