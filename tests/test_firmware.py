@@ -50,6 +50,9 @@ def test_single_precision_budgets(report):
     s = report["single"]
     assert s["control_flash"] <= firmware.BUDGET["control_flash"], s["control_flash"]
     assert s["example"]["stack_control"] <= firmware.BUDGET["control_stack"], s["example"]["stack_control"]
+    # each split loop alone too (the exact-derivative position loop was measured at 1 092 B in a firmware trial)
+    for loop in ("stack_position", "stack_attitude"):
+        assert 0 < s["example"][loop] <= firmware.BUDGET["control_stack"], (loop, s["example"][loop])
 
 
 @pytest.mark.parametrize("precision", ["double", "single"])

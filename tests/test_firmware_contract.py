@@ -258,3 +258,53 @@ def test_clang_no_honor_nans_still_refuses_nan_and_inf(tmp_path, precision):
     ok, refused, cases = map(int, subprocess.run([str(exe)], capture_output=True, text=True,
                                                  check=True).stdout.split())
     assert ok == 1 and refused == cases, f"{cases - refused} of {cases} non-finite inputs returned USPS_OK"
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
+def test_the_init_once_form_is_the_checked_step_bit_for_bit(precision):
+    lib = bindings.lib(precision)
+    ffi, C = lib.ffi, lib.lib
+    rng = np.random.default_rng(3)
+    for c, s in VARIANTS:
+        P, K = setup(c, s)
+        p, k = lib.params(P), lib.gains(K)
+        prepared = ffi.new("usps_prepared*")
+        assert C.usps_prepare(prepared, p, k) == S["USPS_OK"]
+        n = spec.N_PAYLOAD_STATE if c.has_payload else spec.N_UAV_STATE
+        for _ in range(20):
+            x = rng.uniform(-0.4, 0.4, n).astype(lib.dtype)
+            chibar, d = rng.uniform(-0.5, 0.5, 3).astype(lib.dtype), rng.uniform(-0.2, 0.2, 3).astype(lib.dtype)
+            r = lib.reference(rng.uniform(-1, 1, (5, 3)), rng.uniform(-1, 1, 3))
+            whole, once = ffi.new("usps_control*"), ffi.new("usps_control*")
+            buf = ffi.from_buffer
+            if c.has_payload:
+                s1 = C.usps_control_payload(p, k, r, buf("usps_real[]", x), buf("usps_real[]", d), whole)
+                s2 = C.usps_prepared_payload(prepared, r, buf("usps_real[]", x), buf("usps_real[]", d), once)
+            else:
+                s1 = C.usps_control_uav(p, k, r, buf("usps_real[]", x), buf("usps_real[]", chibar),
+                                        buf("usps_real[]", d), whole)
+                s2 = C.usps_prepared_uav(prepared, r, buf("usps_real[]", x), buf("usps_real[]", chibar),
+                                         buf("usps_real[]", d), once)
+            assert s1 == s2
+            assert bytes(ffi.buffer(whole)) == bytes(ffi.buffer(once)), (c.equation, s)
+
+
+def test_the_init_once_form_refuses_what_the_step_refuses():
+    ffi, C = L.ffi, L.lib
+    c, s = VARIANTS[0]
+    P, K = setup(c, s)
+    prepared = ffi.new("usps_prepared*")
+    x = ffi.new("usps_real[]", spec.N_PAYLOAD_STATE)
+    r = L.reference(np.zeros((5, 3)), np.zeros(3))
+    out = ffi.new("usps_control*")
+    # never prepared (zeroed): refused, out untouched
+    assert C.usps_prepared_payload(prepared, r, x, ffi.NULL, out) == S["USPS_E_CONFIG"]
+    assert bytes(ffi.buffer(out)) == bytes(ffi.sizeof("usps_control"))
+    bad = L.params(P)
+    bad.m_q = -1.0
+    assert C.usps_prepare(prepared, bad, L.gains(K)) == S["USPS_E_PARAM"]
+    assert C.usps_prepared_payload(prepared, r, x, ffi.NULL, out) == S["USPS_E_CONFIG"]  # a refusal leaves it unready
+    assert C.usps_prepare(prepared, L.params(P), L.gains(K)) == S["USPS_OK"]
+    x[0] = math.nan
+    assert C.usps_prepared_payload(prepared, r, x, ffi.NULL, out) == S["USPS_E_NONFINITE"]  # the state still checked
+    assert C.usps_prepare(ffi.NULL, L.params(P), L.gains(K)) == S["USPS_E_NULL"]

@@ -78,6 +78,7 @@ static void measure(int controller, int saturation) {
   usps_command cmd;
   usps_torque tq;
   usps_observer obs;
+  usps_prepared prepared;
   usps_command_filter cf;
   usps_real x[USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR], chibar[USPS_N_CHIBAR] = {USPS_R(0.0)};
   const usps_real h = USPS_R(0.005), L = USPS_R(5.0), w = USPS_R(40.0), F = USPS_R(13.0);
@@ -113,6 +114,10 @@ static void measure(int controller, int saturation) {
   /* the same step for parameters and gains checked once, at configuration time */
   MEASURE("step_prechecked", payload ? usps_control_payload_prechecked(&c.params, &c.gains, &r, x, c.d, &out)
                                      : usps_control_uav_prechecked(&c.params, &c.gains, &r, x, chibar, c.d, &out));
+  /* the init-once form: checked and packed once by usps_prepare */
+  s |= usps_prepare(&prepared, &c.params, &c.gains);
+  MEASURE("step_prepared", payload ? usps_prepared_payload(&prepared, &r, x, c.d, &out)
+                                   : usps_prepared_uav(&prepared, &r, x, chibar, c.d, &out));
   MEASURE("position_loop", payload ? usps_command_payload(&c.params, &c.gains, &r, x, c.d, &cmd)
                                    : usps_command_uav(&c.params, &c.gains, &r, x, chibar, c.d, &cmd));
   MEASURE("attitude_loop", usps_attitude(&c.params, &c.gains, x + th, x + om, &cmd, &tq));

@@ -3,8 +3,9 @@
  * controller (18), run for 30 s on an emulated Cortex-M4F (QEMU mps2-an386, semihosting output).
  *
  * It prints the final state in micro-units as integers (no double arithmetic, no float printf), the
- * stack high-water mark of one controller step and of one simulator step (stack painting), and the
- * thrust and torque of the first control tick.
+ * stack high-water mark of one controller step, of one simulator step and of the split loops (position loop
+ * with Theta_c's exact derivatives, attitude loop) by stack painting, and the thrust and torque of the first
+ * control tick.
  */
 #include <stdint.h>
 #include <stdio.h>
@@ -13,7 +14,7 @@
 #include "usps_sim.h"
 
 #define N_X (USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR)
-#define PAINT_WORDS 2048
+#define PAINT_WORDS 8192 /* 32 KiB below the caller: more than any step needs (a full paint would mean a clipped measure) */
 #define PAINT 0xA5A5A5A5u
 
 static long micro(usps_real v) { return (long)(v * USPS_R(1e6)); }
@@ -44,6 +45,25 @@ static void control_once(void* p) {
   c->status = usps_control_payload(&c->cfg->params, &c->cfg->gains, &c->r, c->x, c->cfg->d, &c->out);
 }
 
+static void position_once(void* p) {
+  step_ctx* c = (step_ctx*)p;
+  usps_command cmd;
+  c->status = usps_command_payload(&c->cfg->params, &c->cfg->gains, &c->r, c->x, c->cfg->d, &cmd);
+}
+
+static void attitude_once(void* p) {
+  step_ctx* c = (step_ctx*)p;
+  usps_command cmd;
+  usps_torque tq;
+  int i;
+  for (i = 0; i < 3; ++i) {
+    cmd.theta_c[i] = c->out.theta_c[i];
+    cmd.dtheta_c[i] = c->out.dtheta_c[i];
+    cmd.ddtheta_c[i] = c->out.ddtheta_c[i];
+  }
+  c->status = usps_attitude(&c->cfg->params, &c->cfg->gains, c->x + USPS_P_PHI, c->x + USPS_P_WX, &cmd, &tq);
+}
+
 static void sim_step_once(void* p) {
   step_ctx* c = (step_ctx*)p;
   usps_real x[N_X];
@@ -58,7 +78,7 @@ int main(void) {
   int n_samples = 0, stop = 0, status, i;
   const int n_steps = 6000; /* 30 s at dt = 5 ms */
   step_ctx ctx;
-  unsigned ctrl_stack, sim_stack;
+  unsigned ctrl_stack, sim_stack, position_stack, attitude_stack;
 
   usps_paper_config(&cfg, USPS_CTRL_PD_18);
   for (i = 0; i < N_X; ++i) x0[i] = USPS_R(0.0);
@@ -75,6 +95,9 @@ int main(void) {
          micro(ctx.out.tau[1]), micro(ctx.out.tau[2]));
   sim_stack = stack_used(sim_step_once, &ctx);
   printf("stack: control step %u bytes, simulator step %u bytes\n", ctrl_stack, sim_stack);
+  position_stack = stack_used(position_once, &ctx);
+  attitude_stack = stack_used(attitude_once, &ctx);
+  printf("stack: position loop %u bytes, attitude loop %u bytes\n", position_stack, attitude_stack);
 
   status = usps_sim_run(&cfg, x0, USPS_R(0.005), n_steps, n_steps, x_log, NULL, &n_samples, &stop);
   printf("run: status %d (%s) stop_step %d samples %d\n", status, usps_status_str(status), stop, n_samples);

@@ -48,6 +48,8 @@ COST_CEILING = {18: 2000, 20: 2300}
 # the same step at large angles (cycles.c: swing and roll/pitch 0.9 rad, heading 2 rad), where every sine and
 # cosine takes the full reduction: its worst case; regression ceilings a little above what is measured now
 LARGE_ANGLE_CEILING = {18: 2300, 20: 2450}
+# bytes main.c paints below its frame to measure the stack (PAINT_WORDS words)
+PAINTED = 8192 * 4
 # budgets stated in docs/firmware.md (single precision, USPS_ONLY_CONTROLLER=18)
 BUDGET = {"control_flash": 8 * 1024, "control_stack": 1024}
 FORBIDDEN = re.compile(r"^(malloc|calloc|realloc|free|_malloc_r|_free_r|printf|puts|putchar|fopen|fwrite|fprintf|"
@@ -219,9 +221,14 @@ def run_example(elf: pathlib.Path, timeout: float = 300) -> dict[str, Any]:
     text = run([*QEMU, elf], timeout=timeout)
     x = {int(m.group(1)): int(m.group(2)) * 1e-6 for m in re.finditer(r"^x\[(\d+)\] (-?\d+)$", text, re.M)}
     stack = _found(r"stack: control step (\d+) bytes, simulator step (\d+) bytes", text)
+    loops = _found(r"stack: position loop (\d+) bytes, attitude loop (\d+) bytes", text)
     status = _found(r"run: status (\d+)", text)
+    deepest = max(int(v) for v in (*stack.groups(), *loops.groups()))
+    if deepest >= PAINTED - 64:
+        raise RuntimeError(f"a stack measure ({deepest} B) reached the painted area's end ({PAINTED} B): clipped")
     return {"output": text, "x": [x[i] for i in sorted(x)], "status": int(status.group(1)),
-            "stack_control": int(stack.group(1)), "stack_sim": int(stack.group(2))}
+            "stack_control": int(stack.group(1)), "stack_sim": int(stack.group(2)),
+            "stack_position": int(loops.group(1)), "stack_attitude": int(loops.group(2))}
 
 
 def instruction_costs(out: pathlib.Path) -> dict[str, Any]:
@@ -279,6 +286,10 @@ def write_report(report: dict[str, Any], out: pathlib.Path) -> None:
     lines.append(f"| stack of one controller step (B, measured by stack painting on QEMU) | "
                  f"{report['double']['example']['stack_control']} | {s['example']['stack_control']} | "
                  f"{BUDGET['control_stack']} |")
+    for key, label in (("stack_position", "stack of the position loop alone (B, measured)"),
+                       ("stack_attitude", "stack of the attitude loop alone (B, measured)")):
+        lines.append(f"| {label} | {report['double']['example'][key]} | {s['example'][key]} | "
+                     f"{BUDGET['control_stack']} |")
     lines.append(f"| stack of one simulator step (B, measured) | {report['double']['example']['stack_sim']} | "
                  f"{s['example']['stack_sim']} | |")
     lines.append(f"| largest kernel frame (B, -fstack-usage) | {report['double']['kernel_stack_max']} | "
