@@ -384,7 +384,8 @@ typedef struct {
   uint64_t noise_key[2], wind_key[2];
   int has_payload, n_plant, n_x, n_ext, ticks, lag, noisy, turbulent, dragged;
   command queue[USPS_MAX_DELAY + 1]; /* ring of the commands in flight */
-  const command* applied;
+  int applied; /* the queue slot of the command the plant gets now (an index: the loop holds no pointer into itself,
+                  so a run's state can be copied: usps_sim_start) */
   usps_real measured[USPS_N_PAYLOAD_STATE];
   gust g;
   usps_flight_controller fc;  /* the estimators and the disturbance the controller is told */
@@ -416,7 +417,7 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
     if (!(m >= 1) || m > USPS_R(1e9) || usps_fabs(ratio - m) > USPS_R(1e-6) * m) return USPS_E_CONFIG;
     lp->ticks = (int)m;
   }
-  lp->applied = &lp->queue[0];
+  lp->applied = 0;
   flight_controller_reset(cfg, &lp->fc);
   for (i = 0; i < 3; ++i) lp->wind[i] = f->wind_mean[i];
   lp->turbulent = f->turbulence > 0;
@@ -601,8 +602,8 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
     for (i = 1; i < depth; ++i) lp->queue[i] = lp->queue[0];
   }
   /* the slot after this one holds the command of tick k - delay_periods (or tick 0's) */
-  lp->applied = &lp->queue[(k + 1) % depth];
-  F_applied = f->actuators ? lp->applied->rotors.F : lp->applied->F;
+  lp->applied = (k + 1) % depth;
+  F_applied = f->actuators ? lp->queue[lp->applied].rotors.F : lp->queue[lp->applied].F;
   status = ext->step != NULL ? (ext->applied != NULL ? ext->applied(ext->ctx, lp->measured, F_applied) : USPS_OK)
                              : flight_controller_applied(lp->cfg, &lp->fc, lp->measured, F_applied);
   if (status != USPS_OK) return status;
@@ -624,7 +625,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
   const usps_flight* f = &cfg->flight;
   static const usps_real zero[3] = {USPS_R(0.0), USPS_R(0.0), USPS_R(0.0)};
   command now;
-  const command* cmd = lp->applied;
+  const command* cmd = &lp->queue[lp->applied];
   const usps_real* dchibar = zero;
   usps_real F, tau[3], thrust[USPS_N_ROTORS] = {USPS_R(0.0)};
   const usps_real* arg[8];
@@ -717,64 +718,133 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
 }
 
 /* The one RK4 driver: the paper's ideal loop is this loop with every part of the flight-like loop off. */
-static int integrate(const usps_sim_config* cfg, uint64_t stream, usps_real* x, usps_real dt, int n_steps, int every,
-                     usps_real* x_log, usps_real* aux_log, int* n_samples, int* stop_step, run_stats* st) {
+static void stats_init(run_stats* st, usps_real settle_tol);
+
+/* A run in progress: the loop, the extended state and its first RK4 stage, the statistics. */
+typedef struct {
   flight_loop lp;
-  usps_real k1[USPS_MAX_EXT], k2[USPS_MAX_EXT], k3[USPS_MAX_EXT], k4[USPS_MAX_EXT], xe[USPS_MAX_EXT],
-      xt[USPS_MAX_EXT], aux[USPS_N_LOG];
-  int i, step, status;
-  *n_samples = 0;
-  *stop_step = 0;
-  if (!usps_isfinite(dt) || !(dt > 0) || n_steps < 0 || every < 1) return USPS_E_CONFIG;
+  usps_real xe[USPS_MAX_EXT], k1[USPS_MAX_EXT], xt[USPS_MAX_EXT], aux[USPS_N_LOG]; /* xt: a step's stage state */
+  usps_real dt;
+  int step;
+  int status; /* the status that ended a stepped run (usps_sim_advance), USPS_OK while it goes on */
+  run_stats st;
+} run_state;
+
+/* The run's start at t = 0: the first tick, the rotors' initial thrust when they lag, the first stage. */
+static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, const usps_real* x, usps_real dt) {
+  flight_loop* lp = &r->lp;
+  int i, status;
+  if (!usps_isfinite(dt) || !(dt > 0)) return USPS_E_CONFIG;
   status = usps_sim_check(cfg);
   if (status != USPS_OK) return status;
-  status = loop_init(&lp, cfg, stream, dt);
+  status = loop_init(lp, cfg, stream, dt);
   if (status != USPS_OK) return status;
-  for (i = 0; i < lp.n_x; ++i) xe[i] = x[i];
-  status = begin_step(&lp, 0, USPS_R(0.0), xe);
-  if (status == USPS_OK && lp.lag) { /* the rotors start at the allocation of the first command */
+  r->dt = dt;
+  r->step = 0;
+  r->status = USPS_OK;
+  for (i = 0; i < lp->n_x; ++i) r->xe[i] = x[i];
+  status = begin_step(lp, 0, USPS_R(0.0), r->xe);
+  if (status == USPS_OK && lp->lag) { /* the rotors start at the allocation of the first command */
     command first;
-    if (lp.ticks == 0) status = controller_at(&lp, USPS_R(0.0), xe, xe + lp.n_plant, &first);
-    else first = *lp.applied;
-    for (i = 0; i < USPS_N_ROTORS; ++i) xe[lp.n_x + i] = first.rotors.thrust[i];
+    if (lp->ticks == 0) status = controller_at(lp, USPS_R(0.0), r->xe, r->xe + lp->n_plant, &first);
+    else first = r->lp.queue[r->lp.applied];
+    for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = first.rotors.thrust[i];
   }
-  if (status == USPS_OK) status = derivative(&lp, USPS_R(0.0), xe, k1, aux);
-  if (status == USPS_OK) status = observe(cfg, lp.has_payload, USPS_R(0.0), xe, aux, st);
+  if (status == USPS_OK) status = derivative(lp, USPS_R(0.0), r->xe, r->k1, r->aux);
+  if (status == USPS_OK) status = observe(cfg, lp->has_payload, USPS_R(0.0), r->xe, r->aux, &r->st);
+  return status;
+}
+
+/* One RK4 step, then the next step's gusts, tick and first stage, which validates the new state; on error the
+ * run is left at its last valid state. */
+static int run_step(run_state* r) {
+  flight_loop* lp = &r->lp;
+  usps_real k2[USPS_MAX_EXT], k3[USPS_MAX_EXT], k4[USPS_MAX_EXT];
+  usps_real* xt = r->xt;
+  const usps_real dt = r->dt;
+  usps_real t = (usps_real)r->step * dt;
+  int i, n = lp->n_ext, status;
+  axpy(xt, r->xe, USPS_R(0.5) * dt, r->k1, n);
+  status = derivative(lp, t + USPS_R(0.5) * dt, xt, k2, NULL);
   if (status != USPS_OK) return status;
-  for (i = 0; i < lp.n_x; ++i) x[i] = xe[i];
-  if (x_log != NULL) for (i = 0; i < lp.n_x; ++i) x_log[i] = xe[i];
-  if (aux_log != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux_log[i] = aux[i];
+  axpy(xt, r->xe, USPS_R(0.5) * dt, k2, n);
+  status = derivative(lp, t + USPS_R(0.5) * dt, xt, k3, NULL);
+  if (status != USPS_OK) return status;
+  axpy(xt, r->xe, dt, k3, n);
+  status = derivative(lp, t + dt, xt, k4, NULL);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < n; ++i) xt[i] = r->xe[i] + dt / USPS_R(6.0) * (r->k1[i] + USPS_R(2.0) * (k2[i] + k3[i]) + k4[i]);
+  t = (usps_real)(r->step + 1) * dt;
+  status = begin_step(lp, r->step + 1, t, xt);
+  if (status == USPS_OK) status = derivative(lp, t, xt, r->k1, r->aux);
+  if (status == USPS_OK) status = observe(lp->cfg, lp->has_payload, t, xt, r->aux, &r->st);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < n; ++i) r->xe[i] = xt[i];
+  r->step += 1;
+  return USPS_OK;
+}
+
+static void log_sample(const run_state* r, int sample, usps_real* x_log, usps_real* aux_log) {
+  int i, n_x = r->lp.n_x;
+  if (x_log != NULL) for (i = 0; i < n_x; ++i) x_log[sample * n_x + i] = r->xe[i];
+  if (aux_log != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux_log[sample * USPS_N_LOG + i] = r->aux[i];
+}
+
+static int integrate(const usps_sim_config* cfg, uint64_t stream, usps_real* x, usps_real dt, int n_steps, int every,
+                     usps_real* x_log, usps_real* aux_log, int* n_samples, int* stop_step, run_stats* st) {
+  run_state r;
+  int i, status;
+  *n_samples = 0;
+  *stop_step = 0;
+  if (n_steps < 0 || every < 1) return USPS_E_CONFIG;
+  r.st = *st;
+  status = run_start(&r, cfg, stream, x, dt);
+  *st = r.st;
+  if (status != USPS_OK) return status;
+  for (i = 0; i < r.lp.n_x; ++i) x[i] = r.xe[i];
+  log_sample(&r, 0, x_log, aux_log);
   *n_samples = 1;
-  for (step = 0; step < n_steps; ++step) {
-    usps_real t = (usps_real)step * dt;
-    int n = lp.n_ext;
-    *stop_step = step;
-    axpy(xt, xe, USPS_R(0.5) * dt, k1, n);
-    status = derivative(&lp, t + USPS_R(0.5) * dt, xt, k2, NULL);
+  while (r.step < n_steps) {
+    *stop_step = r.step;
+    status = run_step(&r);
+    *st = r.st;
     if (status != USPS_OK) return status;
-    axpy(xt, xe, USPS_R(0.5) * dt, k2, n);
-    status = derivative(&lp, t + USPS_R(0.5) * dt, xt, k3, NULL);
-    if (status != USPS_OK) return status;
-    axpy(xt, xe, dt, k3, n);
-    status = derivative(&lp, t + dt, xt, k4, NULL);
-    if (status != USPS_OK) return status;
-    for (i = 0; i < n; ++i) xt[i] = xe[i] + dt / USPS_R(6.0) * (k1[i] + USPS_R(2.0) * (k2[i] + k3[i]) + k4[i]);
-    t = (usps_real)(step + 1) * dt;
-    /* the next step's gusts and tick, then its first stage: it validates the new state */
-    status = begin_step(&lp, step + 1, t, xt);
-    if (status == USPS_OK) status = derivative(&lp, t, xt, k1, aux);
-    if (status == USPS_OK) status = observe(cfg, lp.has_payload, t, xt, aux, st);
-    if (status != USPS_OK) return status;
-    for (i = 0; i < n; ++i) xe[i] = xt[i];
-    for (i = 0; i < lp.n_x; ++i) x[i] = xe[i];
-    if ((step + 1) % every == 0) {
-      if (x_log != NULL) for (i = 0; i < lp.n_x; ++i) x_log[*n_samples * lp.n_x + i] = xe[i];
-      if (aux_log != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux_log[*n_samples * USPS_N_LOG + i] = aux[i];
-      *n_samples += 1;
-    }
+    for (i = 0; i < r.lp.n_x; ++i) x[i] = r.xe[i];
+    if (r.step % every == 0) log_sample(&r, (*n_samples)++, x_log, aux_log);
   }
   *stop_step = n_steps;
   return USPS_OK;
+}
+
+/* --- a run stepped by its caller (usps_sim.h: usps_sim_start, usps_sim_advance) --------------------------- */
+
+typedef char usps_sim_state_fits[sizeof(run_state) <= sizeof(usps_sim_state) ? 1 : -1];
+
+int usps_sim_start(usps_sim_state* s, const usps_sim_config* cfg, const usps_real* x0, usps_real dt) {
+  run_state r;
+  int status;
+  if (s == NULL || cfg == NULL || x0 == NULL) return USPS_E_NULL;
+  if (usps_sim_state_size(cfg->gains.controller) < 0) return USPS_E_CONFIG;
+  stats_init(&r.st, USPS_R(0.0));
+  status = run_start(&r, cfg, cfg->flight.stream, x0, dt);
+  if (status != USPS_OK) return status;
+  memcpy(s, &r, sizeof r);
+  return USPS_OK;
+}
+
+int usps_sim_advance(usps_sim_state* s, int n_steps, usps_real* x, usps_real* aux, usps_real* t) {
+  run_state r;
+  int i, k;
+  if (s == NULL) return USPS_E_NULL;
+  if (n_steps < 0) return USPS_E_CONFIG;
+  memcpy(&r, s, sizeof r);
+  if (r.lp.cfg == NULL) return USPS_E_CONFIG; /* never started */
+  for (k = 0; k < n_steps && r.status == USPS_OK; ++k) r.status = run_step(&r);
+  memcpy(s, &r, sizeof r);
+  if (x != NULL) for (i = 0; i < r.lp.n_x; ++i) x[i] = r.xe[i];
+  if (aux != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux[i] = r.aux[i];
+  if (t != NULL) *t = (usps_real)r.step * r.dt;
+  return r.status;
 }
 
 /* The paper's ideal loop's x' (no part of the flight-like loop on), through the one state derivative. */

@@ -375,6 +375,23 @@ class Lib:
         n = n_samples[0]
         return status, stop_step[0], x_log[:n].astype(float), aux_log[:n].astype(float)
 
+    def sim_start(self, cfg: SimConfig, x0: npt.ArrayLike, dt: float) -> tuple[int, Any]:
+        """usps_sim_start: (status, run) with run = (the usps_sim_state, the usps_sim_config it reads, n_x)."""
+        _require(cfg, SimConfig, "cfg")
+        s, state = self.sim_config(cfg), self.ffi.new("usps_sim_state*")
+        x0 = _array("x0", x0, (len(cfg.state_names),), self.dtype)
+        status = self.lib.usps_sim_start(state, s, self.ffi.from_buffer("usps_real[]", x0), _number("dt", dt))
+        return status, (state, s, x0.size)
+
+    def sim_advance(self, run: Any, n_steps: int) -> tuple[int, np.ndarray, np.ndarray, float]:
+        """usps_sim_advance: (status, x[n_x], aux[N_LOG], t) after n_steps more steps."""
+        state, _, n_x = run
+        x, aux, t = np.zeros(n_x, dtype=self.dtype), np.zeros(spec.N_LOG, dtype=self.dtype), self.ffi.new("usps_real*")
+        f = self.ffi.from_buffer
+        status = self.lib.usps_sim_advance(state, _count("n_steps", n_steps, 0), f("usps_real[]", x),
+                                           f("usps_real[]", aux), t)
+        return status, x.astype(float), aux.astype(float), float(t[0])
+
     def batch(self, cfgs: Sequence[SimConfig], x0: npt.ArrayLike, dt: float, n_steps: int,
               settle_tol: float = 0.02) -> dict[str, np.ndarray]:
         """usps_sim_batch over the rows of x0 with one config or one per row; returns a dict of arrays.
