@@ -1,6 +1,5 @@
 """A run stepped by its caller (usps_sim_start, usps_sim_advance) is usps_sim_run, step for step and bit for bit."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -25,7 +24,7 @@ def test_stepping_is_the_run(precision, loop):
     status, run = L.sim_start(cfg, x0, dt)
     assert status == S["USPS_OK"]
     rows, t = [], 0.0
-    for k in range(1, n // every + 1):
+    for _ in range(n // every):
         status, x, aux, t = L.sim_advance(run, every)
         assert status == S["USPS_OK"]
         rows.append((x, aux))
@@ -51,13 +50,18 @@ def test_a_copied_run_goes_on_from_where_it_was():
 def test_a_run_that_ends_stays_ended_and_a_zeroed_state_is_refused():
     L = bindings.lib()
     cfg, x0, sc = setup()
-    # a UAV 7 m above its target: (18) has no attitude for the command (USPS_E_THRUST_DIR) within the run
+    # 5 m above its target and climbing: the run leaves the model's domain within a second
     x0 = np.array(x0)
-    cfg = dataclasses.replace(cfg, stop_on_slack=False)
-    x0[2] = 9.0
+    x0[spec.PAYLOAD_STATE.index("qz")] = cfg.trajectory.center[2] + 5.0
+    x0[spec.PAYLOAD_STATE.index("vqz")] = 0.6
     status, run = L.sim_start(cfg, x0, 0.002)
-    if status == S["USPS_OK"]:
-        status = L.sim_advance(run, 10)[0]
-    assert status == S["USPS_E_THRUST_DIR"]
+    assert status == S["USPS_OK"]
+    first = L.sim_advance(run, 500)
+    assert first[0] != S["USPS_OK"] and 0 < first[3] < 1.0
+    status, stop, _, _ = L.run(cfg, x0, 0.002, 500)
+    assert status == first[0] and stop * 0.002 == pytest.approx(first[3])  # where usps_sim_run stops
+    again = L.sim_advance(run, 1)
+    assert again[0] == first[0] and again[3] == first[3]  # it stays where it ended
+    np.testing.assert_array_equal(again[1], first[1])
     zero = (L.ffi.new("usps_sim_state*"), None, len(x0))
     assert L.sim_advance(zero, 1)[0] == S["USPS_E_CONFIG"]
