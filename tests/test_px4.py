@@ -186,3 +186,37 @@ def test_saturation_choices_are_refused_by_name():
 
     with pytest.raises(UspsError, match="actuators.saturation"):
         Actuators(0.2, 0.016, 3.6, 0.0, saturation="airmode")
+
+
+@pytest.mark.toolchain
+def test_the_c_bridge_in_single_precision_with_fma_gives_pxfours_answers(tmp_path):
+    # the Cortex-M4F's arithmetic (float, hardware fma), built on the host with -mfma
+    import subprocess
+
+    from tests.cbuild import GENERATED
+
+    rows = KNOWN["allocation"]
+    lines = []
+    for r in rows:
+        arm, yaw, thrust_max = r["vehicle"]
+        F, tau = usps_wrench(r)
+        lines.append("{" + ", ".join(repr(float(v)) for v in (arm, yaw, thrust_max, F, *tau)) + "}")
+    program = (
+        '#include <stdio.h>\n#include "usps_actuators.h"\n'
+        f"static const double rows[{len(rows)}][7] = {{{', '.join(lines)}}};\n"
+        "int main(void) {\n  int n, i;\n"
+        f"  for (n = 0; n < {len(rows)}; ++n) {{\n"
+        "    usps_quad q = {(float)rows[n][0], (float)rows[n][1], (float)rows[n][2]};\n"
+        "    float tau[3] = {(float)rows[n][4], (float)rows[n][5], (float)rows[n][6]}, u[4];\n"
+        "    if (usps_px4_motors(&q, 0.0f, (float)rows[n][3], tau, u) != USPS_OK) return 1;\n"
+        "    for (i = 0; i < 4; ++i) printf(\"%.9g \", (double)u[i]);\n    printf(\"\\n\");\n  }\n  return 0;\n}\n")
+    src, exe = tmp_path / "px4.c", tmp_path / "px4"
+    src.write_text(program)
+    build = subprocess.run(["gcc", "-std=c99", "-O2", "-mfma", "-DUSPS_SINGLE_PRECISION", f"-I{GENERATED}", str(src),
+                            *map(str, sorted(GENERATED.glob("*.c"))), "-lm", "-o", str(exe)],
+                           capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr[-3000:]
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split("\n")
+    got = np.array([[float(v) for v in line.split()] for line in out if line.strip()])
+    worst = float(np.abs(got - np.array([r["motors"] for r in rows])).max())
+    assert worst <= PRECISIONS["single"][0], f"single + fma: max |motors - PX4's| = {worst:.2e}"

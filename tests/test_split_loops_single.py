@@ -1,5 +1,6 @@
-"""The split loops (usps_command_* then usps_attitude) equal the one-call step bit for bit in single precision
-with a hardware fma: the Cortex-M4F's arithmetic, built on the host (-mfma), not only in double."""
+"""The split loops (usps_command_* then usps_attitude) and the init-once form (usps_prepared_*) equal the one-call
+step bit for bit in single precision with a hardware fma: the Cortex-M4F's arithmetic, built on the host (-mfma),
+not only in double."""
 
 import subprocess
 
@@ -45,16 +46,24 @@ int main(void) {
           r.d3qd[i] = uniform(-0.6f, 0.6f); r.d4qd[i] = uniform(-0.6f, 0.6f);
         }
         r.psi_c = uniform(-0.6f, 0.6f); r.dpsi_c = uniform(-0.6f, 0.6f); r.ddpsi_c = uniform(-0.6f, 0.6f);
+        usps_control once;
+        usps_prepared prepared;
+        int s4 = usps_prepare(&prepared, &c.params, &c.gains);
+        s4 |= payload ? usps_prepared_payload(&prepared, &r, x, d, &once)
+                      : usps_prepared_uav(&prepared, &r, x, chibar, d, &once);
         s1 = payload ? usps_control_payload(&c.params, &c.gains, &r, x, d, &whole)
                      : usps_control_uav(&c.params, &c.gains, &r, x, chibar, d, &whole);
         s2 = payload ? usps_command_payload(&c.params, &c.gains, &r, x, d, &cmd)
                      : usps_command_uav(&c.params, &c.gains, &r, x, chibar, d, &cmd);
         s3 = usps_attitude(&c.params, &c.gains, Theta, Theta + 3, &cmd, &tq);
-        if (s1 != USPS_OK || s2 != USPS_OK || s3 != USPS_OK) { printf("status %d %d %d\n", s1, s2, s3); return 1; }
+        if (s1 != USPS_OK || s2 != USPS_OK || s3 != USPS_OK || s4 != USPS_OK) {
+          printf("status %d %d %d %d\n", s1, s2, s3, s4);
+          return 1;
+        }
         ++calls;
         if (!SAME(whole.Fc, cmd.Fc) || !SAME(whole.F, cmd.F) || !SAME(whole.theta_c, cmd.theta_c) ||
             !SAME(whole.dtheta_c, cmd.dtheta_c) || !SAME(whole.ddtheta_c, cmd.ddtheta_c) ||
-            !SAME(whole.tau_hat, tq.tau_hat) || !SAME(whole.tau, tq.tau)) ++differ;
+            !SAME(whole.tau_hat, tq.tau_hat) || !SAME(whole.tau, tq.tau) || !SAME(whole, once)) ++differ;
       }
     }
   }

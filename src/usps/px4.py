@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from usps import convert
+from usps import convert, spec
 from usps.validate import UspsError
 
 T_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # its own inverse
@@ -66,8 +66,9 @@ class Vehicle:
         """PX4's B (6 × 4): rows roll, pitch, yaw torque (N m, FRD), thrust x, y, z (N, FRD); column i the wrench
         of rotor i at full output."""
         a = self.arm_length / math.sqrt(2.0)
-        positions = np.array([[a, a, 0.0], [-a, -a, 0.0], [a, -a, 0.0], [-a, a, 0.0]])
-        moment_ratio = self.yaw_coefficient * np.array([1.0, 1.0, -1.0, -1.0])  # CCW positive
+        # usps's rotor table (FLU, PX4's order) in FRD; PX4's KM is positive for a CCW rotor
+        positions = np.array([[r.x * a, -r.y * a, 0.0] for r in spec.ROTORS])
+        moment_ratio = self.yaw_coefficient * np.array([float(r.spin) for r in spec.ROTORS])
         axis = np.array([0.0, 0.0, -1.0])
         ct = self.rotor_thrust_max
         B = np.zeros((6, 4))
