@@ -87,9 +87,12 @@ def c_api_context() -> Any:
     from usps import spec
 
     by_key = controllers.kernels()
-    by_equation: dict[int, list[tuple[str, str, str, str]]] = {}
-    for (equation, saturation), (step, command, position) in by_key.items():
-        by_equation.setdefault(equation, []).append((saturation, step.name(), command.name(), position.name()))
+    by_equation: dict[int, list[tuple[str, ...]]] = {}
+    for (equation, saturation, limited), (step, command, position) in by_key.items():
+        if not limited:  # (saturation, its kernels, then the same with [limits])
+            lim = [f.name() for f in by_key[(equation, saturation, True)]]
+            by_equation.setdefault(equation, []).append((saturation, step.name(), command.name(), position.name(),
+                                                         *lim))
     table = [{"enum": "USPS_CTRL_" + c.enum, "equation": c.equation, "payload": c.has_payload,
               "doc": f"({c.equation}) {c.name}", "kernels": by_equation[c.equation]} for c in spec.CONTROLLERS]
     k0, inner = next(iter(by_key.values()))[1], controllers.attitude_kernel()
@@ -99,7 +102,8 @@ def c_api_context() -> Any:
     return by_key, inner, dict(
         payload_state=spec.PAYLOAD_STATE, uav_state=spec.UAV_STATE, n_payload=spec.N_PAYLOAD_STATE,
         n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_log=spec.N_LOG, n_reference=spec.N_REFERENCE,
-        n_gains=spec.N_GAINS, statuses=spec.STATUS, controllers=table, saturations=spec.SATURATIONS,
+        n_gains=spec.N_GAINS, limits=spec.LIMITS, n_limits=spec.N_LIMITS, limited_bits=spec.LIMITED_BITS,
+        tilt_max_limit=spec.TILT_MAX_LIMIT, statuses=spec.STATUS, controllers=table, saturations=spec.SATURATIONS,
         gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, gain_flags=spec.GAIN_FLAGS,
         reference=spec.REFERENCE,
         reference_yaw=spec.REFERENCE_YAW, command_out=command_out, torque_out=torque_out,
@@ -179,11 +183,11 @@ def controller_outputs() -> dict[str, str]:
     source = "derive/controllers.py, derive/equations.py"
     files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner),
                              kernel=True)
-    for (equation, saturation), (step, command, position) in by_key.items():
+    for (equation, saturation, limited), (step, command, position) in by_key.items():
         family = spec.controller(equation).family
         files.update(codegen.generate([step], step.name(), step.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(step, equation, saturation, True),
-                                      composed_of=(command, inner, controllers.step_wiring(family))))
+                                      composed_of=(command, inner, controllers.step_wiring(family, limited))))
         files.update(codegen.generate([command], command.name(), command.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(command, equation, saturation, False)))
         files.update(codegen.generate([position], position.name(), position.name(), source, kernel=True,

@@ -25,6 +25,9 @@ d_known = ca.SX.sym("d", 3)
 chibar = ca.SX.sym("chibar", spec.N_CHIBAR)
 ref = ca.SX.sym("r", spec.N_REFERENCE)
 gains = ca.SX.sym("k", spec.N_GAINS)
+# [limits]' thrust_min, tilt_max: the limited kernels take them after the gains, k = (gains, limits)
+limits = ca.SX.sym("lim", spec.N_LIMITS)
+gains_limited = ca.vertcat(gains, limits)
 
 
 def gain(name: str) -> SX:
@@ -58,8 +61,14 @@ def gain_table() -> Any:
 # The position loop (outer: F_c, F, Θ_c, Θ̇_c, Θ̈_c) and the attitude loop (inner: τ̂, τ) are separate
 # kernels, so firmware can run them at different rates; one control step is their composition.
 
-def command_kernel(family: str, equation: int, saturation: str) -> Function:
-    """The outer loop of one controller: family 'payload' (16-state plant) or 'uav' (12-state plant)."""
+def gains_of(limited: bool) -> SX:
+    """The kernels' k input: the gains, and with [limits] the limits after them."""
+    return gains_limited if limited else gains
+
+
+def command_kernel(family: str, equation: int, saturation: str, limited: bool = False) -> Function:
+    """The outer loop of one controller: family 'payload' (16-state plant) or 'uav' (12-state plant); limited: F_c
+    projected by [limits] before the extraction, and which projection acted as one more output."""
     k = gain_table()
     sigma = eq.saturation(b, saturation, k["sat_level"])
     blocks = spec.state_slices(family == "payload")
@@ -72,6 +81,9 @@ def command_kernel(family: str, equation: int, saturation: str) -> Function:
         Fc = eq.uav_force(b, equation, sigma, q - reference("qd"), qdot - reference("dqd"), chibar, k, m_q, g,
                           reference("ddqd"))
     Fc = eq.compensated(b, Fc, m_q + m_p if family == "payload" else m_q, k["compensate"], d_known)
+    if limited:
+        bits = eq.limited_bits(b, Fc, limits[0], limits[1])
+        Fc = eq.limited_force(b, Fc, limits[0], limits[1])
     F, theta_c = eq.attitude_command(b, Fc, reference("psi_c"))
     att = dynamics.attitude_sx(Theta)
     Thetadot = att["Pi"] @ w
@@ -94,35 +106,45 @@ def command_kernel(family: str, equation: int, saturation: str) -> Function:
     assert not ca.depends_on(dtheta_c, ca.vertcat(reference("d4qd"), reference("ddpsi_c"))), "Θ̇_c: order"
     ddtheta_c = ca.jtimes(dtheta_c, z, zdot)
 
-    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar)])
-    return ca.Function(command_name(family, equation, saturation), [x, chibar, ref, d_known, p, gains], outs,
-                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT, KERNEL_OPTIONS)
+    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar, *([bits] if limited else []))])
+    return ca.Function(command_name(family, equation, saturation, limited), [x, chibar, ref, d_known, p,
+                                                                             gains_of(limited)], outs,
+                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT + limited_out(limited), KERNEL_OPTIONS)
 
 
-def position_kernel(command: Function, family: str, equation: int, saturation: str) -> Function:
+def limited_out(limited: bool) -> list[str]:
+    """The limited kernels' last output: which projection acted (usps.spec.LIMITED_BITS)."""
+    return [LIMITED_OUT] if limited else []
+
+
+def position_kernel(command: Function, family: str, equation: int, saturation: str, limited: bool = False) -> Function:
     """The position loop without Θ_c's derivatives (returned as 0): for a command filter that makes its own
     (derive/estimators.py). The same expressions as the command kernel's F_c, F, Θ_c and χ̄̇, without the AD."""
     x = dynamics.x_payload if family == "payload" else dynamics.x_uav
-    Fc, F, theta_c, _, _, dchibar = command(x, chibar, ref, d_known, p, gains)
+    Fc, F, theta_c, _, _, dchibar, *bits = command(x, chibar, ref, d_known, p, gains_of(limited))
     zero = ca.SX.zeros(3)
-    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, zero, zero, dchibar)])
-    return ca.Function(position_name(family, equation, saturation), [x, chibar, ref, d_known, p, gains], outs,
-                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT, KERNEL_OPTIONS)
+    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, zero, zero, dchibar, *bits)])
+    return ca.Function(position_name(family, equation, saturation, limited), [x, chibar, ref, d_known, p,
+                                                                              gains_of(limited)], outs,
+                       ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT + limited_out(limited), KERNEL_OPTIONS)
 
 
-def step_kernel(command: Function, attitude: Function, family: str, equation: int, saturation: str) -> Function:
+def step_kernel(command: Function, attitude: Function, family: str, equation: int, saturation: str,
+                limited: bool = False) -> Function:
     """One whole step: the two loops above composed symbolically, so their shared terms (the trigonometry of
     Θ, Θ̇ = Π ω) are computed once. Each output is the same expression as in the loops, so the same bits."""
     blocks = spec.state_slices(family == "payload")
     x = dynamics.x_payload if family == "payload" else dynamics.x_uav
-    cmd = command(x, chibar, ref, d_known, p, gains)
+    k = gains_of(limited)
+    cmd = command(x, chibar, ref, d_known, p, k)
     torque = attitude(x[blocks["Theta"]], x[blocks["omega"]], cmd[2], cmd[3], cmd[4], Jd, gains)
-    outs = ca.cse([ca.densify(o) for o in (*cmd, *torque)])
-    return ca.Function(kernel_name(family, equation, saturation), [x, chibar, ref, d_known, p, Jd, gains], outs,
-                       ["x", "chibar", "r", "d", "p", "J", "k"], COMMAND_OUT + TORQUE_OUT, KERNEL_OPTIONS)
+    outs = ca.cse([ca.densify(o) for o in (*cmd[:len(COMMAND_OUT)], *torque, *cmd[len(COMMAND_OUT):])])
+    return ca.Function(kernel_name(family, equation, saturation, limited), [x, chibar, ref, d_known, p, Jd, k], outs,
+                       ["x", "chibar", "r", "d", "p", "J", "k"], COMMAND_OUT + TORQUE_OUT + limited_out(limited),
+                       KERNEL_OPTIONS)
 
 
-def step_wiring(family: str) -> dict[str, Any]:
+def step_wiring(family: str, limited: bool = False) -> dict[str, Any]:
     """How the one-call step's C is the two loops' (derive/codegen.py composed_step): the position loop's
     arguments (x, χ̄, r, d, p, k) in the step's (x, χ̄, r, d, p, J, k), each attitude argument (Θ, ω, Θ_c, Θ̇_c, Θ̈_c,
     J, k) as the step reads it, and the attitude results (τ̂, τ) after the commands."""
@@ -136,8 +158,9 @@ def step_wiring(family: str) -> dict[str, Any]:
         for command in (2, 3, 4):  # Θ_c, Θ̇_c, Θ̈_c: what the position loop stores in its results 2, 3, 4
             wiring[(command, i)] = "res"
     wiring.update({(6, k): f"arg[6][{k}]" for k in range(spec.N_GAINS)})
+    n = len(COMMAND_OUT)
     return {"command_args": {0: 0, 1: 1, 2: 2, 3: 3, 4: 4, 5: 6}, "attitude_args": wiring,
-            "attitude_res": {0: len(COMMAND_OUT), 1: len(COMMAND_OUT) + 1}}
+            "attitude_res": {0: n, 1: n + 1}, "command_res": {n: n + len(TORQUE_OUT)} if limited else {}}
 
 
 def attitude_kernel() -> Function:
@@ -163,35 +186,39 @@ KERNEL_OPTIONS = {"live_variables": False}
 # what each loop returns: the fields of usps_command and usps_torque (usps_control holds both)
 COMMAND_OUT = ["Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "dchibar"]
 TORQUE_OUT = ["tau_hat", "tau"]
+LIMITED_OUT = "limited"
 ATTITUDE_KERNEL = "usps_attitude_step"
 
 
-def _suffix(equation: int, saturation: str) -> str:
-    return f"{equation}" + (f"_{saturation}" if spec.controller(equation).saturated else "")
+def _suffix(equation: int, saturation: str, limited: bool) -> str:
+    return (f"{equation}" + (f"_{saturation}" if spec.controller(equation).saturated else "")
+            + ("_limited" if limited else ""))
 
 
-def kernel_name(family: str, equation: int, saturation: str) -> str:
-    return f"usps_ctrl_{family}_{_suffix(equation, saturation)}"
+def kernel_name(family: str, equation: int, saturation: str, limited: bool = False) -> str:
+    return f"usps_ctrl_{family}_{_suffix(equation, saturation, limited)}"
 
 
-def command_name(family: str, equation: int, saturation: str) -> str:
-    return f"usps_cmd_{family}_{_suffix(equation, saturation)}"
+def command_name(family: str, equation: int, saturation: str, limited: bool = False) -> str:
+    return f"usps_cmd_{family}_{_suffix(equation, saturation, limited)}"
 
 
-def position_name(family: str, equation: int, saturation: str) -> str:
-    return f"usps_pos_{family}_{_suffix(equation, saturation)}"
+def position_name(family: str, equation: int, saturation: str, limited: bool = False) -> str:
+    return f"usps_pos_{family}_{_suffix(equation, saturation, limited)}"
 
 
-def kernels() -> dict[tuple[int, str], tuple[Function, Function, Function]]:
-    """{(equation, saturation): (whole-step kernel, position-loop kernel, position loop without derivatives)}
-    for every controller × saturation (the unsaturated ones once); the attitude loop is attitude_kernel()."""
+def kernels() -> dict[tuple[int, str, bool], tuple[Function, Function, Function]]:
+    """{(equation, saturation, limited): (whole-step kernel, position-loop kernel, position loop without
+    derivatives)} for every controller × saturation (the unsaturated ones once), without and with [limits]; the
+    attitude loop is attitude_kernel()."""
     attitude = attitude_kernel()
     out = {}
-    for c in spec.CONTROLLERS:
-        for s in c.saturations:
-            command = command_kernel(c.family, c.equation, s)
-            out[(c.equation, s)] = (step_kernel(command, attitude, c.family, c.equation, s), command,
-                                    position_kernel(command, c.family, c.equation, s))
+    for limited in (False, True):
+        for c in spec.CONTROLLERS:
+            for s in c.saturations:
+                command = command_kernel(c.family, c.equation, s, limited)
+                out[(c.equation, s, limited)] = (step_kernel(command, attitude, c.family, c.equation, s, limited),
+                                                 command, position_kernel(command, c.family, c.equation, s, limited))
     return out
 
 
@@ -216,6 +243,12 @@ def kernel_doc(f: Function, equation: int, saturation: str, whole_step: bool, de
     plant = spec.PAYLOAD_STATE if c.has_payload else spec.UAV_STATE
     force = "(18)-(21) family" if c.has_payload else "(27) with mu of (28)-(31)"
     sat = f", sigma = {saturation}" if c.saturated else ""
+    limited = f.name().endswith("_limited")
+    k_doc = ((f"k[{spec.N_GAINS + spec.N_LIMITS}]", GAINS_DOC[1] + ", then [limits]' " + ", ".join(spec.LIMITS))
+             if limited else GAINS_DOC)
+    projection = (["[limits]: F_c is first projected onto the thrust floor and into the tilt cone",
+                   "(limited_force; Theta_c's derivatives differentiate through it); the output limited says which",
+                   "projection acted (1: the floor, 2: the cone, 3: both)."] if limited else [])
     inputs = [
         (f"x[{len(plant)}]", f"{'slung-payload' if c.has_payload else 'UAV'} plant state: {', '.join(plant)}"),
         (f"chibar[{spec.N_CHIBAR}]", "PID integrator state (read by (31) only)"),
@@ -223,23 +256,23 @@ def kernel_doc(f: Function, equation: int, saturation: str, whole_step: bool, de
         ("d[3]", "known disturbance acceleration on q''"),
         (f"p[{len(spec.PARAMS)}]", ", ".join(spec.PARAMS)),
         *([("J[3]", "diag(J)")] if whole_step else []),
-        GAINS_DOC,
+        k_doc,
     ]
     if whole_step:
         lines = [f"{f.name()}: one whole step of the cascade with {c.label}{sat} ({force}): attitude extraction",
                  "(5)-(7), Theta_c' and Theta_c'' by forward-mode AD along the closed-loop flow, the attitude error",
                  "(10) with the heading wrapped, (17) and the corrected (9) (derive/equations.py). It is the",
-                 f"composition of {command_name(c.family, equation, saturation)} and {ATTITUDE_KERNEL}, with their "
-                 "shared terms once."]
+                 f"composition of {command_name(c.family, equation, saturation, limited)} and {ATTITUDE_KERNEL},",
+                 "with their shared terms once.", *projection]
         return _doc(lines, f, inputs, "usps_command's fields, then usps_torque's")
     if not derivatives:
         lines = [f"{f.name()}: the position loop of {c.label}{sat} ({force}) without Theta_c's derivatives",
                  "(returned as 0): attitude extraction (5)-(7) for a command filter (usps_command_filter_step) that",
-                 f"makes them; then {ATTITUDE_KERNEL}."]
+                 f"makes them; then {ATTITUDE_KERNEL}.", *projection]
         return _doc(lines, f, inputs, "usps_command's fields")
     lines = [f"{f.name()}: the position loop of {c.label}{sat} ({force}):",
              "attitude extraction (5)-(7) and Theta_c', Theta_c'' by forward-mode AD along the closed-loop flow",
-             f"(derive/equations.py). The attitude loop that follows is {ATTITUDE_KERNEL}."]
+             f"(derive/equations.py). The attitude loop that follows is {ATTITUDE_KERNEL}.", *projection]
     return _doc(lines, f, inputs, "usps_command's fields")
 
 

@@ -23,9 +23,10 @@ class _Sympy:
         import sympy as sp
 
         self.sp = sp
-        for fn in ("sin", "cos", "tanh", "sqrt", "asin", "atan", "sign"):
+        for fn in ("sin", "cos", "tan", "tanh", "sqrt", "asin", "atan", "sign"):
             setattr(self, fn, getattr(sp, fn))
         self.fabs = sp.Abs
+        self.fmax = sp.Max
         self.ceil = sp.ceiling
         self.pi = sp.pi
 
@@ -61,7 +62,7 @@ class _Casadi:
         import casadi as ca
 
         self.ca = ca
-        for fn in ("sin", "cos", "tanh", "sqrt", "asin", "atan", "sign", "fabs", "ceil"):
+        for fn in ("sin", "cos", "tan", "tanh", "sqrt", "asin", "atan", "sign", "fabs", "ceil", "fmax"):
             setattr(self, fn, getattr(ca, fn))
         self.pi = 3.141592653589793
 
@@ -159,6 +160,26 @@ def compensated(b: Backend, Fc: Value, m: Value, switch: Value, d: Value) -> Val
 def integrator_rate(b: Backend, equation: int, chi1: Value) -> Value:
     """(31) χ̄̇ = χ₁; the other controllers carry no integrator."""
     return chi1 if equation == 31 else b.vec(0, 0, 0)
+
+
+# --- [limits]: a command in every reachable state (not the paper's) ------------------------------
+
+def limited_force(b: Backend, Fc: Value, thrust_min: Value, tilt_max: Value) -> Value:
+    """F_c projected before (6), (7): F_z = max(F_cz, thrust_min), then the horizontal part scaled into the cone
+    |F_xy| <= F_z tan(tilt_max), F_z kept (PX4's position controller keeps the vertical too). The scale
+    s = sqrt(r² / max(|F_c,xy|², r²)), r = F_z tan(tilt_max), is exactly 1 inside the cone (the force's own bits)
+    and r / |F_c,xy| outside; written on squares so that its derivative is finite at F_c,xy = 0. Then F >= F_z >=
+    thrust_min > 0 and the tilt is at most tilt_max < π/2: (7) is defined for every finite F_c."""
+    Fz = b.fmax(Fc[2], thrust_min)
+    r2 = (Fz * b.tan(tilt_max)) ** 2
+    s = b.sqrt(r2 / b.fmax(Fc[0] ** 2 + Fc[1] ** 2, r2))
+    return b.vec(s * Fc[0], s * Fc[1], Fz)
+
+
+def limited_bits(b: Backend, Fc: Value, thrust_min: Value, tilt_max: Value) -> Value:
+    """Which projection of limited_force acts on F_c: 1 the thrust floor, 2 the tilt cone (usps.spec.LIMITED_BITS)."""
+    Fz = b.fmax(Fc[2], thrust_min)
+    return (Fc[2] < thrust_min) + 2 * (Fc[0] ** 2 + Fc[1] ** 2 > (Fz * b.tan(tilt_max)) ** 2)
 
 
 # --- attitude extraction (5)–(7) --------------------------------------------------------------

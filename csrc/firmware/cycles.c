@@ -114,6 +114,15 @@ static void measure(int controller, int saturation) {
   /* the same step for parameters and gains checked once, at configuration time */
   MEASURE("step_prechecked", payload ? usps_control_payload_prechecked(&c.params, &c.gains, &r, x, c.d, &out)
                                      : usps_control_uav_prechecked(&c.params, &c.gains, &r, x, chibar, c.d, &out));
+  /* the same step with [limits] (a floor and a cone that act in this state: the projection's every branch) */
+  {
+    usps_gains limited = c.gains;
+    limited.limits = 1;
+    limited.thrust_min = USPS_R(20.0);
+    limited.tilt_max = USPS_R(0.05);
+    MEASURE("step_limited", payload ? usps_control_payload(&c.params, &limited, &r, x, c.d, &out)
+                                    : usps_control_uav(&c.params, &limited, &r, x, chibar, c.d, &out));
+  }
   /* the init-once form: checked and packed once by usps_prepare */
   s |= usps_prepare(&prepared, &c.params, &c.gains);
   MEASURE("step_prepared", payload ? usps_prepared_payload(&prepared, &r, x, c.d, &out)

@@ -134,3 +134,21 @@ int usps_allocate(const usps_quad* q, usps_real F, const usps_real* tau, usps_ro
   *out = r;
   return USPS_OK;
 }
+
+int usps_integrator_rate(const usps_real* dchibar, usps_real limited, int saturated, usps_real* rate) {
+  usps_real next[3];
+  int bits, i;
+  if (dchibar == NULL || rate == NULL) return USPS_E_NULL;
+  if (!usps_isfinite(limited) || !usps_isfinite(dchibar[0]) || !usps_isfinite(dchibar[1]) ||
+      !usps_isfinite(dchibar[2])) {
+    return USPS_E_NONFINITE;
+  }
+  if (!(limited >= 0) || !(limited <= (usps_real)(USPS_LIMITED_THRUST + USPS_LIMITED_TILT))) return USPS_E_CONFIG;
+  bits = (int)limited;
+  if (limited > (usps_real)bits) return USPS_E_CONFIG; /* a fraction: not the sum of USPS_LIMITED_* bits */
+  for (i = 0; i < 3; ++i) next[i] = dchibar[i];
+  if ((bits & USPS_LIMITED_TILT) || (saturated & USPS_ALLOC_ROLL_PITCH_REDUCED)) next[0] = next[1] = USPS_R(0.0);
+  if (((bits & USPS_LIMITED_THRUST) && next[2] > 0) || (saturated & USPS_ALLOC_THRUST_SHIFTED)) next[2] = USPS_R(0.0);
+  for (i = 0; i < 3; ++i) rate[i] = next[i];
+  return USPS_OK;
+}

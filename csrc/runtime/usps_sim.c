@@ -477,6 +477,7 @@ static int filtered_control_at(const usps_sim_config* cfg, usps_command_filter* 
     out->tau[i] = torque.tau[i];
   }
   out->F = cmd.F;
+  out->limited = cmd.limited;
   return USPS_OK;
 }
 
@@ -553,8 +554,8 @@ static int controller_at(const flight_loop* lp, usps_real t, const usps_real* x,
   return status != USPS_OK ? status : command_of(lp->cfg, out);
 }
 
-/* [actuators] saturation = "px4": PX4's allocation (usps_px4_motors, no thrust curve) as rotor thrusts; it reports
- * no `saturated` bits (usps_allocate's) */
+/* [actuators] saturation = "px4": PX4's allocation (usps_px4_motors, no thrust curve) as rotor thrusts; a rotor at
+ * either end of its range counts as both a shifted collective and reduced roll/pitch (PX4 reports no more) */
 static int px4_rotors(const usps_quad* q, usps_real F, const usps_real* tau, usps_rotors* out) {
   usps_rotors r;
   int i, status = usps_px4_motors(q, USPS_R(0.), F, tau, r.normalized);
@@ -563,6 +564,11 @@ static int px4_rotors(const usps_quad* q, usps_real F, const usps_real* tau, usp
   status = usps_wrench_of(q, r.thrust, &r.F, r.tau);
   if (status != USPS_OK) return status;
   r.saturated = 0;
+  for (i = 0; i < USPS_N_ROTORS; ++i) {
+    if (!(r.normalized[i] > 0) || !(r.normalized[i] < 1)) {
+      r.saturated = USPS_ALLOC_THRUST_SHIFTED | USPS_ALLOC_ROLL_PITCH_REDUCED;
+    }
+  }
   *out = r;
   return USPS_OK;
 }
@@ -579,13 +585,20 @@ static int command_of(const usps_sim_config* cfg, command* out) {
                                               : usps_allocate(&f->quad, out->F, out->tau, &out->rotors);
 }
 
+/* (31)'s integrator rate of a command: stopped along the axes its limits, thrust_max or the rotors cut. */
+static int integrator_rate(const usps_sim_config* cfg, const command* cmd, usps_real* rate) {
+  int saturated = cfg->flight.actuators ? cmd->rotors.saturated : 0;
+  if (cmd->F < cmd->c.F) saturated |= USPS_ALLOC_THRUST_SHIFTED;
+  return usps_integrator_rate(cmd->c.dchibar, cmd->c.limited, saturated, rate);
+}
+
 /* A control tick: measure (state + noise), estimate d, run the controller, queue its command, advance (31)'s
- * integrator once per period as firmware does (usps_integrator_step), and give the observer the thrust now
- * applied. */
+ * integrator once per period as firmware does (usps_integrator_step, with anti-windup), and give the observer the
+ * thrust now applied. */
 static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   const usps_flight* f = &lp->cfg->flight;
   const usps_external_controller* ext = &lp->cfg->external;
-  usps_real F_applied;
+  usps_real F_applied, rate[3];
   int i, status, depth = f->delay_periods + 1;
   command* cmd = &lp->queue[k % depth];
   usps_real z[4];
@@ -607,7 +620,9 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   status = ext->step != NULL ? (ext->applied != NULL ? ext->applied(ext->ctx, lp->measured, F_applied) : USPS_OK)
                              : flight_controller_applied(lp->cfg, &lp->fc, lp->measured, F_applied);
   if (status != USPS_OK) return status;
-  return lp->has_payload ? USPS_OK : usps_integrator_step(x + lp->n_plant, cmd->c.dchibar, f->control_period, NULL);
+  if (lp->has_payload) return USPS_OK;
+  status = integrator_rate(lp->cfg, cmd, rate);
+  return status != USPS_OK ? status : usps_integrator_step(x + lp->n_plant, rate, f->control_period, NULL);
 }
 
 /* What changes at the start of integration step `step`: the gusts, and the controller on a tick. */
@@ -627,6 +642,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
   command now;
   const command* cmd = &lp->queue[lp->applied];
   const usps_real* dchibar = zero;
+  usps_real rate[3];
   usps_real F, tau[3], thrust[USPS_N_ROTORS] = {USPS_R(0.0)};
   const usps_real* arg[8];
   usps_real* res[1];
@@ -638,7 +654,11 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     status = controller_at(lp, t, x, x + lp->n_plant, &now);
     if (status != USPS_OK) return status;
     cmd = &now;
-    dchibar = now.c.dchibar;
+    if (!lp->has_payload) {
+      status = integrator_rate(cfg, &now, rate);
+      if (status != USPS_OK) return status;
+      dchibar = rate;
+    }
   }
   F = cmd->F;
   for (i = 0; i < 3; ++i) tau[i] = cmd->tau[i];
@@ -690,6 +710,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
       log[USPS_LOG_MEASURED + i] = i >= lp->n_plant ? USPS_R(0.0) : lp->ticks > 0 ? lp->measured[i] : x[i];
     }
     log[USPS_LOG_F] = F;
+    log[USPS_LOG_LIMITED] = cmd->c.limited;
     log[USPS_LOG_TENSION] = USPS_R(0.0);
     if (lp->has_payload) {
       const usps_real* targ[6];

@@ -151,6 +151,19 @@ def saturations_of(equation: int) -> tuple:
     return controller(equation).saturations
 
 
+# --- the command limits ([limits]) ----------------------------------------------------------------
+
+# [limits]: the position loop's force projected onto the thrust floor and into the tilt cone before the attitude
+# extraction (derive/equations.py limited_force); their kernels take them after the gains, k[N_GAINS:]
+LIMITS = ("thrust_min", "tilt_max")
+N_LIMITS = len(LIMITS)
+# what usps_command.limited (and the log column "limited") adds up: which projection was active
+LIMITED_BITS = (("USPS_LIMITED_THRUST", 1, "F_cz raised to limits.thrust_min"),
+                ("USPS_LIMITED_TILT", 2, "the horizontal force scaled into the cone of limits.tilt_max"))
+# the largest tilt_max: below the pitch guard (|theta| < PITCH_LIMIT)
+TILT_MAX_LIMIT = 1.4
+
+
 # --- the reference --------------------------------------------------------------------------
 
 # r: the reference at one instant: q_d and its derivatives up to 4th order (q_d ∈ C⁴), ψ_c and 2 derivatives
@@ -190,13 +203,13 @@ PAPER_FIG4_STEADY_SWING_DEG = 2.7  # "small steady errors less than 2.7 deg on t
 # (the flight-like loop's: rotor thrusts, the wind at the vehicle and the plant state the controller saw;
 # in the paper's ideal loop these are 0, 0 and the true state)
 LOG = (("Fc", 3), ("F", 1), ("theta_c", 3), ("dtheta_c", 3), ("ddtheta_c", 3), ("tau_hat", 3), ("tau", 3),
-       ("tension", 1), ("qd", 3), ("rotor", 4), ("wind", 3), ("measured", N_PAYLOAD_STATE))
+       ("tension", 1), ("qd", 3), ("rotor", 4), ("wind", 3), ("measured", N_PAYLOAD_STATE), ("limited", 1))
 N_LOG = sum(n for _, n in LOG)
 
 
 # SI units of every logged quantity and of every state entry, for self-describing outputs
 LOG_UNITS = {"Fc": "N", "F": "N", "theta_c": "rad", "dtheta_c": "rad/s", "ddtheta_c": "rad/s^2",
-             "tau_hat": "rad/s^2", "tau": "N m", "tension": "N", "qd": "m", "rotor": "N", "wind": "m/s"}
+             "tau_hat": "rad/s^2", "tau": "N m", "tension": "N", "qd": "m", "rotor": "N", "wind": "m/s", "limited": ""}
 # the axes of each 3-vector of the log: inertial x y z for forces and positions, phi theta psi for attitudes
 LOG_AXES = {name: ("phi", "theta", "psi") if name in ("theta_c", "dtheta_c", "ddtheta_c", "tau_hat") else
             ("x", "y", "z") for name, n in LOG if n == 3}
@@ -379,6 +392,11 @@ SETTINGS = (
             minimum=0.0, strict=True, c="observer_bandwidth", needs=(_OBSERVER,)),
     Setting("estimator", "compensate", "bool", "", True, "F_c also cancels the estimate (F_c - m d_hat)",
             needs=(_OBSERVER,)),
+    Setting("limits", "thrust_min", "real", "N", REQUIRED, "the thrust floor: F_cz raised to it (a command in every "
+            "state: no USPS_E_THRUST_DIR)", minimum=0.0, strict=True),
+    Setting("limits", "tilt_max", "real", "rad", REQUIRED, "the tilt cone: the horizontal force scaled to "
+            "|F_c,xy| <= F_cz tan(tilt_max), F_cz kept (PX4's order)", minimum=0.0, strict=True,
+            maximum=TILT_MAX_LIMIT),
     Setting("commands", "derivatives", "choice", "", "model", "Theta_c's derivatives: by AD along the model's flow "
             "(the paper) or from the command filter (Farrell et al. 2009)", choices=("model", "filter"),
             c="command_filter"),
@@ -435,7 +453,7 @@ FLIGHT_DERIVED = (
 )
 # the order of usps_flight's fields: each table's derived fields, then those its settings fill as they are
 FLIGHT_ORDER = ("loop", "controller_model", "disturbance", "wind", "drag", "noise", "run", "actuators", "estimator",
-                "commands")
+                "limits", "commands")
 
 
 # --- status codes and guards -----------------------------------------------------------------
@@ -446,7 +464,8 @@ STATUS = (
     ("USPS_E_NULL", "a required pointer is NULL"),
     ("USPS_E_NONFINITE", "NaN or Inf in an input, or produced by a step"),
     ("USPS_E_PARAM", "physical parameter out of range (m_q, l, g, J > 0; m_p > 0 with a payload, >= 0 without)"),
-    ("USPS_E_GAIN", "gain out of range (gains > 0, alpha in (0, 1], sat_level > 0)"),
+    ("USPS_E_GAIN", "gain or limit out of range (gains > 0, alpha in (0, 1], sat_level > 0; with limits "
+                    f"thrust_min > 0, tilt_max in (0, {TILT_MAX_LIMIT:g}])"),
     ("USPS_E_SWING", "swing angle outside the model's domain (|gamma| >= USPS_SWING_LIMIT, Assumption 1)"),
     ("USPS_E_PITCH", "pitch at the Euler-angle singularity (|theta| >= USPS_PITCH_LIMIT, Pi singular)"),
     ("USPS_E_THRUST_DIR", "commanded force with non-positive vertical component (F_cz <= 0)"),

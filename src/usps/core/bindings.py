@@ -16,6 +16,7 @@ import numpy as np
 import numpy.typing as npt
 
 from usps import spec
+from usps.settings import flight
 from usps.settings.config import Gains, Params, SimConfig
 from usps.settings.trajectory import Waypoints
 from usps.validate import UspsError, short, suggest
@@ -138,8 +139,10 @@ class Lib:
         s.J = list(p.J)
         return s
 
-    def gains(self, k: Gains) -> CData:
-        """A usps_gains struct of validated Gains."""
+    def gains(self, k: Gains, limits: flight.Limits | None = None) -> CData:
+        """A usps_gains struct of validated Gains, with the [limits] of the force command if given."""
+        if limits is not None:
+            _require(limits, flight.Limits, "limits")
         s = self.ffi.new("usps_gains*")
         s.controller = k.equation
         s.saturation = spec.SATURATIONS.index(k.saturation)
@@ -147,6 +150,10 @@ class Lib:
             setattr(s, name, list(getattr(k, name)))
         s.alpha, s.sat_level = k.alpha, k.sat_level
         s.compensate = int(k.compensate)
+        if limits is not None:
+            s.limits = 1
+            for name in spec.LIMITS:
+                setattr(s, name, getattr(limits, name))
         return s
 
     def reference(self, qd_derivs: npt.ArrayLike, psi: npt.ArrayLike = (0.0, 0.0, 0.0)) -> CData:
@@ -212,7 +219,7 @@ class Lib:
         """A usps_sim_config struct of a validated SimConfig."""
         s = self.ffi.new("usps_sim_config*")
         s.params = self.params(cfg.params)[0]
-        s.gains = self.gains(cfg.gains)[0]
+        s.gains = self.gains(cfg.gains, cfg.limits)[0]
         if cfg.estimator is not None and cfg.estimator.observer:  # the observer's choice: F_c cancels d_hat or not
             s.gains.compensate = int(cfg.estimator.compensate)
         traj = self.trajectory(cfg.trajectory)
@@ -263,16 +270,18 @@ class Lib:
 
     def control(self, params: Params, gains: Gains, x: npt.ArrayLike, qd_derivs: npt.ArrayLike,
                 psi: npt.ArrayLike = (0.0, 0.0, 0.0), chibar: npt.ArrayLike = (0.0, 0.0, 0.0),
-                d: npt.ArrayLike = (0.0, 0.0, 0.0)) -> tuple[int, Outputs]:
+                d: npt.ArrayLike = (0.0, 0.0, 0.0), limits: flight.Limits | None = None) -> tuple[int, Outputs]:
         """One controller step on the plant state x; returns (status, {output name: array}).
 
         The argument order of ``reference.control``. qd_derivs: q_d and its 4 derivatives (5×3);
-        psi: (ψ_c, ψ̇_c, ψ̈_c); chibar: the PID integrator (UAV controllers); d: known disturbance on q̈.
+        psi: (ψ_c, ψ̇_c, ψ̈_c); chibar: the PID integrator (UAV controllers); d: known disturbance on q̈;
+        limits: [limits] of the force command (None: the paper's controller).
         """
-        return self._cascade("control", params, gains, x, qd_derivs, psi, chibar, d)
+        return self._cascade("control", params, gains, x, qd_derivs, psi, chibar, d, limits)
 
     def _cascade(self, kind: str, params: Params, gains: Gains, x: npt.ArrayLike, qd_derivs: npt.ArrayLike,
-                 psi: npt.ArrayLike, chibar: npt.ArrayLike, d: npt.ArrayLike) -> tuple[int, Outputs]:
+                 psi: npt.ArrayLike, chibar: npt.ArrayLike, d: npt.ArrayLike,
+                 limits: flight.Limits | None = None) -> tuple[int, Outputs]:
         """usps_<kind>_payload or usps_<kind>_uav (kind: control, the whole step, or command, the position loop)
         on checked arrays; the outputs of its usps_<kind> struct by name."""
         buf = self.ffi.from_buffer
@@ -282,7 +291,7 @@ class Lib:
         cb = _array("chibar", chibar, (spec.N_CHIBAR,), self.dtype)
         ds = _array("d", d, (3,), self.dtype)
         out = self.ffi.new(f"usps_{kind}*")
-        p, k, r = self.params(params), self.gains(gains), self.reference(qd_derivs, psi)
+        p, k, r = self.params(params), self.gains(gains, limits), self.reference(qd_derivs, psi)
         if gains.has_payload:
             status = getattr(self.lib, f"usps_{kind}_payload")(p, k, r, buf("usps_real[]", xs), buf("usps_real[]", ds),
                                                                out)
@@ -300,9 +309,10 @@ class Lib:
 
     def command(self, params: Params, gains: Gains, x: npt.ArrayLike, qd_derivs: npt.ArrayLike,
                 psi: npt.ArrayLike = (0.0, 0.0, 0.0), chibar: npt.ArrayLike = (0.0, 0.0, 0.0),
-                d: npt.ArrayLike = (0.0, 0.0, 0.0)) -> tuple[int, Outputs]:
-        """The position loop alone (usps_command_*): (status, {Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar})."""
-        return self._cascade("command", params, gains, x, qd_derivs, psi, chibar, d)
+                d: npt.ArrayLike = (0.0, 0.0, 0.0), limits: flight.Limits | None = None) -> tuple[int, Outputs]:
+        """The position loop alone (usps_command_*): (status, {Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar,
+        limited})."""
+        return self._cascade("command", params, gains, x, qd_derivs, psi, chibar, d, limits)
 
     def attitude(self, params: Params, gains: Gains, Theta: npt.ArrayLike, omega: npt.ArrayLike,
                  command: dict) -> tuple[int, Outputs]:
@@ -336,6 +346,17 @@ class Lib:
         lim = self.ffi.NULL if limit is None else f("usps_real[]", _array("limit", limit, (spec.N_CHIBAR,), self.dtype))
         status = self.lib.usps_integrator_step(f("usps_real[]", after), f("usps_real[]", rate), _number("dt", dt), lim)
         return status, after.astype(float)
+
+    def integrator_rate(self, dchibar: npt.ArrayLike, limited: float, saturated: int = 0) -> tuple[int, np.ndarray]:
+        """usps_integrator_rate: (status, (31)'s integrator rate with anti-windup) for a command's dchibar and
+        limited (usps.spec.LIMITED_BITS) and the allocation's USPS_ALLOC_* bits."""
+        rate = _array("dchibar", dchibar, (spec.N_CHIBAR,), self.dtype).copy()
+        if isinstance(saturated, bool) or not isinstance(saturated, int):
+            raise UspsError("saturated", f"must be a whole number (USPS_ALLOC_* bits), got {short(saturated)}")
+        f = self.ffi.from_buffer
+        status = self.lib.usps_integrator_rate(f("usps_real[]", rate), _number("limited", limited), saturated,
+                                               f("usps_real[]", rate))
+        return status, rate.astype(float)
 
     def derivative(self, cfg: SimConfig, t: float, x: npt.ArrayLike) -> tuple[int, np.ndarray, np.ndarray]:
         """usps_sim_derivative: (status, x', log row) at the simulator state x (plant, then χ̄)."""

@@ -150,6 +150,7 @@ class SimConfig:
     noise: flight.Noise | None = None
     actuators: flight.Actuators | None = None
     estimator: flight.Estimator | None = None  # the disturbance observer
+    limits: flight.Limits | None = None  # the force command projected onto the thrust floor and the tilt cone
     commands: flight.Commands | None = None  # Θ_c's derivatives by the model or a command filter
     stream: int = 0  # the random stream (turbulence, noise) of this run
 

@@ -152,6 +152,13 @@ class Estimator(_table("estimator")):  # type: ignore[misc]
         return self.disturbance == "observer"
 
 
+class Limits(_table("limits")):  # type: ignore[misc]
+    """[limits]: a command in every reachable state. The position loop's force F_c is projected before the attitude
+    extraction (5)-(7): its vertical component raised to the thrust floor, then its horizontal part scaled into the
+    tilt cone (the vertical kept, as PX4's position controller does); Theta_c's derivatives differentiate through
+    the projection (derive/equations.py limited_force). The PID (31) stops integrating along a limited axis."""
+
+
 class Commands(_table("commands")):  # type: ignore[misc]
     """[commands]: where Theta_c's derivatives come from."""
 
@@ -163,7 +170,7 @@ class Commands(_table("commands")):  # type: ignore[misc]
 # the scenario tables of the flight-like loop, by their TOML name ([controller_model] takes the parameter names and
 # [disturbance] `constant` and `known`: usps.settings.scenarios reads those)
 TABLES: dict[str, type] = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators,
-                           "estimator": Estimator, "commands": Commands}
+                           "estimator": Estimator, "limits": Limits, "commands": Commands}
 assert tuple(TABLES) == spec.SETTING_TABLES
 
 

@@ -25,7 +25,7 @@ from usps.validate import UspsError, finite, short, warn
 
 # what the controller side of a tick reads: the scenario's other tables (rate, delay, sensors, plant, actuators)
 # belong to the loop that calls step()
-CONTROLLER_TABLES = ("params", "gains", "controller_model", "estimator", "commands", "")
+CONTROLLER_TABLES = ("params", "gains", "controller_model", "estimator", "limits", "commands", "")
 _LOOP_ONLY_TOP = ("thrust_max", "torque_max", "stop_on_slack")
 _LOOP_TABLES = ("wind", "drag", "noise", "actuators")
 _LIMITS = ("thrust_max", "torque_max")  # 0: unlimited
@@ -87,11 +87,13 @@ class Controller:
         self._d_told = np.frombuffer(ffi.buffer(self._fc.d), dtype=lib.dtype)
         self._d_default = self._d_told.copy()
         self._tau = np.frombuffer(ffi.buffer(self._out.tau), dtype=lib.dtype)
-        self._dchibar = np.frombuffer(ffi.buffer(self._out.dchibar), dtype=lib.dtype)
+        self._dchibar = np.zeros(spec.N_CHIBAR, dtype=lib.dtype)  # the last step's rate, after anti-windup
+        self._dchibar_b = buf("usps_real[]", self._dchibar)
         self._observer = config.estimator is not None and config.estimator.observer
         self._ticked = self._observer or (config.commands is not None and config.commands.filtered)
         self._period = config.loop.period
         self._step, self._applied = c.usps_flight_controller_step, c.usps_flight_controller_applied
+        self._rate = c.usps_integrator_rate
         self._t_last: float | None = None
 
     def step(self, t: float, x: npt.ArrayLike, d: npt.ArrayLike | None = None) -> tuple[float, np.ndarray]:
@@ -123,11 +125,15 @@ class Controller:
         if status == 0 and self._observer:
             status = self._applied(self._cfg, self._fc, self._xb, self._out.F)
             self._x_applied[:] = self._x
+        rate = self._dchibar.copy()
+        if status == 0:  # (31)'s rate, held along the axes [limits] cut (usps_integrator_rate)
+            status = self._rate(self._out.dchibar, self._out.limited, 0, self._dchibar_b)
         if status != 0:
             if told is not None:
                 self._d_told[:] = told
             if chibar is not None:
                 self._chibar[:] = chibar
+            self._dchibar[:] = rate
             raise bindings.CError(status, f"Controller.step at t = {t:g} s")
         self._t_last = t
         return float(self._out.F), self._tau.astype(float)
@@ -162,6 +168,7 @@ class Controller:
     def reset(self) -> None:
         """Clear the PID integrator, the estimators and the time of the last step."""
         self._chibar[:] = 0.0
+        self._dchibar[:] = 0.0
         self._lib.lib.usps_flight_controller_reset(self._cfg, self._fc)
         self._t_last = None
 

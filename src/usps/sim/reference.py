@@ -311,6 +311,34 @@ def attitude_command(Fc: Num, psi: Num) -> Num:
     return F, [phi_c, theta_c, psi]
 
 
+def limited(Fc: Num, limits: Any) -> tuple[Num, int]:
+    """[limits] as docs/flight-loop.md states the law: the vertical force raised to thrust_min, then the horizontal
+    force, if it leans beyond tilt_max, shortened to F_z tan(tilt_max) in its own direction. Returns the force and
+    which of the two acted (1, 2; usps.spec.LIMITED_BITS). Branches on the values: on jets the derivatives are
+    those of the branch taken."""
+    if limits is None:
+        return Fc, 0
+    floor = value(Fc[2]) < limits.thrust_min
+    Fz = limits.thrust_min if floor else Fc[2]
+    reach = Fz * float(np.tan(limits.tilt_max))
+    lean = value(Fc[0]) ** 2 + value(Fc[1]) ** 2 > value(reach) ** 2
+    if not lean:
+        return [Fc[0], Fc[1], Fz], int(floor)
+    shrink = reach / sqrt(Fc[0] * Fc[0] + Fc[1] * Fc[1])
+    return [Fc[0] * shrink, Fc[1] * shrink, Fz], int(floor) + 2
+
+
+def held_rate(dchibar: Num, bits: int, thrust_cut: bool) -> np.ndarray:
+    """(31)'s integrator rate with the anti-windup docs/flight-loop.md states: no integration across the tilt cone
+    (x, y), none on z while the floor acts and χ̄_z rises (that lowers F_cz), none on z while the thrust is cut."""
+    rate = np.array(dchibar, float)
+    if bits & 2:
+        rate[0:2] = 0.0
+    if (bits & 1 and rate[2] > 0) or thrust_cut:
+        rate[2] = 0.0
+    return rate
+
+
 def sig(x: Num, a: Num) -> Num:
     return np.sign(x) * np.abs(x) ** a
 
@@ -345,7 +373,7 @@ def reference_at(traj: Any, t: float) -> Num:
 
 
 class Commands:
-    __slots__ = ("Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar")
+    __slots__ = ("Fc", "F", "theta_c", "dtheta_c", "ddtheta_c", "tau_hat", "tau", "dchibar", "limited")
     Fc: Num
     F: Num
     theta_c: Num
@@ -354,19 +382,21 @@ class Commands:
     tau_hat: Num
     tau: Num
     dchibar: Num
+    limited: int
 
 
 FEEDFORWARD = ("rate", "accel")
 
 
 def control(params: Any, gains: Any, x: Num, qd: Num, psi: Num = (0.0, 0.0, 0.0), chibar: Num = (0.0, 0.0, 0.0),
-            d: Num = (0.0, 0.0, 0.0), feedforward: tuple[str, ...] = FEEDFORWARD) -> Num:
+            d: Num = (0.0, 0.0, 0.0), feedforward: tuple[str, ...] = FEEDFORWARD, limits: Any = None) -> Num:
     """The whole cascade step on the plant state x (16 with payload, 12 without); the argument order of
     ``bindings.Lib.control``. qd: q_d and its 4 derivatives (5×3); psi: ψ_c, ψ̇_c, ψ̈_c.
 
     d: known disturbance acceleration on q̈; Θ_c is differentiated along the flow including it.
     feedforward: which command derivatives the attitude loop uses; dropping "rate" (Θ̇_c) or "accel"
     (Θ̈_c) is an ablation for studying the cascade, not a controller of the paper.
+    limits: [limits] (flight.Limits) or None: the force projected before the extraction (limited()).
     """
     K, P, J = gains, params.vector, np.asarray(params.J, float)
     eq = K.equation
@@ -377,14 +407,14 @@ def control(params: Any, gains: Any, x: Num, qd: Num, psi: Num = (0.0, 0.0, 0.0)
     q, qdot, Theta, w = (x[blocks[name]] for name in ("q", "v", "Theta", "omega"))
     Thetadot = euler_rates(Theta) @ w
 
-    def force(qj: Num, vj: Num, cb: Num, t_order: int) -> Num:
-        """F_c on jets of order t_order of the reference too."""
+    def force(qj: Num, vj: Num, cb: Num, t_order: int) -> tuple[Num, int]:
+        """F_c on jets of order t_order of the reference too, limited; and which limit acted."""
         def ref_jet(k: int) -> Num:
             return [Jet(qd[k][i], qd[k + 1][i], 0.5 * qd[k + 2][i]) if t_order else qd[k][i] for i in range(3)]
 
         if payload:
-            return compensate(payload_force(eq, K, sigma, qj, vj, ref_jet(0), P))
-        return compensate(uav_force(eq, K, sigma, qj, vj, cb, ref_jet(0), ref_jet(1), ref_jet(2), P))
+            return limited(compensate(payload_force(eq, K, sigma, qj, vj, ref_jet(0), P)), limits)
+        return limited(compensate(uav_force(eq, K, sigma, qj, vj, cb, ref_jet(0), ref_jet(1), ref_jet(2), P)), limits)
 
     def compensate(Fc: Num) -> Num:
         """With K.compensate the force cancels the disturbance it is told: F_c − m d."""
@@ -402,7 +432,7 @@ def control(params: Any, gains: Any, x: Num, qd: Num, psi: Num = (0.0, 0.0, 0.0)
         return [F * e[0] / P[0] + d[0], F * e[1] / P[0] + d[1], F * e[2] / P[0] - P[3] + d[2]]
 
     chi1 = [q[i] - qd[0][i] for i in range(3)]
-    Fc0 = force(list(q), list(qdot), list(chibar), 0)
+    Fc0, bits = force(list(q), list(qdot), list(chibar), 0)
     F0, theta0 = attitude_command(Fc0, psi[0])
     if payload:
         xi1, xi2 = list(x[blocks["xi1"]]), list(x[blocks["xi2"]])
@@ -418,16 +448,16 @@ def control(params: Any, gains: Any, x: Num, qd: Num, psi: Num = (0.0, 0.0, 0.0)
     cb_j = [Jet(chibar[i], chi1[i]) for i in range(3)]
     ref1 = [[Jet(qd[k][i], qd[k + 1][i]) for i in range(3)] for k in range(3)]
     if payload:
-        Fc1 = compensate(payload_force(eq, K, sigma, xi1_j[0:3], xi2_j[0:3], ref1[0], P))
+        Fc1 = limited(compensate(payload_force(eq, K, sigma, xi1_j[0:3], xi2_j[0:3], ref1[0], P)), limits)[0]
     else:
-        Fc1 = compensate(uav_force(eq, K, sigma, xi1_j, xi2_j, cb_j, ref1[0], ref1[1], ref1[2], P))
+        Fc1 = limited(compensate(uav_force(eq, K, sigma, xi1_j, xi2_j, cb_j, ref1[0], ref1[1], ref1[2], P)), limits)[0]
     F1, _ = attitude_command(Fc1, Jet(psi[0], psi[1]))
     a1 = translational_accel(xi1_j, xi2_j, F1, Th_j)
     # second-order jets of the translational state, then Θ_c on them
     xi1_2 = [Jet(xi1[k], xi2[k], 0.5 * a0[k]) for k in range(n)]
     xi2_2 = [Jet(xi2[k], a0[k], 0.5 * a1[k].c1) for k in range(n)]
     cb_2 = [Jet(chibar[i], chi1[i], 0.5 * (qdot[i] - qd[1][i])) for i in range(3)]
-    Fc2 = force(xi1_2[0:3], xi2_2[0:3], cb_2, 2)
+    Fc2 = force(xi1_2[0:3], xi2_2[0:3], cb_2, 2)[0]
     _, theta2 = attitude_command(Fc2, psi_jet())
 
     out = Commands()
@@ -442,6 +472,7 @@ def control(params: Any, gains: Any, x: Num, qd: Num, psi: Num = (0.0, 0.0, 0.0)
     out.tau_hat = homogeneous_pd(e, Thetadot - out.dtheta_c, K)
     out.tau = input_transformation(np.asarray(Theta), Thetadot, out.ddtheta_c, out.tau_hat, J)
     out.dchibar = np.array(chi1) if eq == 31 else np.zeros(3)
+    out.limited = bits
     return out
 
 
@@ -455,8 +486,9 @@ def closed_loop(cfg: Config, t: float, x: Num, feedforward: tuple[str, ...] = FE
     blocks = spec.state_slices(payload)
     n_plant = spec.N_PAYLOAD_STATE if payload else spec.N_UAV_STATE
     qd, psi = reference_at(cfg.trajectory, t)
-    c = control(cfg.params, cfg.gains, x[:n_plant], qd, psi, x[n_plant:], cfg.disturbance, feedforward)
+    c = control(cfg.params, cfg.gains, x[:n_plant], qd, psi, x[n_plant:], cfg.disturbance, feedforward, cfg.limits)
     F = min(c.F, cfg.thrust_max) if cfg.thrust_max > 0 else c.F
+    c.dchibar = held_rate(c.dchibar, c.limited, F < c.F)
     tau = np.array([np.clip(c.tau[i], -m, m) if m > 0 else c.tau[i] for i, m in enumerate(cfg.torque_max)])
     d = np.asarray(cfg.disturbance, float)
     Theta, w = x[blocks["Theta"]], x[blocks["omega"]]
@@ -716,7 +748,7 @@ def simulate_flight(cfg: Config, x0: Num, dt: float, n_steps: int) -> Num:
 
     def command(t: float, seen: Num, chibar: Num) -> Num:
         qd, psi = reference_at(cfg.trajectory, t)
-        c = control(believed, gains, seen, qd, psi, chibar, told)
+        c = control(believed, gains, seen, qd, psi, chibar, told, limits=cfg.limits)
         if cfilter is not None:  # the attitude loop on the filtered command, no model derivatives
             Theta, w = seen[blocks["Theta"]], seen[blocks["omega"]]
             c.theta_c, c.dtheta_c, c.ddtheta_c = cfilter.step(c.theta_c)
@@ -728,6 +760,7 @@ def simulate_flight(cfg: Config, x0: Num, dt: float, n_steps: int) -> Num:
                                          np.asarray(believed.J, float))
         F = min(c.F, cfg.thrust_max) if cfg.thrust_max > 0 else c.F
         tau = np.array([np.clip(c.tau[i], -m, m) if m > 0 else c.tau[i] for i, m in enumerate(cfg.torque_max)])
+        c.dchibar = held_rate(c.dchibar, c.limited, F < c.F)
         rotors = None
         if B is not None:
             rotors = np.linalg.solve(B, np.concatenate([[F], tau]))
