@@ -187,7 +187,7 @@ def controller_outputs() -> dict[str, str]:
         family = spec.controller(equation).family
         files.update(codegen.generate([step], step.name(), step.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(step, equation, saturation, True),
-                                      composed_of=(command, inner, controllers.step_wiring(family, limited))))
+                                      composed_of=(command, inner, controllers.step_wiring(family))))
         files.update(codegen.generate([command], command.name(), command.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(command, equation, saturation, False)))
         files.update(codegen.generate([position], position.name(), position.name(), source, kernel=True,

@@ -496,8 +496,7 @@ def _body(code: str) -> tuple[int, int, list[str]]:
 
 
 def composed_step(step_c: str, command_c: str, attitude_c: str, command_args: dict[int, int],
-                  attitude_args: dict[tuple[int, int], str], attitude_res: dict[int, int],
-                  command_res: dict[int, int] | None = None) -> str:
+                  attitude_args: dict[tuple[int, int], str], attitude_res: dict[int, int]) -> str:
     """The one-call step's C: the position loop's statements, then the attitude loop's reading the commands the
     position loop stored, with every statement whose value an earlier one already computed dropped (the
     trigonometry of Θ, Θ̇ = Π ω). Each output is then the very arithmetic of the split loops, so the same bits
@@ -507,8 +506,7 @@ def composed_step(step_c: str, command_c: str, attitude_c: str, command_args: di
     All three texts have been through the text passes (step_c for its wrapper alone); command_args renumbers the
     position loop's arguments for the step's, attitude_args gives each attitude argument (index, entry) the
     step's C expression: "arg[0][10]" or "res" for the command the position loop stores there (the same
-    index), attitude_res renumbers its results and command_res the position loop's that the step returns
-    elsewhere (the limited kernels' flag, after the torques)."""
+    index), attitude_res renumbers its results."""
     c_first, c_last, c_lines = _body(command_c)
     a_first, a_last, a_lines = _body(attitude_c)
     command = c_lines[c_first:c_last]
@@ -536,13 +534,7 @@ def composed_step(step_c: str, command_c: str, attitude_c: str, command_args: di
                                 f"{attitude_res[int(m.group(2))]}]", line)
         return _GUARDED_ARG_RE.sub(attitude_arg, line)
 
-    def command_store(line: str) -> str:
-        return re.sub(r"^(\s*if \(res\[)(\d+)(\]!=0\) res\[)\d+\]",
-                      lambda m: f"{m.group(1)}{moved.get(int(m.group(2)), int(m.group(2)))}{m.group(3)}"
-                                f"{moved.get(int(m.group(2)), int(m.group(2)))}]", line)
-
-    moved = command_res or {}
-    merged = [command_store(_GUARDED_ARG_RE.sub(position, line)) for line in command]
+    merged = [_GUARDED_ARG_RE.sub(position, line) for line in command]
     merged += [renamed(line) for line in a_lines[a_first:a_last]]
 
     declarations, statements = [], []

@@ -106,24 +106,29 @@ def command_kernel(family: str, equation: int, saturation: str, limited: bool = 
     assert not ca.depends_on(dtheta_c, ca.vertcat(reference("d4qd"), reference("ddpsi_c"))), "Θ̇_c: order"
     ddtheta_c = ca.jtimes(dtheta_c, z, zdot)
 
-    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar, *([bits] if limited else []))])
+    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar, *limited_outs(limited, bits if limited else None))])
     return ca.Function(command_name(family, equation, saturation, limited), [x, chibar, ref, d_known, p,
                                                                              gains_of(limited)], outs,
                        ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT + limited_out(limited), KERNEL_OPTIONS)
 
 
 def limited_out(limited: bool) -> list[str]:
-    """The limited kernels' last output: which projection acted (usps.spec.LIMITED_BITS)."""
-    return [LIMITED_OUT] if limited else []
+    """The limited position loops' last outputs: no torques (empty), then which projection acted
+    (usps.spec.LIMITED_BITS), at the index it has in the whole step, so the caller's result pointers are the same."""
+    return [*TORQUE_OUT, LIMITED_OUT] if limited else []
+
+
+def limited_outs(limited: bool, bits: Any) -> list[Any]:
+    return [ca.SX(0, 1), ca.SX(0, 1), bits] if limited else []
 
 
 def position_kernel(command: Function, family: str, equation: int, saturation: str, limited: bool = False) -> Function:
     """The position loop without Θ_c's derivatives (returned as 0): for a command filter that makes its own
     (derive/estimators.py). The same expressions as the command kernel's F_c, F, Θ_c and χ̄̇, without the AD."""
     x = dynamics.x_payload if family == "payload" else dynamics.x_uav
-    Fc, F, theta_c, _, _, dchibar, *bits = command(x, chibar, ref, d_known, p, gains_of(limited))
+    Fc, F, theta_c, _, _, dchibar, *rest = command(x, chibar, ref, d_known, p, gains_of(limited))
     zero = ca.SX.zeros(3)
-    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, zero, zero, dchibar, *bits)])
+    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, zero, zero, dchibar, *rest)])
     return ca.Function(position_name(family, equation, saturation, limited), [x, chibar, ref, d_known, p,
                                                                               gains_of(limited)], outs,
                        ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT + limited_out(limited), KERNEL_OPTIONS)
@@ -138,13 +143,13 @@ def step_kernel(command: Function, attitude: Function, family: str, equation: in
     k = gains_of(limited)
     cmd = command(x, chibar, ref, d_known, p, k)
     torque = attitude(x[blocks["Theta"]], x[blocks["omega"]], cmd[2], cmd[3], cmd[4], Jd, gains)
-    outs = ca.cse([ca.densify(o) for o in (*cmd[:len(COMMAND_OUT)], *torque, *cmd[len(COMMAND_OUT):])])
+    outs = ca.cse([ca.densify(o) for o in (*cmd[:len(COMMAND_OUT)], *torque, *cmd[len(COMMAND_OUT) + 2:])])
     return ca.Function(kernel_name(family, equation, saturation, limited), [x, chibar, ref, d_known, p, Jd, k], outs,
-                       ["x", "chibar", "r", "d", "p", "J", "k"], COMMAND_OUT + TORQUE_OUT + limited_out(limited),
-                       KERNEL_OPTIONS)
+                       ["x", "chibar", "r", "d", "p", "J", "k"],
+                       COMMAND_OUT + TORQUE_OUT + ([LIMITED_OUT] if limited else []), KERNEL_OPTIONS)
 
 
-def step_wiring(family: str, limited: bool = False) -> dict[str, Any]:
+def step_wiring(family: str) -> dict[str, Any]:
     """How the one-call step's C is the two loops' (derive/codegen.py composed_step): the position loop's
     arguments (x, χ̄, r, d, p, k) in the step's (x, χ̄, r, d, p, J, k), each attitude argument (Θ, ω, Θ_c, Θ̇_c, Θ̈_c,
     J, k) as the step reads it, and the attitude results (τ̂, τ) after the commands."""
@@ -160,7 +165,7 @@ def step_wiring(family: str, limited: bool = False) -> dict[str, Any]:
     wiring.update({(6, k): f"arg[6][{k}]" for k in range(spec.N_GAINS)})
     n = len(COMMAND_OUT)
     return {"command_args": {0: 0, 1: 1, 2: 2, 3: 3, 4: 4, 5: 6}, "attitude_args": wiring,
-            "attitude_res": {0: n, 1: n + 1}, "command_res": {n: n + len(TORQUE_OUT)} if limited else {}}
+            "attitude_res": {0: n, 1: n + 1}}
 
 
 def attitude_kernel() -> Function:
@@ -228,7 +233,7 @@ def _entries(names: tuple[str, ...], width: int = 3) -> str:
 
 def _doc(lines: list[str], f: Function, inputs: list[tuple[str, str]], outputs_of: str) -> str:
     io = ["", "Inputs:", *(f"  {name:<12} {what}" for name, what in inputs), f"Outputs ({outputs_of}, in order):",
-          "  " + ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}]" if f.size1_out(i) > 1 else f.name_out(i)
+          "  " + ", ".join(f"{f.name_out(i)}[{f.size1_out(i)}]" if f.size1_out(i) != 1 else f.name_out(i)
                            for i in range(f.n_out()))]
     return "/*\n" + "".join(f" * {line}".rstrip() + "\n" for line in lines + io) + " */\n"
 

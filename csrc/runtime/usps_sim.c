@@ -868,6 +868,97 @@ int usps_sim_advance(usps_sim_state* s, int n_steps, usps_real* x, usps_real* au
   return r.status;
 }
 
+/* The command of the run's current control tick replaced before it acts (usps_sim.h). */
+static int run_command(run_state* r, int mode, const usps_real* u) {
+  flight_loop* lp = &r->lp;
+  const usps_flight* f = &lp->cfg->flight;
+  int i, k, status, depth = f->delay_periods + 1;
+  command next;
+  if (lp->ticks == 0 || r->step % lp->ticks != 0) return USPS_E_CONFIG;
+  for (i = 0; i < (mode == USPS_COMMAND_ROTORS ? USPS_N_ROTORS : 4); ++i) {
+    if (!usps_isfinite(u[i])) return USPS_E_NONFINITE;
+  }
+  k = r->step / lp->ticks;
+  next = lp->queue[k % depth];
+  switch (mode) {
+    case USPS_COMMAND_WRENCH:
+    case USPS_COMMAND_RESIDUAL:
+      next.c.F = mode == USPS_COMMAND_WRENCH ? u[0] : next.c.F + u[0];
+      for (i = 0; i < 3; ++i) next.c.tau[i] = mode == USPS_COMMAND_WRENCH ? u[1 + i] : next.c.tau[i] + u[1 + i];
+      if (next.c.F < 0) next.c.F = USPS_R(0.0); /* rotors push */
+      break;
+    case USPS_COMMAND_ROTORS:
+      if (!f->actuators) return USPS_E_CONFIG;
+      for (i = 0; i < USPS_N_ROTORS; ++i) {
+        if (!(u[i] >= 0) || !(u[i] <= f->quad.rotor_thrust_max)) return USPS_E_CONFIG;
+      }
+      status = usps_wrench_of(&f->quad, u, &next.c.F, next.c.tau);
+      if (status != USPS_OK) return status;
+      break;
+    default:
+      return USPS_E_CONFIG;
+  }
+  status = command_of(lp->cfg, &next);
+  if (status != USPS_OK) return status;
+  lp->queue[k % depth] = next;
+  if (k == 0) {
+    for (i = 1; i < depth; ++i) lp->queue[i] = next;
+    if (lp->lag) for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = next.rotors.thrust[i];
+  }
+  return derivative(lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux);
+}
+
+int usps_sim_command(usps_sim_state* s, int mode, const usps_real* u) {
+  run_state r;
+  int status;
+  if (s == NULL || u == NULL) return USPS_E_NULL;
+  memcpy(&r, s, sizeof r);
+  if (r.lp.cfg == NULL) return USPS_E_CONFIG;
+  if (r.status != USPS_OK) return r.status;
+  status = run_command(&r, mode, u);
+  if (status == USPS_OK) memcpy(s, &r, sizeof r);
+  return status;
+}
+
+int usps_sim_hold(void* ctx, usps_real t, usps_real h, const usps_real* x_measured, const usps_real* chibar,
+                  usps_control* out) {
+  static const usps_control zero;
+  (void)ctx;
+  (void)t;
+  (void)h;
+  (void)x_measured;
+  (void)chibar;
+  *out = zero;
+  return USPS_OK;
+}
+
+int usps_sim_step_many(usps_sim_state* s, int n, int mode, const usps_real* u, int n_steps, usps_real* x, int n_x,
+                       usps_real* aux, usps_real* t, int* status) {
+  run_state r;
+  int i, j, k;
+  if (s == NULL || u == NULL || x == NULL || status == NULL) return USPS_E_NULL;
+  if (n < 0 || n_steps < 0 || n_x < 1 || n_x > USPS_MAX_EXT) return USPS_E_CONFIG;
+  for (j = 0; j < n; ++j) {
+    if (status[j] < 0) continue; /* the caller's: leave this run alone */
+    memcpy(&r, &s[j], sizeof r);
+    if (r.lp.cfg == NULL || r.lp.n_x != n_x) {
+      status[j] = USPS_E_CONFIG;
+      continue;
+    }
+    if (r.status == USPS_OK) {
+      int refused = run_command(&r, mode, u + 4 * j);
+      if (refused != USPS_OK) r.status = refused;
+    }
+    for (k = 0; k < n_steps && r.status == USPS_OK; ++k) r.status = run_step(&r);
+    memcpy(&s[j], &r, sizeof r);
+    for (i = 0; i < n_x; ++i) x[j * n_x + i] = r.xe[i];
+    if (aux != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux[j * USPS_N_LOG + i] = r.aux[i];
+    if (t != NULL) t[j] = (usps_real)r.step * r.dt;
+    status[j] = r.status;
+  }
+  return USPS_OK;
+}
+
 /* The paper's ideal loop's x' (no part of the flight-like loop on), through the one state derivative. */
 int usps_sim_derivative(const usps_sim_config* cfg, usps_real t, const usps_real* x, usps_real* xdot, usps_real* log) {
   flight_loop lp;

@@ -38,6 +38,7 @@ _API = {
     "Noise": ("usps.settings.flight", "Noise"),
     "Actuators": ("usps.settings.flight", "Actuators"),
     "Estimator": ("usps.settings.flight", "Estimator"),
+    "Limits": ("usps.settings.flight", "Limits"),
     "Commands": ("usps.settings.flight", "Commands"),
     "UspsError": ("usps.validate", "UspsError"),
     "CError": ("usps.core.bindings", "CError"),

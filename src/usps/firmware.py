@@ -166,12 +166,13 @@ def text_size(elf: pathlib.Path) -> int:
     return int(run(["arm-none-eabi-size", "-A", elf]).split(".text")[1].split()[0])
 
 
-def link_probe(out: pathlib.Path, name: str, program: str, single: bool, with_call: bool) -> pathlib.Path:
+def link_probe(out: pathlib.Path, name: str, program: str, single: bool, with_call: bool,
+               defines: tuple[str, ...] = ()) -> pathlib.Path:
     src = out / f"{name}.c"
     src.write_text(program)
     elf = out / f"{name}_{int(with_call)}.elf"
     sources = [FIRMWARE / "startup.S", src] + sorted(GENERATED.glob("*.c"))
-    run([CC, *MCU, *STRICT, *SECTIONS, *precision_flags(single), "-DUSPS_ONLY_CONTROLLER=18",
+    run([CC, *MCU, *STRICT, *SECTIONS, *precision_flags(single), "-DUSPS_ONLY_CONTROLLER=18", *defines,
          f"-DWITH_CALL={int(with_call)}", f"-I{GENERATED}", *sources, *LINK, *LIBS, "-o", elf])
     return elf
 
@@ -184,15 +185,16 @@ def own_symbols(objs: list[pathlib.Path]) -> set[str]:
     return names
 
 
-def flash_of(out: pathlib.Path, name: str, program: str, single: bool, own: set[str]) -> tuple[int, int]:
+def flash_of(out: pathlib.Path, name: str, program: str, single: bool, own: set[str],
+             defines: tuple[str, ...] = ()) -> tuple[int, int]:
     """(flash of our code, flash incl. libm) that one call pulls in.
 
     Our code: sizes of the linked symbols defined in generated/ objects; with libm: .text of a program
     with the call minus the same program without it.
     """
-    elf = link_probe(out, name, program, single, True)
+    elf = link_probe(out, name, program, single, True, defines)
     with_call = text_size(elf)
-    without = text_size(link_probe(out, name, program, single, False))
+    without = text_size(link_probe(out, name, program, single, False, defines))
     ours = 0
     for line in run(["arm-none-eabi-nm", "-S", "-t", "d", "--defined-only", elf]).splitlines():
         parts = line.split()
@@ -259,11 +261,13 @@ def build_all(out: pathlib.Path) -> dict[str, Any]:
         elf = build_example(d, single)
         ex = run_example(elf)
         own = own_symbols(objs)
-        control_own, control_total = flash_of(d, "control_only", CONTROL_ONLY, single, own)
+        # the paper's step, and the same with [limits] (each build links its kernels only)
+        control_own, control_total = flash_of(d, "control_only", CONTROL_ONLY, single, own, ("-DUSPS_WITHOUT_LIMITS",))
+        limited_own, _ = flash_of(d, "control_limited", CONTROL_ONLY, single, own, ("-DUSPS_ONLY_LIMITED",))
         sim_own, sim_total = flash_of(d, "sim_only", SIM_ONLY, single, own)
         report[precision] = {
             "object_problems": check_objects(objs, single),
-            "control_flash": control_own, "control_flash_with_libm": control_total,
+            "control_flash": control_own, "control_flash_with_libm": control_total, "limited_flash": limited_own,
             "sim_flash": sim_own, "sim_flash_with_libm": sim_total,
             "stack_static": {f: su[f][0] for f in ("usps_control_payload", "control_eval", "usps_sim_run", "integrate",
                                                     "usps_sim_derivative") if f in su},
@@ -280,6 +284,8 @@ def write_report(report: dict[str, Any], out: pathlib.Path) -> None:
              "| | double | single | budget (single) |", "|---|---|---|---|"]
     for key, label, budget in (("control_flash", "flash of one controller step (B, generated code)", "control_flash"),
                                ("control_flash_with_libm", "... with the libm it pulls in (B)", None),
+                               ("limited_flash", "flash of one controller step with [limits] (B, generated code)",
+                                "control_flash"),
                                ("sim_flash", "flash of one simulator step (B, generated code)", None),
                                ("sim_flash_with_libm", "... with the libm it pulls in (B)", None)):
         lines.append(f"| {label} | {report['double'][key]} | {s[key]} | {BUDGET.get(budget, '') if budget else ''} |")
