@@ -67,7 +67,7 @@ fuzz: toolchain deps
 # benchmarks against the peers (SymForce C++, CasADi): out/bench.md, out/bench.json (not part of make test)
 bench: toolchain deps
 	@dpkg -s libeigen3-dev >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends libeigen3-dev >/dev/null; }
-	$(PY) -m pip install --quiet 'symforce==0.12.0'
+	$(PY) -m pip install --quiet 'symforce==0.12.0' '.[test,bench]'
 	$(PY) tests/bench/bench.py
 
 # sdist and wheel in dist/, the wheel repaired to a manylinux tag in dist/wheelhouse/ (auditwheel, patchelf)

@@ -36,6 +36,7 @@ nav:
       - Estimators: estimators.md
       - Driving the controller from your loop: external-loops.md
       - Sweeps: sweeps.md
+      - Gymnasium environments: gym.md
       - Firmware integration and the C API: firmware.md
   - Reference:
       - Settings: settings.md

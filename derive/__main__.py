@@ -183,7 +183,7 @@ def controller_outputs() -> dict[str, str]:
     source = "derive/controllers.py, derive/equations.py"
     files = codegen.generate([inner], inner.name(), inner.name(), source, doc=controllers.attitude_doc(inner),
                              kernel=True)
-    for (equation, saturation, limited), (step, command, position) in by_key.items():
+    for (equation, saturation, _), (step, command, position) in by_key.items():
         family = spec.controller(equation).family
         files.update(codegen.generate([step], step.name(), step.name(), source, kernel=True,
                                       doc=controllers.kernel_doc(step, equation, saturation, True),

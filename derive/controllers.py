@@ -106,7 +106,8 @@ def command_kernel(family: str, equation: int, saturation: str, limited: bool = 
     assert not ca.depends_on(dtheta_c, ca.vertcat(reference("d4qd"), reference("ddpsi_c"))), "Θ̇_c: order"
     ddtheta_c = ca.jtimes(dtheta_c, z, zdot)
 
-    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar, *limited_outs(limited, bits if limited else None))])
+    extra = limited_outs(limited, bits if limited else None)
+    outs = ca.cse([ca.densify(o) for o in (Fc, F, theta_c, dtheta_c, ddtheta_c, dchibar, *extra)])
     return ca.Function(command_name(family, equation, saturation, limited), [x, chibar, ref, d_known, p,
                                                                              gains_of(limited)], outs,
                        ["x", "chibar", "r", "d", "p", "k"], COMMAND_OUT + limited_out(limited), KERNEL_OPTIONS)

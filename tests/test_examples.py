@@ -48,3 +48,15 @@ def test_sweep_gains(tmp_path):
 @pytest.mark.slow
 def test_external_loop():
     assert "final position" in run_module("external_loop")
+
+
+def test_gym_policies():
+    pytest.importorskip("gymnasium")
+    from usps.examples import gym_policies
+
+    r_total, r_steps, r_status = gym_policies.episode("random")
+    p_total, p_steps, p_status = gym_policies.episode("residual")
+    # the random wrench leaves the model's domain early; the residual around (18) flies the whole episode
+    assert r_status != "USPS_OK" and r_steps < p_steps == int(gym_policies.DURATION * 100)
+    assert p_status == "USPS_OK" and p_total > r_total
+    assert "residual policy" in run_module("gym_policies")

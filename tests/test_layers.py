@@ -15,7 +15,8 @@ SRC = pathlib.Path(__file__).resolve().parents[1] / "src"
 LAYERS = {"usps.spec": 0, "usps.validate": 0, "usps.files": 0, "usps._version": 0, "usps.export_c": 0,
           "usps.settings": 1, "usps.convert": 1, "usps.px4": 1, "usps.core": 2, "usps._cusps": 2,
           "usps._cusps_single": 2,
-          "usps.sim": 3, "usps.analysis": 4, "usps.cli": 5, "usps.firmware": 5, "usps.pil": 5, "usps.examples": 6,
+          "usps.sim": 3, "usps.analysis": 4, "usps.cli": 5, "usps.firmware": 5, "usps.pil": 5, "usps.gym": 5,
+          "usps.examples": 6,
           "usps": 6}
 
 

@@ -225,7 +225,11 @@ static int observe(const usps_sim_config* cfg, int has_payload, usps_real t, con
     usps_real s = usps_fmax(usps_fabs(x[USPS_P_G1]), usps_fabs(x[USPS_P_G2]));
     if (s > st->max_swing) st->max_swing = s;
     if (cfg->stop_on_slack && !(aux[USPS_LOG_TENSION] > 0)) return USPS_E_SLACK;
+    /* the model's domain ends the run whatever commands it (an external controller, an environment's action):
+     * Assumption 1 and the singularity of Pi, the guards the controller applies to what it is given */
+    if (!(s < USPS_SWING_LIMIT)) return USPS_E_SWING;
   }
+  if (!(usps_fabs(x[has_payload ? USPS_P_THETA : USPS_U_THETA]) < USPS_PITCH_LIMIT)) return USPS_E_PITCH;
   if (position_error(x, aux) > st->settle_tol) st->t_settle = t;
   return USPS_OK;
 }
@@ -922,13 +926,15 @@ int usps_sim_command(usps_sim_state* s, int mode, const usps_real* u) {
 
 int usps_sim_hold(void* ctx, usps_real t, usps_real h, const usps_real* x_measured, const usps_real* chibar,
                   usps_control* out) {
-  static const usps_control zero;
-  (void)ctx;
   (void)t;
   (void)h;
   (void)x_measured;
   (void)chibar;
-  *out = zero;
+  if (ctx != NULL) {
+    *out = *(const usps_control*)ctx;
+  } else {
+    memset(out, 0, sizeof *out); /* IEEE 754: all-zero bits are 0.0 */
+  }
   return USPS_OK;
 }
 
@@ -955,6 +961,85 @@ int usps_sim_step_many(usps_sim_state* s, int n, int mode, const usps_real* u, i
     if (aux != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux[j * USPS_N_LOG + i] = r.aux[i];
     if (t != NULL) t[j] = (usps_real)r.step * r.dt;
     status[j] = r.status;
+  }
+  return USPS_OK;
+}
+
+/* What an agent sees of run r after its tick (usps.gym): the measured plant state, q - q_d, q' - q_d'. */
+static int env_observe(const run_state* r, float* obs) { /* float: what learners take */
+  const flight_loop* lp = &r->lp;
+  usps_reference ref;
+  int i, v = lp->has_payload ? USPS_P_VQX : USPS_U_VQX;
+  int status = usps_trajectory_eval(&lp->cfg->traj, (usps_real)r->step * r->dt, &ref);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < lp->n_plant; ++i) obs[i] = (float)r->aux[USPS_LOG_MEASURED + i];
+  for (i = 0; i < 3; ++i) {
+    obs[lp->n_plant + i] = (float)(r->aux[USPS_LOG_MEASURED + i] - ref.qd[i]);
+    obs[lp->n_plant + 3 + i] = (float)(r->aux[USPS_LOG_MEASURED + v + i] - ref.dqd[i]);
+  }
+  return USPS_OK;
+}
+
+/* The reward of usps.gym (docs/gym.md) on the true state: alive - tracking |p - p_d| - swing |gamma|^2 - effort
+ * |a - a_hover|^2, p the payload (p_d = q_d - l e_z) or the UAV. */
+static usps_real env_reward(const run_state* r, const usps_env* e, const usps_real* a) {
+  const usps_real* x = r->xe;
+  usps_real err[3], effort = USPS_R(0.0), swing = USPS_R(0.0);
+  int i;
+  for (i = 0; i < 3; ++i) err[i] = x[i] - r->aux[USPS_LOG_QD + i];
+  if (r->lp.has_payload) {
+    usps_real l = r->lp.cfg->params.l, g1 = x[USPS_P_G1], g2 = x[USPS_P_G2];
+    err[0] += l * usps_sin(g1) * usps_cos(g2);
+    err[1] += l * usps_sin(g2);
+    err[2] += l - l * usps_cos(g1) * usps_cos(g2);
+    swing = g1 * g1 + g2 * g2;
+  }
+  for (i = 0; i < 4; ++i) effort += (a[i] - e->a_hover[i]) * (a[i] - e->a_hover[i]);
+  return e->weights[0] - e->weights[1] * usps_sqrt(err[0] * err[0] + err[1] * err[1] + err[2] * err[2]) -
+         e->weights[2] * swing - e->weights[3] * effort;
+}
+
+int usps_env_observe(const usps_sim_state* s, float* obs, int n_obs) {
+  run_state r;
+  if (s == NULL || obs == NULL) return USPS_E_NULL;
+  memcpy(&r, s, sizeof r);
+  if (r.lp.cfg == NULL || r.lp.n_plant + 6 != n_obs) return USPS_E_CONFIG;
+  return env_observe(&r, obs);
+}
+
+int usps_env_step(usps_sim_state* s, int n, const usps_env* e, const usps_real* action, float* obs, int n_obs,
+                  usps_real* reward, int* status, int* truncated, usps_real* t) {
+  run_state r;
+  usps_real a[4], u[4];
+  int i, j, k;
+  if (s == NULL || e == NULL || action == NULL || obs == NULL || reward == NULL || status == NULL ||
+      truncated == NULL) {
+    return USPS_E_NULL;
+  }
+  if (n < 0 || e->ticks < 1 || !(e->duration > 0)) return USPS_E_CONFIG;
+  for (j = 0; j < n; ++j) {
+    if (status[j] < 0) continue; /* the caller's: leave this run alone */
+    memcpy(&r, &s[j], sizeof r);
+    if (r.lp.cfg == NULL || r.lp.n_plant + 6 != n_obs) {
+      status[j] = USPS_E_CONFIG;
+      continue;
+    }
+    for (i = 0; i < 4; ++i) {
+      usps_real v = action[4 * j + i];
+      a[i] = v < USPS_R(-1.0) ? USPS_R(-1.0) : v > USPS_R(1.0) ? USPS_R(1.0) : v; /* NaN stays NaN: refused */
+      u[i] = a[i] * e->scale[i] + e->offset[i];
+    }
+    if (r.status == USPS_OK) {
+      int refused = run_command(&r, e->mode, u);
+      if (refused != USPS_OK) r.status = refused;
+    }
+    for (k = 0; k < e->ticks && r.status == USPS_OK; ++k) r.status = run_step(&r);
+    memcpy(&s[j], &r, sizeof r);
+    if (env_observe(&r, obs + (size_t)j * (size_t)n_obs) != USPS_OK && r.status == USPS_OK) r.status = USPS_E_CONFIG;
+    reward[j] = env_reward(&r, e, a);
+    status[j] = r.status;
+    truncated[j] = r.status == USPS_OK && (usps_real)r.step * r.dt >= e->duration - USPS_R(0.5) * e->period;
+    if (t != NULL) t[j] = (usps_real)r.step * r.dt;
   }
   return USPS_OK;
 }

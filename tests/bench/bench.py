@@ -364,6 +364,75 @@ def sweep_engines():
             "estimate_1e7_on_100_cores_s": 1e7 / (runs / wall["dask"] / cores) / 100}
 
 
+# --- 7. Gymnasium environments against RotorPy's simulator step --------------------------------------------
+
+ROTORPY_BATCHED_FPS = 60_000  # RotorPy's published batched simulator figure, frames/s on one CPU thread
+
+
+def gym_envs(rounds=5):
+    """Frames per second: RotorPy 3.0's Multirotor.step at a 100 Hz frame (Crazyflie, motor-speed commands at
+    hover; its own Gymnasium env needs torch), usps/PayloadHover-v0 through gymnasium.make (fig2a, wrench, a
+    100 Hz tick) and the vector entry point with 1024 envs; the three interleaved, rounds times."""
+    import gymnasium
+    from rotorpy.vehicles.crazyflie_params import quad_params
+    from rotorpy.vehicles.multirotor import Multirotor
+
+    import usps.gym  # noqa: F401
+
+    vehicle = Multirotor(quad_params)
+    state = dict(vehicle.initial_state)
+    hover = {"cmd_motor_speeds": np.full(4, 1788.53)}
+    env = gymnasium.make("usps/PayloadHover-v0")
+    envs = gymnasium.make_vec("usps/PayloadHover-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+    threads = envs.unwrapped._runs.threads if hasattr(envs, "unwrapped") else envs._runs.threads
+    a1, a_n = np.zeros(4, np.float32), np.zeros((1024, 4), np.float32)
+    env.reset(seed=0)
+    envs.reset(seed=0)
+
+    def rotorpy(n=300):
+        nonlocal state
+        t0 = time.perf_counter()
+        for _ in range(n):
+            state = vehicle.step(state, hover, 0.01)
+        return n / (time.perf_counter() - t0)
+
+    def single(n=20000):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            if any(env.step(a1)[2:4]):
+                env.reset()
+        return n / (time.perf_counter() - t0)
+
+    def vector(n=100):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            envs.step(a_n)
+        return 1024 * n / (time.perf_counter() - t0)
+
+    samples = {"rotorpy": [], "single": [], "vector": []}
+    for _ in range(rounds):
+        for name, f in (("rotorpy", rotorpy), ("single", single), ("vector", vector)):
+            samples[name].append(f())
+    env.close()
+    envs.close()
+    ratios = {k: statistics.median(s / r for s, r in zip(samples[k], samples["rotorpy"])) for k in ("single", "vector")}
+    return {"fps": {k: spread(v) for k, v in samples.items()}, "ratio": ratios, "threads": threads}
+
+
+def gym_report(g):
+    f, r = g["fps"], g["ratio"]
+    per_core = f["vector"]["median"] / g["threads"]
+    return (f"## 7. Gymnasium environments against RotorPy\n\nFrames per second at a 100 Hz frame, interleaved, "
+            f"{f['rotorpy']['n']} rounds: RotorPy 3.0 `Multirotor.step` {f['rotorpy']['median']:.0f} "
+            f"[{f['rotorpy']['min']:.0f}–{f['rotorpy']['max']:.0f}]; `usps/PayloadHover-v0` (one env, "
+            f"`gymnasium.make`, its wrappers included) {f['single']['median']:.0f} "
+            f"[{f['single']['min']:.0f}–{f['single']['max']:.0f}], **{r['single']:.0f}×** RotorPy (goal ≥ 200×); "
+            f"the vector entry point, 1024 envs on {g['threads']} threads, {f['vector']['median']:.0f} "
+            f"[{f['vector']['min']:.0f}–{f['vector']['max']:.0f}], **{r['vector']:.0f}×** (goal ≥ 5000×), "
+            f"{per_core:.0f} per thread against RotorPy's published batched {ROTORPY_BATCHED_FPS} on one CPU thread "
+            f"({per_core / ROTORPY_BATCHED_FPS:.1f}×; the moonshot is 10×). Ratios are medians of per-round ratios.\n")
+
+
 def derive_time():
     samples = []
     for _ in range(3):
@@ -387,6 +456,10 @@ def machine():
 
 def main():
     OUT.mkdir(exist_ok=True)
+    if sys.argv[1:] == ["gym"]:  # that section alone: out/bench_gym.md
+        (OUT / "bench_gym.md").write_text(gym_report(gym_envs()))
+        print((OUT / "bench_gym.md").read_text())
+        return
     result = {"machine": machine(), "repeats": REPEATS}
     with tempfile.TemporaryDirectory() as d:
         tmp = pathlib.Path(d)
@@ -404,6 +477,8 @@ def main():
     result["monte_carlo"] = monte_carlo()
     print(f"6. sweeps, {SWEEP_RUNS} runs: threads against Dask ...", file=sys.stderr)
     result["sweep_engines"] = sweep_engines()
+    print("7. Gymnasium environments against RotorPy ...", file=sys.stderr)
+    result["gym"] = gym_envs()
     print("5. make derive ...", file=sys.stderr)
     result["derive_s"] = derive_time()
     (OUT / "bench.json").write_text(json.dumps(result, indent=1) + "\n")
@@ -461,8 +536,8 @@ def report(r):
               f"30 s at dt = 5 ms, batch C API on 2 threads: **{m['wall_s']:.1f} s** wall, {m['converged']} converged. "
               f"Two threads against one on 1000 runs: {m['thread_speedup']:.2f}× (the C call releases the GIL).",
               f"\n## 5. make derive\n\n{d['median']:.1f} s [{d['min']:.1f}–{d['max']:.1f}] over {d['n']} runs.\n",
-              sweep_report(r["sweep_engines"]),
-              "Reproduce: `make bench` (installs SymForce and Eigen for the comparison).\n"]
+              sweep_report(r["sweep_engines"]), gym_report(r["gym"]),
+              "Reproduce: `make bench` (installs SymForce, Eigen and RotorPy for the comparisons).\n"]
     return "\n".join(lines)
 
 
