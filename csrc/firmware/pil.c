@@ -16,8 +16,9 @@
  *   host: Q
  *
  * It first prints where the parts of usps_sim_config sit on this target (the pointers make the layout differ
- * from a 64-bit host's): `pil <offsetof traj> <offsetof traj.waypoints> <offsetof d> <offsetof external>
- * <sizeof usps_waypoints> <usps_real bytes> <payload state entries>`; the host maps its own layout onto it.
+ * from a 64-bit host's, and so does the padding before the 8-byte aligned flight table): `pil <offsetof traj>
+ * <offsetof traj.waypoints> <offsetof d> <offsetof flight> <offsetof external> <sizeof usps_waypoints>
+ * <usps_real bytes> <payload state entries>`; the host maps its own layout onto it.
  */
 #include <stddef.h>
 #include <stdint.h>
@@ -80,9 +81,10 @@ int main(void) {
   SYST_RVR = 0x00FFFFFFu;
   SYST_CVR = 0u;
   SYST_CSR = 0x5u;
-  printf("pil %lx %lx %lx %lx %lx %lx %x\n", (unsigned long)offsetof(usps_sim_config, traj),
+  printf("pil %lx %lx %lx %lx %lx %lx %lx %x\n", (unsigned long)offsetof(usps_sim_config, traj),
          (unsigned long)offsetof(usps_trajectory, waypoints), (unsigned long)offsetof(usps_sim_config, d),
-         (unsigned long)offsetof(usps_sim_config, external), (unsigned long)sizeof(usps_waypoints),
+         (unsigned long)offsetof(usps_sim_config, flight), (unsigned long)offsetof(usps_sim_config, external),
+         (unsigned long)sizeof(usps_waypoints),
          (unsigned long)sizeof(usps_real), USPS_N_PAYLOAD_STATE);
   while (fgets(line, sizeof line, stdin) != NULL) {
     if (line[0] == 'G' || line[0] == 'W') {

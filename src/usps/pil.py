@@ -86,20 +86,25 @@ def _send_config(target: Target, ffi: Any, s: Any) -> None:
     """The host's usps_sim_config in the firmware's layout: the parts without pointers byte for byte (their
     layouts agree, which the firmware's offsets confirm), the waypoint table apart."""
     hello = target.hello
-    if len(hello) != 8 or hello[0] != "pil" or hello[6:] != ["4", f"{spec.N_PAYLOAD_STATE:x}"]:
+    if len(hello) != 9 or hello[0] != "pil" or hello[7:] != ["4", f"{spec.N_PAYLOAD_STATE:x}"]:
         raise RuntimeError(f"not the PIL firmware of this build: {hello}")
-    fw_traj, fw_wp, fw_d, fw_ext, fw_wp_size = (int(h, 16) for h in hello[1:6])
-    off = {name: ffi.offsetof("usps_sim_config", name) for name in ("traj", "d", "external")}
+    fw_traj, fw_wp, fw_d, fw_flight, fw_ext, fw_wp_size = (int(h, 16) for h in hello[1:7])
+    off = {name: ffi.offsetof("usps_sim_config", name) for name in ("traj", "d", "flight", "external")}
     wp = ffi.offsetof("usps_trajectory", "waypoints")
-    # the reference's numbers end where the firmware's pointer starts; the host may pad before its wider pointer
-    padding = wp - fw_wp
-    if (off["traj"], fw_wp_size) != (fw_traj, ffi.sizeof("usps_waypoints")) or \
-            not 0 <= padding < ffi.sizeof("void*") or off["external"] - off["d"] != fw_ext - fw_d:
+    gains_end = ffi.offsetof("usps_sim_config", "gains") + ffi.sizeof("usps_gains")
+    # the reference's numbers end where the firmware's pointer starts, and the reference starts where the gains
+    # end on the target (4-byte alignment there); the host may pad before its wider pointer and before the
+    # reference that holds it
+    pointer = ffi.sizeof("void*")
+    top = ffi.offsetof("usps_sim_config", "stop_on_slack") + ffi.sizeof("int")  # d to stop_on_slack: 4-byte fields
+    if (gains_end, fw_wp_size) != (fw_traj, ffi.sizeof("usps_waypoints")) or \
+            not 0 <= wp - fw_wp < pointer or not 0 <= off["traj"] - gains_end < pointer or \
+            not 0 <= (fw_flight - fw_d) - (top - off["d"]) < 8 or off["external"] - off["flight"] != fw_ext - fw_flight:
         raise RuntimeError(f"the firmware's usps_sim_config differs from the host's beyond its pointers: {hello}")
     raw = bytes(ffi.buffer(s, off["external"]))
-    # params and gains; the reference before its pointer; everything from d to the external controller
-    for start, end, to in ((0, off["traj"], 0), (off["traj"], off["traj"] + fw_wp, fw_traj),
-                           (off["d"], off["external"], fw_d)):
+    # params and gains; the reference before its pointer; d to the limits; the flight table
+    for start, end, to in ((0, gains_end, 0), (off["traj"], off["traj"] + fw_wp, fw_traj),
+                           (off["d"], top, fw_d), (off["flight"], off["external"], fw_flight)):
         for k in range(start, end, CHUNK):
             target.ask(f"G {to + k - start:x} {raw[k:min(k + CHUNK, end)].hex()}")
     table = s.traj.waypoints
