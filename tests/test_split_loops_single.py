@@ -1,6 +1,6 @@
 """The split loops (usps_command_* then usps_attitude) and the init-once form (usps_prepared_*) equal the one-call
 step bit for bit in single precision with a hardware fma: the Cortex-M4F's arithmetic, built on the host (-mfma),
-not only in double."""
+not only in double; with and without [limits]."""
 
 import subprocess
 
@@ -24,13 +24,17 @@ static usps_real uniform(usps_real lo, usps_real hi) {
 
 int main(void) {
   static const int controllers[] = {18, 19, 20, 21, 28, 29, 30, 31};
-  int differ = 0, calls = 0, ci, sat, n, i;
+  int differ = 0, calls = 0, limited = 0, ci, sat, lim, n, i;
   for (ci = 0; ci < 8; ++ci) {
-    for (sat = 0; sat < 2; ++sat) {
+    for (sat = 0; sat < 2; ++sat) for (lim = 0; lim < 2; ++lim) {
       usps_sim_config c;
       int payload = controllers[ci] < 28;
       usps_paper_config(&c, controllers[ci]);
       c.gains.saturation = sat;
+      /* [limits]: a floor near hover and a narrow cone, so that both act on some of the states */
+      c.gains.limits = lim;
+      c.gains.thrust_min = (c.params.m_q + (payload ? c.params.m_p : 0.0f)) * c.params.g;
+      c.gains.tilt_max = 0.1f;
       for (n = 0; n < 200; ++n) {
         usps_real x[USPS_N_PAYLOAD_STATE], chibar[3], d[3];
         usps_reference r;
@@ -61,13 +65,14 @@ int main(void) {
           return 1;
         }
         ++calls;
-        if (!SAME(whole.Fc, cmd.Fc) || !SAME(whole.F, cmd.F) || !SAME(whole.theta_c, cmd.theta_c) ||
+        limited += whole.limited > 0;
+        if (!SAME(whole.limited, cmd.limited) || !SAME(whole.Fc, cmd.Fc) || !SAME(whole.F, cmd.F) || !SAME(whole.theta_c, cmd.theta_c) ||
             !SAME(whole.dtheta_c, cmd.dtheta_c) || !SAME(whole.ddtheta_c, cmd.ddtheta_c) ||
             !SAME(whole.tau_hat, tq.tau_hat) || !SAME(whole.tau, tq.tau) || !SAME(whole, once)) ++differ;
       }
     }
   }
-  printf("%d %d\n", calls, differ);
+  printf("%d %d %d\n", calls, differ, limited);
   return 0;
 }
 """
@@ -85,5 +90,7 @@ def test_split_loops_equal_the_one_call_step_in_single_precision_with_fma(tmp_pa
     probe = subprocess.run(["gcc", "-mfma", "-DUSPS_SINGLE_PRECISION", "-dM", "-E", "-x", "c", "-"], input="",
                            capture_output=True, text=True)
     assert "__FP_FAST_FMAF" in probe.stdout  # the build really takes the fma path
-    calls, differ = map(int, subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split())
-    assert calls == 8 * 2 * 200 and differ == 0, f"{differ} of {calls} split steps differ from the one-call step"
+    calls, differ, limited = map(int, subprocess.run([str(exe)], capture_output=True, text=True,
+                                                     check=True).stdout.split())
+    assert calls == 8 * 2 * 2 * 200 and differ == 0, f"{differ} of {calls} split steps differ from the one-call step"
+    assert limited > 1000  # the [limits] kernels were exercised with the projection acting
