@@ -140,6 +140,8 @@ def test_limited_flag_in_the_log_and_the_simulator_against_reference():
     ref = R.simulate(res.config, res.x[0], 0.01, len(res.t) - 1)
     assert ref.shape == res.x.shape
     assert np.abs(ref - res.x).max() <= 1e-9
+    assert "limited" in res.columns() and "limited" not in paper.columns()  # the CSV's column where limits are on
+    assert np.array_equal(res.columns()["limited"], res.aux[:, col])
 
 
 def test_limits_settings_are_checked():

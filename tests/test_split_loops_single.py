@@ -66,7 +66,8 @@ int main(void) {
         }
         ++calls;
         limited += whole.limited > 0;
-        if (!SAME(whole.limited, cmd.limited) || !SAME(whole.Fc, cmd.Fc) || !SAME(whole.F, cmd.F) || !SAME(whole.theta_c, cmd.theta_c) ||
+        if (!SAME(whole.limited, cmd.limited) || !SAME(whole.Fc, cmd.Fc) || !SAME(whole.F, cmd.F) ||
+            !SAME(whole.theta_c, cmd.theta_c) ||
             !SAME(whole.dtheta_c, cmd.dtheta_c) || !SAME(whole.ddtheta_c, cmd.ddtheta_c) ||
             !SAME(whole.tau_hat, tq.tau_hat) || !SAME(whole.tau, tq.tau) || !SAME(whole, once)) ++differ;
       }

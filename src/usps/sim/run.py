@@ -79,7 +79,8 @@ class Result:
         return self.log("tension")[:, 0]
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The CSV columns: time, state (plant), reference, thrust, torque, commands, tension, status."""
+        """The CSV columns: time, state (plant), reference, thrust, torque, commands, tension, the flight-like
+        loop's and [limits]' columns where they are on, status."""
         cols = {"t": self.t}
         for i, name in enumerate(self.state_names):
             if not name.startswith("chibar") or self.config.gains.equation == 31:
@@ -99,6 +100,8 @@ class Result:
             extra.append("rotor")
         if self.config.wind is not None:
             extra.append("wind")
+        if self.config.limits is not None:
+            extra.append("limited")
         for name in extra:
             for i in range(slices[name].start, slices[name].stop):
                 cols[names[i]] = self.aux[:, i]
