@@ -938,33 +938,6 @@ int usps_sim_hold(void* ctx, usps_real t, usps_real h, const usps_real* x_measur
   return USPS_OK;
 }
 
-int usps_sim_step_many(usps_sim_state* s, int n, int mode, const usps_real* u, int n_steps, usps_real* x, int n_x,
-                       usps_real* aux, usps_real* t, int* status) {
-  run_state r;
-  int i, j, k;
-  if (s == NULL || u == NULL || x == NULL || status == NULL) return USPS_E_NULL;
-  if (n < 0 || n_steps < 0 || n_x < 1 || n_x > USPS_MAX_EXT) return USPS_E_CONFIG;
-  for (j = 0; j < n; ++j) {
-    if (status[j] < 0) continue; /* the caller's: leave this run alone */
-    memcpy(&r, &s[j], sizeof r);
-    if (r.lp.cfg == NULL || r.lp.n_x != n_x) {
-      status[j] = USPS_E_CONFIG;
-      continue;
-    }
-    if (r.status == USPS_OK) {
-      int refused = run_command(&r, mode, u + 4 * j);
-      if (refused != USPS_OK) r.status = refused;
-    }
-    for (k = 0; k < n_steps && r.status == USPS_OK; ++k) r.status = run_step(&r);
-    memcpy(&s[j], &r, sizeof r);
-    for (i = 0; i < n_x; ++i) x[j * n_x + i] = r.xe[i];
-    if (aux != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux[j * USPS_N_LOG + i] = r.aux[i];
-    if (t != NULL) t[j] = (usps_real)r.step * r.dt;
-    status[j] = r.status;
-  }
-  return USPS_OK;
-}
-
 /* What an agent sees of run r after its tick (usps.gym): the measured plant state, q - q_d, q' - q_d'. */
 static int env_observe(const run_state* r, float* obs) { /* float: what learners take */
   const flight_loop* lp = &r->lp;

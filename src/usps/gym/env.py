@@ -45,7 +45,8 @@ class PayloadEnv(gymnasium.Env):
 
     def __init__(self, task: str = "hover", **options: Any) -> None:
         runs.check_options({"task": task, **options}, TASK_IDS.get(task, "usps.gym"))
-        options.pop("threads", None)
+        if "threads" in options:
+            raise UspsError("threads", "steps the vector env's batch; one env runs on the caller's thread")
         self._runs = runs.Runs(1, task=task, threads=1, **options)
         self.observation_space, self.action_space = spaces_of(self._runs)
         self._ended = True

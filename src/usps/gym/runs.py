@@ -1,5 +1,5 @@
 """The batch of runs behind both environments: N flight-like runs of one scenario, each in its own usps_sim_state,
-stepped a control tick at a time by usps_sim_step_many (one C call per thread), and what an agent sees of them.
+stepped a control tick at a time by usps_env_step (one C call per thread), and what an agent sees of them.
 
 The options of an environment are checked here, once, with an error naming the option. The physics is the
 simulator's (the scenario's plant, flight-like tables and actuators); this module only scales actions, reads
@@ -105,9 +105,9 @@ class Runs:
         nominal = self.configure(sc, 0)  # checks the whole configuration once, before any run exists
         self._scales(nominal)
         self.n = n
-        self.threads = min(os.cpu_count() or 1, max(1, n // 64)) if threads is None else int(threads)
-        if isinstance(threads, bool) or self.threads < 1:
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise UspsError("threads", f"must be a whole number >= 1, got {short(threads)}")
+        self.threads = min(os.cpu_count() or 1, max(1, n // 64)) if threads is None else threads
         ffi = self.lib.ffi
         self.n_plant = spec.N_PAYLOAD_STATE if self.payload else spec.N_UAV_STATE
         self.n_obs = self.n_plant + 6
@@ -164,9 +164,8 @@ class Runs:
 
     def _scales(self, cfg: SimConfig) -> None:
         """The action's scale, from the nominal scenario (the same in every episode)."""
-        p = cfg.params
-        hover = (p.m_q + (p.m_p if self.payload else 0.0)) * p.g
-        torque = TORQUE_ACCELERATION * np.asarray(p.J, float)
+        hover = self.m_hover(cfg)
+        torque = TORQUE_ACCELERATION * np.asarray(cfg.params.J, float)
         if self.action_mode == "wrench":
             self.scale = np.concatenate([[THRUST_RANGE * hover / 2], torque])
             self.offset = np.array([THRUST_RANGE * hover / 2, 0.0, 0.0, 0.0])

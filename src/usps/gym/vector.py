@@ -1,5 +1,5 @@
 """N environments in one batch: the vector entry point of both ids (``gymnasium.make_vec(id, num_envs=N,
-vectorization_mode="vector_entry_point")``). One step is one usps_sim_step_many call per thread over a contiguous
+vectorization_mode="vector_entry_point")``). One step is one usps_env_step call per thread over a contiguous
 range of the runs (the GIL released); Gymnasium's next-step autoreset: the step after an episode ends resets that
 environment (its action ignored, reward 0, neither terminated nor truncated)."""
 
