@@ -57,16 +57,16 @@ def paper_outputs() -> dict[str, str]:
 
 
 DYNAMICS_SOURCE = ("derive/dynamics.py, derive/actuators.py, derive/aero.py, derive/wind.py, derive/estimators.py, "
-                   "derive/px4.py, derive/model.py")
+                   "derive/swing.py, derive/px4.py, derive/model.py")
 
 
 def dynamics_outputs() -> dict[str, str]:
     """One file per dynamics function (usps_<name>.c/.h, documented), and usps_dynamics.h including every header."""
-    from derive import actuators, aero, codegen, dynamics, estimators, px4, wind
+    from derive import actuators, aero, codegen, dynamics, estimators, px4, swing, wind
 
     files, headers = {}, []
     for f, doc in dynamics.functions() + actuators.functions() + aero.functions() + wind.functions() + \
-            estimators.functions() + px4.functions():
+            estimators.functions() + swing.functions() + px4.functions():
         files.update(codegen.generate([f], f.name(), f.name(), DYNAMICS_SOURCE, doc=codegen.function_doc(f, doc)))
         headers.append(f.name() + ".h")
     files["usps_dynamics.h"] = render("usps_dynamics.h.j2", banner=provenance.c_banner(DYNAMICS_SOURCE),
@@ -101,7 +101,7 @@ def c_api_context() -> Any:
     log_fields = [(name, s.start, s.stop - s.start) for name, s in spec.log_slices().items()]
     return by_key, inner, dict(
         payload_state=spec.PAYLOAD_STATE, uav_state=spec.UAV_STATE, n_payload=spec.N_PAYLOAD_STATE,
-        n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_log=spec.N_LOG, n_reference=spec.N_REFERENCE,
+        n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_swing_cov=spec.N_SWING_COV, n_log=spec.N_LOG, n_reference=spec.N_REFERENCE,
         n_gains=spec.N_GAINS, limits=spec.LIMITS, n_limits=spec.N_LIMITS, limited_bits=spec.LIMITED_BITS,
         tilt_max_limit=spec.TILT_MAX_LIMIT, statuses=spec.STATUS, controllers=table, saturations=spec.SATURATIONS,
         gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, gain_flags=spec.GAIN_FLAGS,

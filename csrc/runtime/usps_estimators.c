@@ -126,3 +126,154 @@ int usps_command_filter_step(usps_command_filter* f, usps_command* cmd, usps_rea
   f->primed = 1;
   return USPS_OK;
 }
+
+/* --- the swing-state EKF (derive/swing.py) --- */
+
+static int swing_ekf_sane(const usps_swing_ekf* e) {
+  /* the diagonal of a covariance is positive: a P that lost it is no estimate */
+  return usps_all_finite(e->x, 4) && usps_all_finite(e->P, USPS_N_SWING_COV) && e->P[0] > 0 && e->P[4] > 0 &&
+         e->P[7] > 0 && e->P[9] > 0;
+}
+
+int usps_swing_ekf_reset(usps_swing_ekf* e, const usps_real* x0, usps_real sigma_angle, usps_real sigma_rate) {
+  int i;
+  if (e == NULL) return USPS_E_NULL;
+  if (!usps_isfinite(sigma_angle) || !usps_isfinite(sigma_rate) || (x0 != NULL && !usps_all_finite(x0, 4))) {
+    return USPS_E_NONFINITE;
+  }
+  if (!(sigma_angle > 0) || !(sigma_rate > 0)) return USPS_E_CONFIG;
+  for (i = 0; i < 4; ++i) e->x[i] = x0 != NULL ? x0[i] : USPS_R(0.0);
+  for (i = 0; i < USPS_N_SWING_COV; ++i) e->P[i] = USPS_R(0.0);
+  e->P[0] = e->P[4] = sigma_angle * sigma_angle;
+  e->P[7] = e->P[9] = sigma_rate * sigma_rate;
+  for (i = 0; i < 3; ++i) e->y[i] = USPS_R(0.0);
+  e->nis = USPS_R(0.0);
+  e->ny = 0;
+  e->gated = 0;
+  return USPS_OK;
+}
+
+int usps_swing_ekf_predict(usps_swing_ekf* e, const usps_params* p, const usps_real* a, usps_real h, usps_real sigma) {
+  usps_real pv[USPS_N_PARAMS], x[4], P[USPS_N_SWING_COV];
+  const usps_real* arg[6];
+  usps_real* res[2];
+  int i, status = usps_params_check(p, 1);
+  if (e == NULL || a == NULL) return USPS_E_NULL;
+  if (status != USPS_OK) return status;
+  if (!usps_all_finite(a, 3) || !usps_isfinite(h) || !usps_isfinite(sigma) || !swing_ekf_sane(e)) {
+    return USPS_E_NONFINITE;
+  }
+  if (!(h > 0) || sigma < 0) return USPS_E_CONFIG;
+  USPS_PARAMS_PACK(pv, p);
+  arg[0] = e->x;
+  arg[1] = e->P;
+  arg[2] = a;
+  arg[3] = &h;
+  arg[4] = &sigma;
+  arg[5] = pv;
+  res[0] = x;
+  res[1] = P;
+  usps_call(usps_swing_predict, arg, res);
+  if (!usps_all_finite(x, 4) || !usps_all_finite(P, USPS_N_SWING_COV)) return USPS_E_NONFINITE;
+  if (usps_fabs(x[0]) >= USPS_SWING_LIMIT || usps_fabs(x[1]) >= USPS_SWING_LIMIT) return USPS_E_SWING;
+  for (i = 0; i < 4; ++i) e->x[i] = x[i];
+  for (i = 0; i < USPS_N_SWING_COV; ++i) e->P[i] = P[i];
+  return USPS_OK;
+}
+
+/* An update's result accepted, or refused by its gate: then x, P stay and only the innovation is recorded. */
+static int swing_ekf_accept(usps_swing_ekf* e, const usps_real* x, const usps_real* P, const usps_real* y, int ny,
+                            usps_real nis, usps_real gate, int taut) {
+  int i, refused;
+  if (!usps_all_finite(x, 4) || !usps_all_finite(P, USPS_N_SWING_COV) || !usps_all_finite(y, ny) ||
+      !usps_isfinite(nis)) {
+    return USPS_E_NONFINITE;
+  }
+  refused = !taut || !(nis <= gate);
+  if (!refused) {
+    if (!(P[0] > 0) || !(P[4] > 0) || !(P[7] > 0) || !(P[9] > 0)) return USPS_E_NONFINITE;
+    for (i = 0; i < 4; ++i) e->x[i] = x[i];
+    for (i = 0; i < USPS_N_SWING_COV; ++i) e->P[i] = P[i];
+  }
+  for (i = 0; i < 3; ++i) e->y[i] = i < ny ? y[i] : USPS_R(0.0);
+  e->nis = nis;
+  e->ny = ny;
+  e->gated = refused;
+  return USPS_OK;
+}
+
+static int update_check(const usps_swing_ekf* e, usps_real sigma, usps_real gate) {
+  if (!usps_isfinite(sigma) || !usps_isfinite(gate) || !swing_ekf_sane(e)) return USPS_E_NONFINITE;
+  return sigma > 0 && gate > 0 ? USPS_OK : USPS_E_CONFIG;
+}
+
+int usps_swing_ekf_encoder(usps_swing_ekf* e, const usps_real* z, usps_real sigma, usps_real gate) {
+  usps_real x[4], P[USPS_N_SWING_COV], y[2], nis;
+  const usps_real* arg[4];
+  usps_real* res[4];
+  int status;
+  if (e == NULL || z == NULL) return USPS_E_NULL;
+  status = update_check(e, sigma, gate);
+  if (status != USPS_OK) return status;
+  if (!usps_all_finite(z, 2)) return USPS_E_NONFINITE;
+  arg[0] = e->x;
+  arg[1] = e->P;
+  arg[2] = z;
+  arg[3] = &sigma;
+  res[0] = x;
+  res[1] = P;
+  res[2] = y;
+  res[3] = &nis;
+  usps_call(usps_swing_update_encoder, arg, res);
+  return swing_ekf_accept(e, x, P, y, 2, nis, gate, 1);
+}
+
+/* The updates whose measurement goes through the model's tension at the applied thrust: kernel(x, P, z, Theta, F,
+ * sigma, p) -> (x+, P+, y, nis, T). */
+static int tension_update(usps_swing_ekf* e, usps_kernel kernel, const usps_params* p, const usps_real* z, int nz,
+                          const usps_real* Theta, usps_real F, usps_real sigma, usps_real gate, usps_real tension_min) {
+  usps_real pv[USPS_N_PARAMS], x[4], P[USPS_N_SWING_COV], y[3], nis, T;
+  const usps_real* arg[7];
+  usps_real* res[5];
+  int status = usps_params_check(p, 1);
+  if (e == NULL || z == NULL || Theta == NULL) return USPS_E_NULL;
+  if (status != USPS_OK) return status;
+  status = update_check(e, sigma, gate);
+  if (status != USPS_OK) return status;
+  if (!usps_all_finite(z, nz) || !usps_all_finite(Theta, 3) || !usps_isfinite(F) || !usps_isfinite(tension_min)) {
+    return USPS_E_NONFINITE;
+  }
+  USPS_PARAMS_PACK(pv, p);
+  arg[0] = e->x;
+  arg[1] = e->P;
+  arg[2] = z;
+  arg[3] = Theta;
+  arg[4] = &F;
+  arg[5] = &sigma;
+  arg[6] = pv;
+  res[0] = x;
+  res[1] = P;
+  res[2] = y;
+  res[3] = &nis;
+  res[4] = &T;
+  usps_call(kernel, arg, res);
+  if (!usps_isfinite(T)) return USPS_E_NONFINITE;
+  return swing_ekf_accept(e, x, P, y, nz, nis, gate, T > tension_min);
+}
+
+int usps_swing_ekf_accel(usps_swing_ekf* e, const usps_params* p, const usps_real* f, const usps_real* Theta, usps_real F,
+                         usps_real sigma, usps_real gate, usps_real tension_min) {
+  usps_real z[3];
+  int i;
+  if (e == NULL || p == NULL || f == NULL || Theta == NULL) return USPS_E_NULL;
+  if (!usps_all_finite(f, 3) || !usps_isfinite(F) || !usps_isfinite(p->m_q)) return USPS_E_NONFINITE;
+  for (i = 0; i < 3; ++i) z[i] = p->m_q * f[i];
+  z[2] -= F;
+  return tension_update(e, usps_swing_update_accel, p, z, 3, Theta, F, sigma, gate, tension_min);
+}
+
+int usps_swing_ekf_tension(usps_swing_ekf* e, const usps_params* p, usps_real z, const usps_real* Theta, usps_real F,
+                           usps_real sigma, usps_real gate) {
+  /* a load cell's reading is its own taut gate: any tension above -infinity is a measurement */
+  return tension_update(e, usps_swing_update_tension, p, &z, 1, Theta, F, sigma, gate, -USPS_R(1e30));
+}

@@ -164,6 +164,15 @@ LIMITED_BITS = (("USPS_LIMITED_THRUST", 1, "F_cz raised to limits.thrust_min"),
 TILT_MAX_LIMIT = 1.4
 
 
+# --- the swing-state estimator ([sensors], estimator.swing = "ekf") --------------------------------
+
+# the EKF's state, in this order (derive/swing.py), and its covariance's upper triangle, packed row by row
+SWING_STATE = ("g1", "g2", "dg1", "dg2")
+SWING_COV_INDEX = tuple((i, j) for i in range(4) for j in range(i, 4))
+SWING_COV = tuple(f"cov_{SWING_STATE[i]}_{SWING_STATE[j]}" for i, j in SWING_COV_INDEX)
+N_SWING_COV = len(SWING_COV)
+
+
 # --- the reference --------------------------------------------------------------------------
 
 # r: the reference at one instant: q_d and its derivatives up to 4th order (q_d ∈ C⁴), ψ_c and 2 derivatives

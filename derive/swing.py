@@ -1,0 +1,185 @@
+"""The swing-state estimator: an extended Kalman filter on x = (γ₁, γ₂, γ̇₁, γ̇₂), derived from the Lagrangian (2).
+
+No vehicle measures the swing. What it has is an IMU (specific force f = Rᵀ(q̈ + g e_z) in the body frame), its
+pose (R from the attitude estimate), the thrust it applies and, at best, a 2-axis tether-angle encoder or a load
+cell. The filter is built from the model's own rows:
+
+- Propagation: the swing rows of (2), M_γq q̈ + M_γγ γ̈ + (C ξ₂)_γ + G_γ = 0, solved for γ̈ with the UAV's
+  acceleration q̈ as an input (a pendulum on an accelerating support). q̈ = R f − g e_z comes from the
+  accelerometer; over one IMU period h it is held and the swing state advanced by RK4. Φ = ∂x⁺/∂x and
+  Γ = ∂x⁺/∂q̈ by AD; the accelerometer's white noise (isotropic σ_a, so R Σ Rᵀ = σ_a² I) enters as
+  Q = σ_a² Γ Γᵀ: the matched filter.
+- Updates, each with its Jacobian by AD, the Joseph form P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ and a χ² gate on the
+  normalised innovation squared ν = yᵀ S⁻¹ y:
+  - encoder: z = (γ₁, γ₂) + noise;
+  - accelerometer force residual: z = m_q f − F e_z = T Rᵀ u, u = (p − q)/l the cable direction, T the tension of
+    the model at the applied thrust F (the UAV and payload rows together, so T does not depend on the noisy f);
+    meaningful while the cable pulls: the runtime gates it on the estimated T;
+  - load cell: z = T.
+
+The specific force in the residual and in the propagation is the same physical sample, but the propagation uses
+sample j over [t_j, t_{j+1}] and the residual update at t_{j+1} uses sample j + 1: their noises are independent.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import casadi as ca
+import sympy as sp
+
+from derive import dynamics, model
+from derive.codegen import SympyToCasadi, documented
+from derive.types import SX, Function, Sym
+from usps import spec
+
+a_q = sp.Matrix(sp.symbols("aqx aqy aqz", real=True))  # the UAV's acceleration q̈ (inertial), the input
+
+
+@cache
+def swing_acceleration() -> Sym:
+    """γ̈ of the swing rows of (2) with q̈ = a_q given: (M_γγ)⁻¹ (−M_γq a_q − (C ξ₂)_γ − G_γ); M_γγ is diagonal."""
+    M, C, G = model.mass_matrix(), model.coriolis_matrix(), model.gravity_vector()
+    rows = -(M[3:, :3] * a_q) - (C * model.xi2)[3:, 0] - G[3:, 0]
+    D = M[3:, 3:]
+    assert D[0, 1] == 0 and D[1, 0] == 0, "the swing block of M is not diagonal"
+    gdd = sp.Matrix([sp.factor_terms(sp.simplify(rows[i] / D[i, i])) for i in range(2)])
+    assert not gdd.free_symbols & (set(model.q) | set(model.v)), "the swing rows depend on the UAV's q or q'"
+    return gdd
+
+
+def cable_direction() -> Sym:
+    """u = (p − q)/l, the unit vector from the UAV to the payload."""
+    return (model.payload_position() - model.q) / model.l
+
+
+@cache
+def tension_at_thrust() -> Sym:
+    """T of the whole model (2) at the inertial thrust F: the payload's Newton equation along the cable with ξ̇₂ of
+    (2), so it needs no measured acceleration."""
+    acc = model.accelerations()
+    return sp.simplify(model.tether_tension(acc))
+
+
+# --- CasADi -----------------------------------------------------------------------------------
+
+x = ca.SX.sym("x", 4)
+P = ca.SX.sym("P", spec.N_SWING_COV)
+p = dynamics.p
+
+
+def _converter(**extra: SX) -> SympyToCasadi:
+    """SymPy → SX with the swing state bound to x (the UAV's q, q̇ to 0: nothing here depends on them)."""
+    zero = [ca.SX(0.0)] * 3
+    mapping = model.bind(zero + [x[0], x[1]], zero + [x[2], x[3]], [extra.pop(f"F{k}", ca.SX(0.0)) for k in range(3)],
+                         [p[k] for k in range(4)])
+    for k in range(3):
+        if f"a{k}" in extra:
+            mapping[a_q[k]] = extra.pop(f"a{k}")
+    return SympyToCasadi(mapping)
+
+
+def swing_rate(state: SX, a: SX) -> SX:
+    """ẋ = (γ̇, γ̈(γ, γ̇, q̈)) of the swing rows, at SX arguments."""
+    conv = _converter(a0=a[0], a1=a[1], a2=a[2])
+    gdd = conv(swing_acceleration())
+    return ca.substitute(ca.vertcat(x[2], x[3], gdd), x, state)
+
+
+def covariance(packed: SX) -> SX:
+    """The symmetric 4×4 P of its upper triangle (spec.SWING_COV's order)."""
+    full = ca.SX(4, 4)
+    for k, (i, j) in enumerate(spec.SWING_COV_INDEX):
+        full[i, j] = packed[k]
+        full[j, i] = packed[k]
+    return full
+
+
+def packed(full: SX) -> SX:
+    """The upper triangle of a symmetric 4×4: only it is stored, so P stays symmetric whatever rounding does."""
+    return ca.vertcat(*[full[i, j] for i, j in spec.SWING_COV_INDEX])
+
+
+def swing_predict() -> Function:
+    """usps_swing_predict: one IMU period h of the EKF with the UAV's acceleration a (inertial, m/s²; q̈ = R f − g e_z)
+    held, to second order in h along the swing rows of (2) (A = ∂ẋ/∂x, B = ∂ẋ/∂a by AD at the prior):
+    x⁺ = x + ẋ h + A ẋ h²/2, P⁺ = Φ P Φᵀ + sigma² Γ Γᵀ with Φ = I + A h + (A h)²/2, Γ = (I + A h/2) B h, sigma the
+    accelerometer's 1-sigma (m/s², isotropic). The local error is O(h³) per period: with the swing's 2 s period
+    and a millisecond IMU period, about 1e-8 of the state, far below the sensors' noise, at a quarter of RK4's
+    cost (one evaluation of the rows, whose Jacobian the covariance needs anyway)."""
+    a, h, sigma = ca.SX.sym("a", 3), ca.SX.sym("h"), ca.SX.sym("sigma")
+    rate = swing_rate(x, a)
+    Ah, Bh = ca.jacobian(rate, x) * h, ca.jacobian(rate, a) * h
+    Phi = ca.SX.eye(4) + Ah + Ah @ Ah / 2
+    Gam = (ca.SX.eye(4) + Ah / 2) @ Bh
+    Pn = Phi @ covariance(P) @ Phi.T + sigma * sigma * (Gam @ Gam.T)
+    outs = ca.cse([ca.densify(x + rate * h + Ah @ rate * h / 2), ca.densify(packed(Pn))])
+    return ca.Function("usps_swing_predict", [x, P, a, h, sigma, p], outs, ["x", "P", "a", "h", "sigma", "p"],
+                       ["x_next", "P_next"])
+
+
+def kalman_update(z: SX, hx: SX, noise_var: SX) -> list[SX]:
+    """[x⁺, P⁺, y, ν] of one EKF update: H = ∂h/∂x by AD, S = H P Hᵀ + R, K = P Hᵀ S⁻¹, x⁺ = x + K y, Joseph form."""
+    Pf = covariance(P)
+    H = ca.jacobian(hx, x)
+    n = z.shape[0]
+    Rm = ca.diag(noise_var) if noise_var.shape[0] == n else noise_var * ca.SX.eye(n)
+    S = H @ Pf @ H.T + Rm
+    Sinv = ca.inv_minor(S)
+    K = Pf @ H.T @ Sinv
+    y = z - hx
+    ImKH = ca.SX.eye(4) - K @ H
+    Pn = ImKH @ Pf @ ImKH.T + K @ Rm @ K.T
+    nis = y.T @ Sinv @ y
+    return [x + K @ y, packed(Pn), y, nis]
+
+
+def _attitude_thrust(Theta: SX, F: SX) -> tuple[SX, SX]:
+    R = dynamics.attitude_sx(Theta)["R"]
+    return R, F * R[:, 2]
+
+
+def swing_update_encoder() -> Function:
+    """usps_swing_update_encoder: the EKF update by a 2-axis tether-angle encoder, z = (γ₁, γ₂) + noise of 1-sigma
+    sigma (rad): x⁺, P⁺ (Joseph form), the innovation y and its NIS ν = yᵀ S⁻¹ y (χ² with 2 degrees of freedom)."""
+    z, sigma = ca.SX.sym("z", 2), ca.SX.sym("sigma")
+    outs = ca.cse([ca.densify(o) for o in kalman_update(z, x[0:2], sigma * sigma)])
+    return ca.Function("usps_swing_update_encoder", [x, P, z, sigma], outs, ["x", "P", "z", "sigma"],
+                       ["x_next", "P_next", "y", "nis"])
+
+
+def _tension(Theta: SX, F: SX) -> tuple[SX, SX]:
+    R, thrust = _attitude_thrust(Theta, F)
+    conv = _converter(F0=thrust[0], F1=thrust[1], F2=thrust[2])
+    return R, conv(tension_at_thrust())
+
+
+def swing_update_accel() -> Function:
+    """usps_swing_update_accel: the EKF update by the accelerometer's force residual z = m_q f − F e_z (body frame,
+    N) = T Rᵀ u, the cable's pull, with T the model's tension at the applied thrust F (N) and R of the attitude Theta;
+    sigma is the accelerometer's 1-sigma (m/s²), so z's is m_q sigma. Outputs x⁺, P⁺, y, ν (3 degrees of freedom)
+    and T at the prior, for the caller's taut gate."""
+    z, Theta, F, sigma = ca.SX.sym("z", 3), ca.SX.sym("Theta", 3), ca.SX.sym("F"), ca.SX.sym("sigma")
+    R, T = _tension(Theta, F)
+    u = _converter()(cable_direction())
+    hx = T * (R.T @ u)
+    s = p[0] * sigma
+    outs = ca.cse([ca.densify(o) for o in kalman_update(z, hx, s * s) + [T]])
+    return ca.Function("usps_swing_update_accel", [x, P, z, Theta, F, sigma, p], outs,
+                       ["x", "P", "z", "Theta", "F", "sigma", "p"], ["x_next", "P_next", "y", "nis", "T"])
+
+
+def swing_update_tension() -> Function:
+    """usps_swing_update_tension: the EKF update by a load cell, z = T + noise of 1-sigma sigma (N), T the model's
+    tension at the applied thrust F (N) and attitude Theta. Outputs x⁺, P⁺, y, ν (1 degree of freedom) and T at
+    the prior."""
+    z, Theta, F, sigma = ca.SX.sym("z", 1), ca.SX.sym("Theta", 3), ca.SX.sym("F"), ca.SX.sym("sigma")
+    _, T = _tension(Theta, F)
+    outs = ca.cse([ca.densify(o) for o in kalman_update(z, ca.vertcat(T), sigma * sigma) + [T]])
+    return ca.Function("usps_swing_update_tension", [x, P, z, Theta, F, sigma, p], outs,
+                       ["x", "P", "z", "Theta", "F", "sigma", "p"], ["x_next", "P_next", "y", "nis", "T"])
+
+
+def functions() -> list[tuple[Function, str]]:
+    """[(function, doc)] of every generated entry point of this module."""
+    return documented(swing_predict, swing_update_encoder, swing_update_accel, swing_update_tension)
