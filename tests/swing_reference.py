@@ -1,0 +1,150 @@
+"""An independent swing-state EKF on filterpy's ExtendedKalmanFilter, for the generated one (derive/swing.py).
+
+Its model is written here from Newton's laws, not from the Lagrangian: the payload hangs at p = q + l u(γ),
+u = (s₁c₂, s₂, −c₁c₂); the cable pulls it with −T u, so m_p (q̈ + l ü + g e_z) = −T u. Projected on ∂u/∂γᵢ (⊥ u)
+that gives γ̈; along u, with u·ü = −|u̇|², T = m_p (l |u̇|² − (q̈ + g e_z)·u). With the UAV's row
+m_q q̈ = F b₃ − m_q g e_z + T u, T = μ (l |u̇|² − F b₃·u / m_q), μ = m_q m_p / (m_q + m_p). Jacobians by complex
+step (exact to rounding); the discretisation is the one the filter documents (second order in h).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+
+def rotation(Theta):
+    """R = R_z(ψ) R_y(θ) R_x(φ)."""
+    ph, th, ps = Theta
+    c, s = np.cos, np.sin
+    Rx = np.array([[1, 0, 0], [0, c(ph), -s(ph)], [0, s(ph), c(ph)]])
+    Ry = np.array([[c(th), 0, s(th)], [0, 1, 0], [-s(th), 0, c(th)]])
+    Rz = np.array([[c(ps), -s(ps), 0], [s(ps), c(ps), 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def cable(g1, g2):
+    """u and its first and second partial derivatives in γ."""
+    s1, c1, s2, c2 = np.sin(g1), np.cos(g1), np.sin(g2), np.cos(g2)
+    u = np.array([s1 * c2, s2, -c1 * c2])
+    u1 = np.array([c1 * c2, 0 * s1, s1 * c2])
+    u2 = np.array([-s1 * s2, c2, c1 * s2])
+    u11 = np.array([-s1 * c2, 0 * s1, c1 * c2])
+    u12 = np.array([-c1 * s2, 0 * s1, -s1 * s2])
+    u22 = np.array([-s1 * c2, -s2, c1 * c2])
+    return u, u1, u2, u11, u12, u22
+
+
+def swing_rate(x, a, P):
+    """(γ̇, γ̈) of a pendulum of length l on a support accelerating at a."""
+    m_q, m_p, l, g = P
+    g1, g2, d1, d2 = x
+    u, u1, u2, u11, u12, u22 = cable(g1, g2)
+    w = np.asarray(a) + np.array([0.0, 0.0, g]) + l * (u11 * d1 * d1 + 2 * u12 * d1 * d2 + u22 * d2 * d2)
+    return np.array([d1, d2, -(w @ u1) / (l * (u1 @ u1)), -(w @ u2) / (l * (u2 @ u2))])
+
+
+def tension(x, Theta, F, P):
+    m_q, m_p, l, g = P
+    g1, g2, d1, d2 = x
+    u, u1, u2, *_ = cable(g1, g2)
+    udot = u1 * d1 + u2 * d2
+    b3 = rotation(Theta)[:, 2]
+    return m_q * m_p / (m_q + m_p) * (l * (udot @ udot) - F * (b3 @ u) / m_q)
+
+
+def accel_residual(x, Theta, F, P):
+    """m_q f − F e_z = T Rᵀ u: the cable's pull in the body frame."""
+    u = cable(x[0], x[1])[0]
+    return tension(x, Theta, F, P) * (rotation(Theta).T @ u)
+
+
+def jacobian(f, x, n_out):
+    """∂f/∂x by complex step: f must be analytic and written with NumPy's complex-safe functions."""
+    x = np.asarray(x, float)
+    J = np.zeros((n_out, x.size))
+    for k in range(x.size):
+        dx = np.zeros(x.size, complex)
+        dx[k] = 1e-30j
+        J[:, k] = np.imag(np.atleast_1d(f(x + dx))) / 1e-30
+    return J
+
+
+class SwingEKF(ExtendedKalmanFilter):
+    """filterpy's EKF with the swing rows' second-order propagation and the three updates, χ²-gated."""
+
+    def __init__(self, P_model, sigma_angle, sigma_rate):
+        super().__init__(dim_x=4, dim_z=2)
+        self.model = tuple(P_model)
+        self.x = np.zeros(4)
+        self.P = np.diag([sigma_angle**2, sigma_angle**2, sigma_rate**2, sigma_rate**2])
+        self.last = (np.zeros(3), 0.0, 0, 0)  # innovation, NIS, its dimension, gated
+
+    def propagate(self, a, h, sigma):
+        f = swing_rate(self.x, a, self.model)
+        A = jacobian(lambda s: swing_rate(s, a, self.model), self.x, 4)
+        B = jacobian(lambda s: swing_rate(self.x, s, self.model), np.asarray(a, float), 4)
+        Ah = A * h
+        self.F = np.eye(4) + Ah + Ah @ Ah / 2
+        G = (np.eye(4) + Ah / 2) @ B * h
+        self.Q = sigma**2 * G @ G.T
+        self._next = self.x + f * h + Ah @ f * h / 2
+        self.predict()
+
+    def predict_x(self, u=0):
+        self.x = self._next
+
+    def _gated_update(self, z, hx, R, gate, taut=True):
+        trial = copy.deepcopy(self)
+        H = jacobian(hx, self.x, len(z))
+        trial.update(np.asarray(z, float), lambda s: H, hx, R=R)
+        y = np.asarray(trial.y, float).ravel()
+        nis = float(y @ trial.SI @ y)
+        refused = not taut or not nis <= gate
+        if not refused:
+            self.x, self.P = trial.x, trial.P
+        self.last = (np.concatenate([y, np.zeros(3 - y.size)]), nis, y.size, int(refused))
+
+    def encoder(self, z, sigma, gate):
+        self._gated_update(z, lambda s: s[:2], np.eye(2) * sigma**2, gate)
+
+    def accel(self, f, Theta, F, sigma, gate, tension_min):
+        z = self.model[0] * np.asarray(f, float) - np.array([0.0, 0.0, F])
+        taut = tension(self.x, Theta, F, self.model) > tension_min
+        self._gated_update(z, lambda s: accel_residual(s, Theta, F, self.model),
+                           np.eye(3) * (self.model[0] * sigma)**2, gate, taut)
+
+    def load_cell(self, z, Theta, F, sigma, gate):
+        self._gated_update([z], lambda s: np.array([tension(s, Theta, F, self.model)]), np.eye(1) * sigma**2, gate)
+
+
+def coupled_flight(P, duration, dt, thrust, attitude, x0):
+    """Truth for the filters: the UAV and its payload under a prescribed thrust F(t) and attitude Θ(t), by RK4 on the
+    model above. Returns t, swing states, q̈, T at each step."""
+    m_q, m_p, l, g = P
+
+    def accel(t, x):
+        Theta, F = attitude(t), thrust(t)
+        T = tension(x, Theta, F, P)
+        u = cable(x[0], x[1])[0]
+        qdd = (F * rotation(Theta)[:, 2] + T * u) / m_q - np.array([0.0, 0.0, g])
+        return qdd, T
+
+    def rate(t, x):
+        return swing_rate(x, accel(t, x)[0], P)
+
+    n = int(round(duration / dt))
+    xs, qdds, Ts = np.zeros((n + 1, 4)), np.zeros((n + 1, 3)), np.zeros(n + 1)
+    x = np.asarray(x0, float)
+    for k in range(n + 1):
+        t = k * dt
+        xs[k] = x
+        qdds[k], Ts[k] = accel(t, x)
+        k1 = rate(t, x)
+        k2 = rate(t + dt / 2, x + dt / 2 * k1)
+        k3 = rate(t + dt / 2, x + dt / 2 * k2)
+        k4 = rate(t + dt, x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return np.arange(n + 1) * dt, xs, qdds, Ts
