@@ -171,6 +171,8 @@ def flight_checks() -> tuple[list[str], list[str]]:
             ranges.append(f"{field} < {int(s.minimum)} || {field} > {int(s.maximum)}")
         elif s.kind == "choice":
             ranges.append(f"{field} < 0 || {field} > {len(s.choices) - 1}")
+        elif s.kind == "bool":
+            ranges.append(f"{field} < 0 || {field} > 1")
     return finite, ranges
 
 

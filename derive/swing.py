@@ -180,6 +180,19 @@ def swing_update_tension() -> Function:
                        ["x", "P", "z", "Theta", "F", "sigma", "p"], ["x_next", "P_next", "y", "nis", "T"])
 
 
+def imu_functions() -> list[Function]:
+    """usps_imu_specific_force(Theta, qdd, p) → f = Rᵀ(q̈ + g e_z): what an accelerometer on the UAV measures (body
+    frame, m/s²), q̈ the plant's with every force in it; usps_imu_acceleration(Theta, f, p) → a = R f − g e_z: the
+    UAV's acceleration the EKF propagates with, from a measured f and attitude."""
+    Theta, qdd, f = ca.SX.sym("Theta", 3), ca.SX.sym("qdd", 3), ca.SX.sym("f", 3)
+    R = dynamics.attitude_sx(Theta)["R"]
+    e_z = ca.vertcat(0.0, 0.0, 1.0)
+    specific = ca.cse(R.T @ (qdd + p[3] * e_z))
+    accel = ca.cse(R @ f - p[3] * e_z)
+    return [ca.Function("usps_imu_specific_force", [Theta, qdd, p], [specific], ["Theta", "qdd", "p"], ["f"]),
+            ca.Function("usps_imu_acceleration", [Theta, f, p], [accel], ["Theta", "f", "p"], ["a"])]
+
+
 def functions() -> list[tuple[Function, str]]:
     """[(function, doc)] of every generated entry point of this module."""
-    return documented(swing_predict, swing_update_encoder, swing_update_accel, swing_update_tension)
+    return documented(swing_predict, swing_update_encoder, swing_update_accel, swing_update_tension, imu_functions)

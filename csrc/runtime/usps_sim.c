@@ -128,10 +128,36 @@ static int flight_active(const usps_flight* f) {
   int i, on = f->control_period > 0 || f->control_period < 0 || f->delay_periods != 0 || f->controller_model != 0 ||
               f->disturbance_unknown != 0 || f->actuators != 0 || f->turbulence > 0 || f->turbulence < 0 ||
               f->drag[0] > 0 || f->drag[0] < 0 || f->drag[1] > 0 || f->drag[1] < 0 || !usps_isfinite(f->control_period) ||
-              f->observer != 0 || f->command_filter != 0;
+              f->observer != 0 || f->command_filter != 0 || f->swing_ekf != 0 || f->imu_period > 0 ||
+              f->imu_period < 0;
   for (i = 0; i < 3; ++i) on = on || f->wind_mean[i] > 0 || f->wind_mean[i] < 0;
   for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) on = on || f->noise[i] > 0 || f->noise[i] < 0;
   return on;
+}
+
+/* [sensors] and the swing EKF: sensors only with the EKF, which needs them, a tick and a swing; the IMU period
+ * divides the control period; the EKF's sigmas and gates positive. */
+static int sensors_check(const usps_flight* f, int has_payload) {
+  usps_real m;
+  int i;
+  if (!usps_isfinite(f->imu_period) || !usps_isfinite(f->swing_tension_min)) return USPS_E_NONFINITE;
+  for (i = 0; i < 3; ++i) {
+    if (!usps_isfinite(f->swing_gate[i])) return USPS_E_NONFINITE;
+  }
+  if (f->imu_period < 0) return USPS_E_CONFIG;
+  if (!f->swing_ekf) return f->imu_period > 0 ? USPS_E_CONFIG : USPS_OK;
+  if (!has_payload || !(f->control_period > 0) || !(f->imu_period > 0)) return USPS_E_CONFIG;
+  m = f->control_period / f->imu_period;
+  if (!(m >= USPS_R(0.5)) || usps_fabs(m - usps_floor(m + USPS_R(0.5))) > USPS_R(1e-6) * m) return USPS_E_CONFIG;
+  if (!(f->accel_noise > 0) || f->gyro_noise < 0 || !(f->swing_prior > 0) || f->swing_process_noise < 0 ||
+      (f->encoder && !(f->encoder_noise > 0)) || f->encoder_resolution < 0 ||
+      (f->load_cell && !(f->load_cell_noise > 0))) {
+    return USPS_E_CONFIG;
+  }
+  for (i = 0; i < 3; ++i) {
+    if (!(f->swing_gate[i] > 0)) return USPS_E_CONFIG;
+  }
+  return USPS_OK;
 }
 
 static int flight_check(const usps_flight* f, int has_payload) {
@@ -157,6 +183,8 @@ static int flight_check(const usps_flight* f, int has_payload) {
   if ((f->observer || f->command_filter) && !(f->control_period > 0)) return USPS_E_CONFIG;
   if (f->observer && !(f->observer_bandwidth > 0)) return USPS_E_CONFIG;
   if (f->command_filter && !(f->filter_bandwidth > 0)) return USPS_E_CONFIG;
+  status = sensors_check(f, has_payload);
+  if (status != USPS_OK) return status;
   if (f->controller_model) {
     status = usps_params_check(&f->controller_params, has_payload);
     if (status != USPS_OK) return status;
@@ -385,8 +413,11 @@ typedef struct {
 typedef struct {
   const usps_sim_config* cfg;
   usps_real pv[USPS_N_PARAMS], wind[3];
-  uint64_t noise_key[2], wind_key[2];
+  uint64_t noise_key[2], wind_key[2], sensor_key[2];
   int has_payload, n_plant, n_x, n_ext, ticks, lag, noisy, turbulent, dragged;
+  int imu_steps;       /* integration steps per sensor sample (0: no sensors) */
+  int gyro_sampled;    /* 1 once gyro holds a sample: the controller's body rate at a tick */
+  usps_real gyro[3];
   command queue[USPS_MAX_DELAY + 1]; /* ring of the commands in flight */
   int applied; /* the queue slot of the command the plant gets now (an index: the loop holds no pointer into itself,
                   so a run's state can be copied: usps_sim_start) */
@@ -421,6 +452,15 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
     if (!(m >= 1) || m > USPS_R(1e9) || usps_fabs(ratio - m) > USPS_R(1e-6) * m) return USPS_E_CONFIG;
     lp->ticks = (int)m;
   }
+  lp->imu_steps = 0;
+  lp->gyro_sampled = 0;
+  lp->sensor_key[0] = f->sensor_seed;
+  lp->sensor_key[1] = stream;
+  if (f->imu_period > 0) {
+    usps_real ratio = f->imu_period / dt, m = usps_floor(ratio + USPS_R(0.5));
+    if (!(m >= 1) || m > USPS_R(1e9) || usps_fabs(ratio - m) > USPS_R(1e-6) * m) return USPS_E_CONFIG;
+    lp->imu_steps = (int)m;
+  }
   lp->applied = 0;
   flight_controller_reset(cfg, &lp->fc);
   for (i = 0; i < 3; ++i) lp->wind[i] = f->wind_mean[i];
@@ -442,6 +482,58 @@ static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_cont
   usps_observer_reset(&fc->obs);
   usps_command_filter_reset(&fc->cf);
   for (i = 0; i < 3; ++i) fc->d[i] = cfg->flight.disturbance_unknown ? USPS_R(0.0) : cfg->d[i];
+  /* the prior: hanging at rest (a checked cfg has swing_prior > 0 with the EKF; without it the EKF is never read) */
+  if (usps_swing_ekf_reset(&fc->ekf, NULL, cfg->flight.swing_prior, cfg->flight.swing_prior) != USPS_OK) {
+    (void)usps_swing_ekf_reset(&fc->ekf, NULL, USPS_R(1.0), USPS_R(1.0));
+  }
+  for (i = 0; i < 3; ++i) fc->a_prev[i] = USPS_R(0.0);
+  fc->sensed = 0;
+}
+
+/* What the controller flies on: the measured state with the EKF's gamma, gamma' in place (estimator.swing = ekf). */
+static void swing_seen(const usps_sim_config* cfg, const usps_flight_controller* fc, usps_real* x) {
+  if (!cfg->flight.swing_ekf) return;
+  x[USPS_P_G1] = fc->ekf.x[0];
+  x[USPS_P_G2] = fc->ekf.x[1];
+  x[USPS_P_DG1] = fc->ekf.x[2];
+  x[USPS_P_DG2] = fc->ekf.x[3];
+}
+
+/* One sensor sample into the EKF (usps_flight_controller_sense, checked), on fc itself. */
+static int sense_into(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_sensor_sample* s) {
+  const usps_flight* f = &cfg->flight;
+  const usps_params* p = believed(cfg);
+  usps_real pv[USPS_N_PARAMS], sigma = usps_sqrt(f->accel_noise * f->accel_noise +
+                                                 f->swing_process_noise * f->swing_process_noise);
+  const usps_real* arg[3];
+  usps_real* res[1];
+  usps_real a[3];
+  int i, status = USPS_OK;
+  if (fc->sensed > 0) {
+    status = usps_swing_ekf_predict(&fc->ekf, p, fc->a_prev, f->imu_period, sigma);
+    if (status == USPS_OK) {
+      status = f->encoder ? usps_swing_ekf_encoder(&fc->ekf, s->encoder, f->encoder_noise, f->swing_gate[1])
+                          : usps_swing_ekf_accel(&fc->ekf, p, s->f, s->Theta, s->F, f->accel_noise, f->swing_gate[2],
+                                                 f->swing_tension_min);
+    }
+    if (status == USPS_OK && f->load_cell) {
+      usps_swing_ekf ekf = fc->ekf; /* the log keeps the encoder's or the accelerometer's innovation */
+      status = usps_swing_ekf_tension(&ekf, p, s->tension, s->Theta, s->F, f->load_cell_noise, f->swing_gate[0]);
+      for (i = 0; i < 4; ++i) fc->ekf.x[i] = ekf.x[i];
+      for (i = 0; i < USPS_N_SWING_COV; ++i) fc->ekf.P[i] = ekf.P[i];
+    }
+    if (status != USPS_OK) return status;
+  }
+  USPS_PARAMS_PACK(pv, p);
+  arg[0] = s->Theta;
+  arg[1] = s->f;
+  arg[2] = pv;
+  res[0] = a;
+  usps_call(usps_imu_acceleration, arg, res);
+  if (!usps_all_finite(a, 3)) return USPS_E_NONFINITE;
+  for (i = 0; i < 3; ++i) fc->a_prev[i] = a[i];
+  fc->sensed = 1;
+  return USPS_OK;
 }
 
 /* The whole controller step on what it measures, by its model, with the disturbance d it is told. */
@@ -487,9 +579,16 @@ static int filtered_control_at(const usps_sim_config* cfg, usps_command_filter* 
 
 /* A tick's controller side: the observer's update, then the controller (through the filter when it is on). */
 static int flight_controller_step(const usps_sim_config* cfg, usps_flight_controller* fc, usps_real t, usps_real h,
-                                  const usps_real* x_seen, const usps_real* chibar, usps_control* out) {
+                                  const usps_real* x_measured, const usps_real* chibar, usps_control* out) {
   const usps_flight* f = &cfg->flight;
+  usps_real seen[USPS_N_PAYLOAD_STATE];
+  const usps_real* x_seen = x_measured;
   int i, status;
+  if (f->swing_ekf) {
+    for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) seen[i] = x_measured[i];
+    swing_seen(cfg, fc, seen);
+    x_seen = seen;
+  }
   if (f->observer) {
     int v = usps_controller_has_payload(cfg->gains.controller) ? USPS_P_VQX : USPS_U_VQX;
     status = usps_observer_update(&fc->obs, x_seen + v, h, f->observer_bandwidth);
@@ -534,6 +633,22 @@ int usps_flight_controller_step(const usps_sim_config* cfg, usps_flight_controll
   *fc = next;
   *out = c;
   return USPS_OK;
+}
+
+int usps_flight_controller_sense(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_sensor_sample* s) {
+  usps_flight_controller next;
+  int status = usps_sim_check(cfg);
+  if (status != USPS_OK) return status;
+  if (fc == NULL || s == NULL) return USPS_E_NULL;
+  if (!cfg->flight.swing_ekf) return USPS_E_CONFIG;
+  if (!usps_all_finite(s->f, 3) || !usps_all_finite(s->Theta, 3) || !usps_isfinite(s->F) ||
+      !usps_all_finite(s->encoder, 2) || !usps_isfinite(s->tension)) {
+    return USPS_E_NONFINITE;
+  }
+  next = *fc;
+  status = sense_into(cfg, &next, s);
+  if (status == USPS_OK) *fc = next;
+  return status;
 }
 
 int usps_flight_controller_applied(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_real* x_measured,
@@ -610,6 +725,10 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
     if (lp->noisy && i % 4 == 0) gaussians(lp->noise_key, USPS_CHANNEL_NOISE, (uint64_t)k, i / 4, z);
     lp->measured[i] = lp->noisy ? x[i] + f->noise[i] * z[i % 4] : x[i];
   }
+  if (lp->gyro_sampled) {
+    for (i = 0; i < 3; ++i) lp->measured[USPS_P_WX + i] = lp->gyro[i];
+  }
+  swing_seen(lp->cfg, &lp->fc, lp->measured);
   status = ext->step != NULL ? ext->step(ext->ctx, t, f->control_period, lp->measured, x + lp->n_plant, &cmd->c)
                              : flight_controller_step(lp->cfg, &lp->fc, t, f->control_period, lp->measured,
                                                       x + lp->n_plant, &cmd->c);
@@ -629,13 +748,53 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   return status != USPS_OK ? status : usps_integrator_step(x + lp->n_plant, rate, f->control_period, NULL);
 }
 
-/* What changes at the start of integration step `step`: the gusts, and the controller on a tick. */
+static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* xdot, usps_real* log);
+
+/* Sensor sample j at time t ([sensors]): the plant's specific force (every force in q'', the command applied up to t),
+ * the encoder's angles, the load cell's tension and the gyro, each with its noise; then into the EKF. */
+static int sense(flight_loop* lp, int j, usps_real t, const usps_real* x) {
+  const usps_flight* f = &lp->cfg->flight;
+  const command* applied = &lp->queue[lp->applied];
+  usps_real xdot[USPS_MAX_EXT], log[USPS_N_LOG], fs[3], z[12];
+  const usps_real* arg[3];
+  usps_real* res[1];
+  usps_sensor_sample s;
+  int i, status = derivative(lp, t, x, xdot, log);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < 3; ++i) gaussians(lp->sensor_key, USPS_CHANNEL_SENSORS, (uint64_t)j, i, z + 4 * i);
+  arg[0] = x + USPS_P_PHI;
+  arg[1] = xdot + USPS_P_VQX;
+  arg[2] = lp->pv;
+  res[0] = fs;
+  usps_call(usps_imu_specific_force, arg, res);
+  for (i = 0; i < 3; ++i) {
+    s.f[i] = fs[i] + f->accel_bias[i] + f->accel_noise * z[i];
+    s.Theta[i] = x[USPS_P_PHI + i] + f->noise[USPS_P_PHI + i] * z[9 + i];
+    lp->gyro[i] = x[USPS_P_WX + i] + f->gyro_noise * z[6 + i];
+  }
+  lp->gyro_sampled = 1;
+  s.tension = log[USPS_LOG_TENSION] + f->load_cell_noise * z[3];
+  for (i = 0; i < 2; ++i) {
+    usps_real e = x[USPS_P_G1 + i] + f->encoder_noise * z[4 + i];
+    s.encoder[i] = f->encoder_resolution > 0 ? f->encoder_resolution * usps_floor(e / f->encoder_resolution +
+                                                                                  USPS_R(0.5))
+                                             : e;
+  }
+  s.F = f->actuators ? applied->rotors.F : applied->F;
+  return sense_into(lp->cfg, &lp->fc, &s);
+}
+
+/* What changes at the start of integration step `step`: the gusts, the sensors (sampled before the tick, which
+ * flies on their posterior; at step 0 after it: there is no command before the first) and the controller on a tick. */
 static int begin_step(flight_loop* lp, int step, usps_real t, usps_real* x) {
+  int status = USPS_OK, sampled = lp->imu_steps > 0 && step % lp->imu_steps == 0;
   if (lp->turbulent && step > 0) {
     gust_advance(&lp->g, lp->wind_key, step);
     gust_wind(&lp->g, lp->cfg->flight.wind_mean, lp->wind);
   }
-  return lp->ticks > 0 && step % lp->ticks == 0 ? tick(lp, step / lp->ticks, t, x) : USPS_OK;
+  if (sampled && step > 0) status = sense(lp, step / lp->imu_steps, t, x);
+  if (status == USPS_OK && lp->ticks > 0 && step % lp->ticks == 0) status = tick(lp, step / lp->ticks, t, x);
+  return status;
 }
 
 /* x' of the extended state (plant, chibar, rotor thrusts when they lag) within one integration step. */
@@ -715,6 +874,16 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     }
     log[USPS_LOG_F] = F;
     log[USPS_LOG_LIMITED] = cmd->c.limited;
+    {
+      const usps_swing_ekf* e = &lp->fc.ekf;
+      int on = f->swing_ekf != 0;
+      for (i = 0; i < 4; ++i) log[USPS_LOG_EST + i] = on ? e->x[i] : USPS_R(0.0);
+      for (i = 0; i < USPS_N_SWING_COV; ++i) log[USPS_LOG_COV + i] = on ? e->P[i] : USPS_R(0.0);
+      for (i = 0; i < 3; ++i) log[USPS_LOG_INNOVATION + i] = on ? e->y[i] : USPS_R(0.0);
+      log[USPS_LOG_NIS] = on ? e->nis : USPS_R(0.0);
+      log[USPS_LOG_NIS_DOF] = on ? (usps_real)e->ny : USPS_R(0.0);
+      log[USPS_LOG_GATED] = on ? (usps_real)e->gated : USPS_R(0.0);
+    }
     log[USPS_LOG_TENSION] = USPS_R(0.0);
     if (lp->has_payload) {
       const usps_real* targ[6];
@@ -775,6 +944,7 @@ static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, 
     else first = r->lp.queue[r->lp.applied];
     for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = first.rotors.thrust[i];
   }
+  if (status == USPS_OK && lp->imu_steps > 0) status = sense(lp, 0, USPS_R(0.0), r->xe);
   if (status == USPS_OK) status = derivative(lp, USPS_R(0.0), r->xe, r->k1, r->aux);
   if (status == USPS_OK) status = observe(cfg, lp->has_payload, USPS_R(0.0), r->xe, r->aux, &r->st);
   return status;

@@ -171,6 +171,9 @@ SWING_STATE = ("g1", "g2", "dg1", "dg2")
 SWING_COV_INDEX = tuple((i, j) for i in range(4) for j in range(i, 4))
 SWING_COV = tuple(f"cov_{SWING_STATE[i]}_{SWING_STATE[j]}" for i, j in SWING_COV_INDEX)
 N_SWING_COV = len(SWING_COV)
+# the accelerometer's force residual measures the cable's direction only while it pulls: the EKF takes it while the
+# prior's tension is above this fraction of the payload's weight
+SWING_TAUT_FRACTION = 0.25
 
 
 # --- the reference --------------------------------------------------------------------------
@@ -212,13 +215,17 @@ PAPER_FIG4_STEADY_SWING_DEG = 2.7  # "small steady errors less than 2.7 deg on t
 # (the flight-like loop's: rotor thrusts, the wind at the vehicle and the plant state the controller saw;
 # in the paper's ideal loop these are 0, 0 and the true state)
 LOG = (("Fc", 3), ("F", 1), ("theta_c", 3), ("dtheta_c", 3), ("ddtheta_c", 3), ("tau_hat", 3), ("tau", 3),
-       ("tension", 1), ("qd", 3), ("rotor", 4), ("wind", 3), ("measured", N_PAYLOAD_STATE), ("limited", 1))
+       ("tension", 1), ("qd", 3), ("rotor", 4), ("wind", 3), ("measured", N_PAYLOAD_STATE), ("limited", 1),
+       ("est", len(SWING_STATE)), ("cov", N_SWING_COV), ("innovation", 3), ("nis", 1), ("nis_dof", 1), ("gated", 1))
 N_LOG = sum(n for _, n in LOG)
 
 
 # SI units of every logged quantity and of every state entry, for self-describing outputs
 LOG_UNITS = {"Fc": "N", "F": "N", "theta_c": "rad", "dtheta_c": "rad/s", "ddtheta_c": "rad/s^2",
-             "tau_hat": "rad/s^2", "tau": "N m", "tension": "N", "qd": "m", "rotor": "N", "wind": "m/s", "limited": ""}
+             "tau_hat": "rad/s^2", "tau": "N m", "tension": "N", "qd": "m", "rotor": "N", "wind": "m/s", "limited": "",
+             "nis": "", "nis_dof": "", "gated": "",
+             # the innovation of the encoder's update (rad) or of the accelerometer's force residual (N)
+             "innovation": "rad | N"}
 # the axes of each 3-vector of the log: inertial x y z for forces and positions, phi theta psi for attitudes
 LOG_AXES = {name: ("phi", "theta", "psi") if name in ("theta_c", "dtheta_c", "ddtheta_c", "tau_hat") else
             ("x", "y", "z") for name, n in LOG if n == 3}
@@ -242,6 +249,12 @@ def _log_names(name: str, n: int) -> tuple[str, ...]:
         return tuple(f"rotor{i + 1}" for i in range(n))
     if name == "measured":
         return tuple(f"measured_{s}" for s in PAYLOAD_STATE)
+    if name == "est":
+        return tuple(f"est_{s}" for s in SWING_STATE)
+    if name == "cov":
+        return SWING_COV
+    if name == "innovation":
+        return tuple(f"innovation_{i + 1}" for i in range(n))
     return tuple(f"{name}_{axis}" for axis in LOG_AXES[name])
 
 
@@ -250,10 +263,17 @@ def log_columns() -> tuple:
     return tuple(c for name, n in LOG for c in _log_names(name, n))
 
 
+def _swing_unit(name: str) -> str:
+    return "rad/s" if name.startswith("d") else "rad"
+
+
 def log_units() -> tuple:
     """The SI unit of every column of a log row, in the order of log_columns()."""
-    measured = tuple(state_unit(s) for s in PAYLOAD_STATE)
-    return tuple(u for name, n in LOG for u in (measured if name == "measured" else (LOG_UNITS[name],) * n))
+    units = {"measured": tuple(state_unit(s) for s in PAYLOAD_STATE),
+             "est": tuple(_swing_unit(s) for s in SWING_STATE),
+             "cov": tuple(("rad^2", "rad^2/s", "rad^2/s^2")[SWING_STATE[i].startswith("d") + SWING_STATE[j].startswith("d")]
+                          for i, j in SWING_COV_INDEX)}
+    return tuple(u for name, n in LOG for u in units.get(name, (LOG_UNITS.get(name, ""),) * n))
 
 
 def log_slices() -> dict:
@@ -294,7 +314,7 @@ MAX_DELAY = 16
 NOISE_BLOCKS = {"position": "q", "velocity": "v", "swing": "gamma", "swing_rate": "dgamma", "attitude": "Theta",
                 "body_rate": "omega"}
 # random channels of the counter-based generator (Philox4x64-10): counter = (channel, index, block, 0)
-RANDOM_CHANNELS = ("noise", "gust", "gust_initial")
+RANDOM_CHANNELS = ("noise", "gust", "gust_initial", "sensors")
 # Dryden low-altitude forms (MIL-HDBK-1797): below 10 ft the 10 ft length scales; the airspeed through the
 # frozen turbulence is the mean wind speed, at least this (m/s)
 DRYDEN_MIN_ALTITUDE = 3.048
@@ -353,6 +373,7 @@ class Setting:
 
 _RATE = ("control_rate_hz", ">0")
 _OBSERVER = ("disturbance", "observer")
+_EKF = ("swing", "ekf")
 SETTINGS = (
     Setting("loop", "control_rate_hz", "real", "Hz", 0.0, "the controller's rate; 0: at every RK4 stage (the paper's "
             "continuous loop)", minimum=0.0),
@@ -393,6 +414,28 @@ SETTINGS = (
             "priority (roll/pitch kept, then the thrust, raised if need be, then yaw; not PX4's default) or px4 "
             "(PX4's allocation with MC_AIRMODE = 0: the thrust lowered, never raised; usps_px4_motors)",
             choices=("priority", "px4"), c="saturation"),
+    Setting("sensors", "seed", "seed", "", 0, "the sensors' random seed", c="sensor_seed"),
+    Setting("sensors", "imu_rate_hz", "real", "Hz", 0.0, "accelerometer (specific force, body frame) and gyro "
+            "sampling rate, the encoder's and the load cell's too; the control rate or a whole multiple of it; 0: no "
+            "IMU", minimum=0.0),
+    Setting("sensors", "accel_noise", "real", "m/s^2", 0.05, "accelerometer white noise, 1-sigma per sample and axis",
+            minimum=0.0, strict=True, c="accel_noise", needs=(("imu_rate_hz", ">0"),)),
+    Setting("sensors", "accel_bias", "vector", "m/s^2", (0.0, 0.0, 0.0), "constant accelerometer bias, body frame "
+            "(not estimated: it tilts the IMU-only swing estimate by about m_q |b| / T rad)", c="accel_bias",
+            needs=(("imu_rate_hz", ">0"),)),
+    Setting("sensors", "gyro_noise", "real", "rad/s", 0.005, "gyro white noise, 1-sigma per sample and axis; the "
+            "controller's body rate at a tick is the gyro's sample", minimum=0.0, c="gyro_noise",
+            needs=(("imu_rate_hz", ">0"),)),
+    Setting("sensors", "encoder", "bool", "", False, "a 2-axis tether-angle encoder at the attachment, measuring "
+            "gamma1, gamma2 at each IMU sample", c="encoder", needs=(("imu_rate_hz", ">0"),)),
+    Setting("sensors", "encoder_noise", "real", "rad", 0.005, "the encoder's white noise, 1-sigma", minimum=0.0,
+            strict=True, c="encoder_noise", needs=(("encoder", True),)),
+    Setting("sensors", "encoder_resolution", "real", "rad", 0.0, "the encoder's quantisation step (0: none)",
+            minimum=0.0, c="encoder_resolution", needs=(("encoder", True),)),
+    Setting("sensors", "load_cell", "bool", "", False, "a load cell measuring the tension magnitude at each IMU "
+            "sample", c="load_cell", needs=(("imu_rate_hz", ">0"),)),
+    Setting("sensors", "load_cell_noise", "real", "N", 0.05, "the load cell's white noise, 1-sigma", minimum=0.0,
+            strict=True, c="load_cell_noise", needs=(("load_cell", True),)),
     Setting("estimator", "disturbance", "choice", "", "none", "the disturbance observer (Chen et al. 2000) on the "
             "measured state, once per tick; its estimate is what the controller is told as d",
             choices=("none", "observer"),
@@ -401,6 +444,17 @@ SETTINGS = (
             minimum=0.0, strict=True, c="observer_bandwidth", needs=(_OBSERVER,)),
     Setting("estimator", "compensate", "bool", "", True, "F_c also cancels the estimate (F_c - m d_hat)",
             needs=(_OBSERVER,)),
+    Setting("estimator", "swing", "choice", "", "measured", "what the controller flies on for gamma, gamma': the "
+            "state as [noise] says, or the swing EKF on [sensors] (derive/swing.py)", choices=("measured", "ekf"),
+            c="swing_ekf"),
+    Setting("estimator", "swing_prior", "real", "rad", 0.1, "the EKF's initial 1-sigma about the hanging rest (gamma "
+            "= gamma' = 0), in rad and rad/s", minimum=0.0, strict=True, c="swing_prior", needs=(_EKF,)),
+    Setting("estimator", "process_noise", "real", "m/s^2", 0.0, "acceleration noise the EKF adds in quadrature to "
+            "sensors.accel_noise for what its model leaves out (0: the matched filter)", minimum=0.0,
+            c="swing_process_noise", needs=(_EKF,)),
+    Setting("estimator", "gate", "real", "", 0.9999, "the chi-square gate: an update whose NIS is beyond this "
+            "quantile of its degrees of freedom is refused", minimum=0.0, strict=True, maximum=0.999999999,
+            needs=(_EKF,)),
     Setting("limits", "thrust_min", "real", "N", REQUIRED, "the thrust floor: F_cz raised to it (a command in every "
             "state: no USPS_E_THRUST_DIR)", minimum=0.0, strict=True),
     Setting("limits", "tilt_max", "real", "rad", REQUIRED, "the tilt cone: the horizontal force scaled to "
@@ -459,10 +513,15 @@ FLIGHT_DERIVED = (
     ("run", "stream", "uint64_t", "the random stream of this run"),
     ("actuators", "actuators", "int", "1: the quad-X layer in the plant: allocation with per-rotor saturation, lag"),
     ("actuators", "quad", "usps_quad", "its geometry and limits"),
+    ("sensors", "imu_period", "usps_real", "s: 1 / sensors.imu_rate_hz; 0: no sensors"),
+    ("estimator", "swing_gate", "usps_real[3]", "the chi-square quantiles of estimator.gate for 1, 2 and 3 degrees "
+                                                "of freedom"),
+    ("estimator", "swing_tension_min", "usps_real", "N: the accelerometer's residual updates the EKF only while the "
+                                                    "prior's tension exceeds it (SWING_TAUT_FRACTION m_p g)"),
 )
 # the order of usps_flight's fields: each table's derived fields, then those its settings fill as they are
-FLIGHT_ORDER = ("loop", "controller_model", "disturbance", "wind", "drag", "noise", "run", "actuators", "estimator",
-                "limits", "commands")
+FLIGHT_ORDER = ("loop", "controller_model", "disturbance", "wind", "drag", "noise", "run", "actuators", "sensors",
+                "estimator", "limits", "commands")
 
 
 # --- status codes and guards -----------------------------------------------------------------

@@ -260,6 +260,11 @@ class Lib:
             f.noise = cfg.noise.sigmas(cfg.gains.has_payload)
         f.stream = cfg.stream
         f.actuators = int(cfg.actuators is not None)
+        if cfg.sensors is not None:
+            f.imu_period = cfg.sensors.imu_period
+        if cfg.estimator is not None and cfg.estimator.ekf:
+            f.swing_gate = cfg.estimator.gates()
+            f.swing_tension_min = spec.SWING_TAUT_FRACTION * cfg.params.m_p * cfg.params.g
 
     # --- controller and simulator ---------------------------------------------------
     # Every array is converted, then its shape checked against the size the C code reads or writes

@@ -149,7 +149,8 @@ class SimConfig:
     drag: flight.Drag | None = None
     noise: flight.Noise | None = None
     actuators: flight.Actuators | None = None
-    estimator: flight.Estimator | None = None  # the disturbance observer
+    sensors: flight.Sensors | None = None  # IMU, encoder, load cell for the swing EKF
+    estimator: flight.Estimator | None = None  # the disturbance observer and the swing EKF
     limits: flight.Limits | None = None  # the force command projected onto the thrust floor and the tilt cone
     commands: flight.Commands | None = None  # Θ_c's derivatives by the model or a command filter
     stream: int = 0  # the random stream (turbulence, noise) of this run
@@ -178,7 +179,8 @@ class SimConfig:
         """Whether any part of the flight-like loop is on (else: the paper's ideal loop)."""
         return (self.loop.control_rate_hz > 0 or self.controller_model is not None or not self.disturbance_known
                 or self.wind is not None or self.drag is not None or self.noise is not None
-                or self.actuators is not None or self.estimator is not None or self.commands is not None)
+                or self.actuators is not None or self.sensors is not None or self.estimator is not None
+                or self.commands is not None)
 
     @property
     def state_names(self) -> tuple:

@@ -71,7 +71,8 @@ def _table(table: str) -> Any:
         for s in rows:
             for key, need in s.needs:
                 if getattr(self, s.key) != s.default and not _needs_met(getattr(self, key), need):
-                    rule = "> 0" if need == ">0" else f'= "{need}"'
+                    rule = "> 0" if need == ">0" else f"= {str(need).lower()}" if isinstance(need, bool) else \
+                        f'= "{need}"'
                     raise UspsError(s.name, f"needs {table}.{key} {rule}")
 
     return dataclasses.make_dataclass(f"_{table.title()}Settings", specs, frozen=True,
@@ -142,14 +143,45 @@ class Actuators(_table("actuators")):  # type: ignore[misc]
     first-order lag of each rotor's thrust."""
 
 
+class Sensors(_table("sensors")):  # type: ignore[misc]
+    """[sensors]: what a vehicle senses of the swing, sampled at imu_rate_hz (a whole multiple of the control rate):
+    the accelerometer's specific force f = Rᵀ(q̈ + g e_z) of the plant (tether force and drag in q̈) plus bias and
+    noise, the gyro, and optionally a tether-angle encoder and a load cell. The swing EKF ([estimator] swing =
+    "ekf") reads them."""
+
+    @property
+    def imu_period(self) -> float:
+        return 1.0 / self.imu_rate_hz if self.imu_rate_hz > 0 else 0.0
+
+    def check_step(self, dt: float) -> None:
+        """The IMU period must be a whole number of integration steps dt."""
+        if not self.imu_rate_hz > 0:
+            return
+        ratio = self.imu_period / positive("dt", dt)
+        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * round(ratio):
+            raise UspsError("sensors.imu_rate_hz", f"= {self.imu_rate_hz:g} Hz: its period {self.imu_period:g} s is "
+                                                   f"not a whole number of integration steps dt = {dt:g} s")
+
+
 class Estimator(_table("estimator")):  # type: ignore[misc]
     """[estimator]: the disturbance observer (Chen et al. 2000, derive/estimators.py) on the measured state, once per
-    tick; its estimate enters the command derivatives along the model's flow. With the command filter and
-    compensate = false it has no effect."""
+    tick, whose estimate enters the command derivatives along the model's flow (with the command filter and
+    compensate = false it has no effect); and the swing-state EKF (derive/swing.py) on [sensors], whose estimate of
+    gamma, gamma' the controller flies on."""
 
     @property
     def observer(self) -> bool:
         return self.disturbance == "observer"
+
+    @property
+    def ekf(self) -> bool:
+        return self.swing == "ekf"
+
+    def gates(self) -> list[float]:
+        """The chi-square quantiles of `gate` for 1, 2 and 3 degrees of freedom (usps_flight.swing_gate)."""
+        from scipy import stats
+
+        return [float(stats.chi2.ppf(self.gate, n)) for n in (1, 2, 3)]
 
 
 class Limits(_table("limits")):  # type: ignore[misc]
@@ -170,7 +202,7 @@ class Commands(_table("commands")):  # type: ignore[misc]
 # the scenario tables of the flight-like loop, by their TOML name ([controller_model] takes the parameter names and
 # [disturbance] `constant` and `known`: usps.settings.scenarios reads those)
 TABLES: dict[str, type] = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators,
-                           "estimator": Estimator, "limits": Limits, "commands": Commands}
+                           "sensors": Sensors, "estimator": Estimator, "limits": Limits, "commands": Commands}
 assert tuple(TABLES) == spec.SETTING_TABLES
 
 
@@ -233,6 +265,7 @@ def check(cfg: Any) -> None:
                      ("commands.derivatives", cfg.commands is not None and cfg.commands.filtered)):
         if on and not cfg.loop.control_rate_hz > 0:
             raise UspsError(name, "needs loop.control_rate_hz > 0 (it runs once per tick, as in firmware)")
+    _check_swing_estimator(cfg)
     if cfg.drag is not None and not payload and cfg.drag.payload_cd_area > 0:
         raise UspsError("drag.payload_cd_area", "needs a slung-payload scenario")
     if cfg.wind is not None and (cfg.drag is None or not any(c > 0 for c in cfg.drag.coefficients)):
@@ -252,6 +285,35 @@ def check(cfg: Any) -> None:
             cfg.controller_model.require_payload()
         except UspsError as e:
             raise UspsError(f"controller_model.{e.field}", e.rule) from None
+
+
+def _check_swing_estimator(cfg: Any) -> None:
+    """The sensors feed the swing EKF alone, and it needs them, a tick and a swing."""
+    ekf = cfg.estimator is not None and cfg.estimator.ekf
+    sensing = cfg.sensors is not None and cfg.sensors.imu_rate_hz > 0
+    if sensing and not ekf:
+        raise UspsError("sensors", 'have no effect without estimator.swing = "ekf" (the swing EKF reads them)')
+    if not ekf:
+        return
+    if not cfg.gains.has_payload:
+        raise UspsError("estimator.swing", '= "ekf" needs a slung-payload scenario (the UAV plant has no swing)')
+    if not cfg.loop.control_rate_hz > 0:
+        raise UspsError("estimator.swing", '= "ekf" needs loop.control_rate_hz > 0 (the controller reads it at ticks)')
+    if not sensing:
+        raise UspsError("estimator.swing", '= "ekf" needs sensors.imu_rate_hz > 0: an IMU to propagate it (and '
+                                           "to update it without an encoder)")
+    m = cfg.sensors.imu_rate_hz / cfg.loop.control_rate_hz
+    if round(m) < 1 or abs(m - round(m)) > 1e-9 * round(m):
+        raise UspsError("sensors.imu_rate_hz", f"= {cfg.sensors.imu_rate_hz:g} Hz must be the control rate "
+                                               f"({cfg.loop.control_rate_hz:g} Hz) or a whole multiple of it")
+    if cfg.noise is not None:
+        for key in ("swing", "swing_rate"):
+            if getattr(cfg.noise, key) > 0:
+                raise UspsError(f"noise.{key}", 'has no effect with estimator.swing = "ekf": the controller flies on '
+                                                "the estimate (set the sensors' noise in [sensors])")
+        if cfg.noise.body_rate > 0:
+            raise UspsError("noise.body_rate", "has no effect with an IMU: the controller's body rate is the gyro's "
+                                               "sample (sensors.gyro_noise)")
 
 
 def describe(cfg: Any) -> dict[str, Any]:

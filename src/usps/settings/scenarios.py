@@ -22,7 +22,8 @@ from usps.validate import UspsError, short, suggest
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = spec.FAMILIES
-FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators", "estimator", "limits", "commands")
+FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators", "sensors", "estimator", "limits",
+                 "commands")
 _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "dt", "disturbance", "thrust_max",
              "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory", "sweep", *FLIGHT_TABLES}
 DISTURBANCE_KEYS = ("constant", "known")

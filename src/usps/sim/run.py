@@ -80,7 +80,7 @@ class Result:
 
     def columns(self) -> dict[str, np.ndarray]:
         """The CSV columns: time, state (plant), reference, thrust, torque, commands, tension, the flight-like
-        loop's and [limits]' columns where they are on, status."""
+        loop's, [limits]' and the swing EKF's columns where they are on, status."""
         cols = {"t": self.t}
         for i, name in enumerate(self.state_names):
             if not name.startswith("chibar") or self.config.gains.equation == 31:
@@ -102,6 +102,8 @@ class Result:
             extra.append("wind")
         if self.config.limits is not None:
             extra.append("limited")
+        if self.config.estimator is not None and self.config.estimator.ekf:
+            extra += ["est", "cov", "innovation", "nis", "nis_dof", "gated"]
         for name in extra:
             for i in range(slices[name].start, slices[name].stop):
                 cols[names[i]] = self.aux[:, i]
@@ -231,6 +233,8 @@ def check_step_size(cfg: SimConfig, dt: float) -> None:
     if dt * modes[name] > STEP_LIMIT:
         raise UspsError("dt", f"= {dt:g} s is too large for the model's fastest mode ({name}, {modes[name]:.3g} "
                               f"rad/s): at most {STEP_LIMIT / modes[name]:.3g} s")
+    if cfg.sensors is not None:
+        cfg.sensors.check_step(dt)
 
 
 def plan(duration: object, dt: object, sample_dt: object, n_x: int) -> tuple[int, int]:
