@@ -101,21 +101,25 @@ def packed(full: SX) -> SX:
 
 
 def swing_predict() -> Function:
-    """usps_swing_predict: one IMU period h of the EKF with the UAV's acceleration a (inertial, m/s²; q̈ = R f − g e_z)
-    held, to second order in h along the swing rows of (2) (A = ∂ẋ/∂x, B = ∂ẋ/∂a by AD at the prior):
-    x⁺ = x + ẋ h + A ẋ h²/2, P⁺ = Φ P Φᵀ + sigma² Γ Γᵀ with Φ = I + A h + (A h)²/2, Γ = (I + A h/2) B h, sigma the
-    accelerometer's 1-sigma (m/s², isotropic). The local error is O(h³) per period: with the swing's 2 s period
-    and a millisecond IMU period, about 1e-8 of the state, far below the sensors' noise, at a quarter of RK4's
-    cost (one evaluation of the rows, whose Jacobian the covariance needs anyway)."""
-    a, h, sigma = ca.SX.sym("a", 3), ca.SX.sym("h"), ca.SX.sym("sigma")
+    """usps_swing_predict: one IMU period h of the EKF, to second order in h along the swing rows of (2) (A = ∂ẋ/∂x,
+    B = ∂ẋ/∂a by AD at the prior), with the UAV's acceleration a(t) = a + ȧ t (inertial, m/s², m/s³; a = R f −
+    g e_z, ȧ the thrust's turn with the body rates): x⁺ = x + ẋ h + (A ẋ + B ȧ) h²/2, P⁺ = Φ P Φᵀ + sigma² Γ Γᵀ with
+    Φ = I + A h + (A h)²/2, Γ = (I + A h/2) B h, sigma the accelerometer's 1-sigma (m/s², isotropic). The local
+    error is O(h³): with the swing's 2 s period and a millisecond IMU period, about 1e-8 of the state, below the
+    sensors' noise, at a quarter of RK4's cost (one evaluation of the rows, whose Jacobian the covariance needs
+    anyway). Holding a instead (ȧ = 0) leaves an error the feedback correlates with the estimate's: it made the
+    filter overconfident in closed loop (NEES 5.2 for 4 IMU-only on fig2a)."""
+    a, adot, h, sigma = ca.SX.sym("a", 3), ca.SX.sym("adot", 3), ca.SX.sym("h"), ca.SX.sym("sigma")
     rate = swing_rate(x, a)
-    Ah, Bh = ca.jacobian(rate, x) * h, ca.jacobian(rate, a) * h
+    A, B = ca.jacobian(rate, x), ca.jacobian(rate, a)
+    Ah, Bh = A * h, B * h
     Phi = ca.SX.eye(4) + Ah + Ah @ Ah / 2
     Gam = (ca.SX.eye(4) + Ah / 2) @ Bh
     Pn = Phi @ covariance(P) @ Phi.T + sigma * sigma * (Gam @ Gam.T)
-    outs = ca.cse([ca.densify(x + rate * h + Ah @ rate * h / 2), ca.densify(packed(Pn))])
-    return ca.Function("usps_swing_predict", [x, P, a, h, sigma, p], outs, ["x", "P", "a", "h", "sigma", "p"],
-                       ["x_next", "P_next"])
+    nxt = x + rate * h + (A @ rate + B @ adot) * (h * h / 2)
+    outs = ca.cse([ca.densify(nxt), ca.densify(packed(Pn))])
+    return ca.Function("usps_swing_predict", [x, P, a, adot, h, sigma, p], outs,
+                       ["x", "P", "a", "adot", "h", "sigma", "p"], ["x_next", "P_next"])
 
 
 def kalman_update(z: SX, hx: SX, noise_var: SX) -> list[SX]:
@@ -182,15 +186,18 @@ def swing_update_tension() -> Function:
 
 def imu_functions() -> list[Function]:
     """usps_imu_specific_force(Theta, qdd, p) → f = Rᵀ(q̈ + g e_z): what an accelerometer on the UAV measures (body
-    frame, m/s²), q̈ the plant's with every force in it; usps_imu_acceleration(Theta, f, p) → a = R f − g e_z: the
-    UAV's acceleration the EKF propagates with, from a measured f and attitude."""
-    Theta, qdd, f = ca.SX.sym("Theta", 3), ca.SX.sym("qdd", 3), ca.SX.sym("f", 3)
+    frame, m/s²), q̈ the plant's with every force in it; usps_imu_acceleration(Theta, f, omega, F, p) → (a, ȧ): the
+    UAV's acceleration R f − g e_z the EKF propagates with, from a measured f and attitude, and its rate over the
+    coming period as the thrust F R e_z turns with the body rates omega (gyro): ȧ = (F/m_q) R (omega × e_z)."""
+    Theta, qdd, f, w, F = ca.SX.sym("Theta", 3), ca.SX.sym("qdd", 3), ca.SX.sym("f", 3), ca.SX.sym("omega", 3), \
+        ca.SX.sym("F")
     R = dynamics.attitude_sx(Theta)["R"]
     e_z = ca.vertcat(0.0, 0.0, 1.0)
     specific = ca.cse(R.T @ (qdd + p[3] * e_z))
-    accel = ca.cse(R @ f - p[3] * e_z)
+    accel = ca.cse([R @ f - p[3] * e_z, F / p[0] * (R @ ca.cross(w, e_z))])
     return [ca.Function("usps_imu_specific_force", [Theta, qdd, p], [specific], ["Theta", "qdd", "p"], ["f"]),
-            ca.Function("usps_imu_acceleration", [Theta, f, p], [accel], ["Theta", "f", "p"], ["a"])]
+            ca.Function("usps_imu_acceleration", [Theta, f, w, F, p], accel, ["Theta", "f", "omega", "F", "p"],
+                        ["a", "adot"])]
 
 
 def functions() -> list[tuple[Function, str]]:

@@ -4,7 +4,8 @@ Its model is written here from Newton's laws, not from the Lagrangian: the paylo
 u = (s₁c₂, s₂, −c₁c₂); the cable pulls it with −T u, so m_p (q̈ + l ü + g e_z) = −T u. Projected on ∂u/∂γᵢ (⊥ u)
 that gives γ̈; along u, with u·ü = −|u̇|², T = m_p (l |u̇|² − (q̈ + g e_z)·u). With the UAV's row
 m_q q̈ = F b₃ − m_q g e_z + T u, T = μ (l |u̇|² − F b₃·u / m_q), μ = m_q m_p / (m_q + m_p). Jacobians by complex
-step (exact to rounding); the discretisation is the one the filter documents (second order in h).
+step (exact to rounding); the discretisation is the one the filter documents (second order in h, the support's
+acceleration moving linearly over the period).
 """
 
 from __future__ import annotations
@@ -82,7 +83,8 @@ class SwingEKF(ExtendedKalmanFilter):
         self.P = np.diag([sigma_angle**2, sigma_angle**2, sigma_rate**2, sigma_rate**2])
         self.last = (np.zeros(3), 0.0, 0, 0)  # innovation, NIS, its dimension, gated
 
-    def propagate(self, a, h, sigma):
+    def propagate(self, a, adot, h, sigma):
+        """One period with the support's acceleration a + adot t."""
         f = swing_rate(self.x, a, self.model)
         A = jacobian(lambda s: swing_rate(s, a, self.model), self.x, 4)
         B = jacobian(lambda s: swing_rate(self.x, s, self.model), np.asarray(a, float), 4)
@@ -90,7 +92,7 @@ class SwingEKF(ExtendedKalmanFilter):
         self.F = np.eye(4) + Ah + Ah @ Ah / 2
         G = (np.eye(4) + Ah / 2) @ B * h
         self.Q = sigma**2 * G @ G.T
-        self._next = self.x + f * h + Ah @ f * h / 2
+        self._next = self.x + f * h + (A @ f + B @ np.asarray(adot, float)) * h * h / 2
         self.predict()
 
     def predict_x(self, u=0):
@@ -118,6 +120,18 @@ class SwingEKF(ExtendedKalmanFilter):
 
     def load_cell(self, z, Theta, F, sigma, gate):
         self._gated_update([z], lambda s: np.array([tension(s, Theta, F, self.model)]), np.eye(1) * sigma**2, gate)
+
+
+def body_rates(attitude, t, eps=1e-6):
+    """ω of a prescribed attitude Θ(t): [ω]× = Rᵀ Ṙ, Ṙ by central differences."""
+    R = rotation(attitude(t))
+    W = R.T @ (rotation(attitude(t + eps)) - rotation(attitude(t - eps))) / (2 * eps)
+    return np.array([W[2, 1], W[0, 2], W[1, 0]])
+
+
+def thrust_turn(Theta, omega, F, P):
+    """ȧ of the thrust F R e_z / m_q as the body turns at ω: (F/m_q) R (ω × e_z)."""
+    return F / P[0] * rotation(Theta) @ np.cross(omega, [0.0, 0.0, 1.0])
 
 
 def coupled_flight(P, duration, dt, thrust, attitude, x0):

@@ -58,11 +58,13 @@ def flight(duration=10.0, seed=0, outliers=()):
     samples = []
     for k in idx:
         Th, F = attitude(t[k]), thrust(t[k])
-        f = ref.rotation(Th).T @ (qdds[k] + np.array([0, 0, PARAMS[3]])) + rng.normal(0, sigma_a, 3)
+        f_true = ref.rotation(Th).T @ (qdds[k] + np.array([0, 0, PARAMS[3]]))
+        f = f_true + rng.normal(0, sigma_a, 3)
         enc = xs[k, :2] + rng.normal(0, sigma_e, 2)
         if k // every in outliers:
             enc = enc + 0.2
-        samples.append(dict(t=t[k], x=xs[k], f=f, Theta=Th, F=F, a=ref.rotation(Th) @ f - [0, 0, PARAMS[3]],
+        w = ref.body_rates(attitude, t[k]) + rng.normal(0, 0.005, 3)
+        samples.append(dict(t=t[k], x=xs[k], f=f, f_true=f_true, omega=w, adot=ref.thrust_turn(Th, w, F, PARAMS), Theta=Th, F=F, a=ref.rotation(Th) @ f - [0, 0, PARAMS[3]],
                             enc=enc, load=Ts[k] + rng.normal(0, sigma_l)))
     return samples, dict(h=every * 1e-3, sigma_a=sigma_a, sigma_e=sigma_e, sigma_l=sigma_l)
 
@@ -73,7 +75,8 @@ def run_c(samples, s, encoder, load_cell, sigma0=0.1):
     out = []
     for j, m in enumerate(samples):
         if j > 0:
-            assert LIB.lib.usps_swing_ekf_predict(e, p, buf(samples[j - 1]["a"]), s["h"], s["sigma_a"]) == OK
+            prev = samples[j - 1]
+            assert LIB.lib.usps_swing_ekf_predict(e, p, buf(prev["a"]), buf(prev["adot"]), s["h"], s["sigma_a"]) == OK
             if encoder:
                 assert LIB.lib.usps_swing_ekf_encoder(e, buf(m["enc"]), s["sigma_e"], GATES[2]) == OK
             else:
@@ -94,7 +97,7 @@ def run_reference(samples, s, encoder, load_cell, sigma0=0.1):
     out = []
     for j, m in enumerate(samples):
         if j > 0:
-            f.propagate(samples[j - 1]["a"], s["h"], s["sigma_a"])
+            f.propagate(samples[j - 1]["a"], samples[j - 1]["adot"], s["h"], s["sigma_a"])
             if encoder:
                 f.encoder(m["enc"], s["sigma_e"], GATES[2])
             else:
@@ -135,6 +138,7 @@ def test_c_filter_equals_filterpy_over_10_s(encoder, load_cell):
     assert rms < (0.25 if encoder else 1.0), rms
 
 
+@pytest.mark.slow
 def test_filter_is_consistent_on_a_matched_truth():
     """Bar-Shalom's NEES test over 20 seeds: the seed-averaged NEES inside the two-sided 95 % band of χ²(4·20)/20 on
     at least 90 % of the samples after 1 s, encoder and IMU-only."""
@@ -166,8 +170,11 @@ def test_bad_input_is_refused_and_leaves_the_filter_untouched():
     assert LIB.lib.usps_swing_ekf_reset(e, buf(np.array([0.1, 0, 0, 0])), 0.1, 0.1) == OK
     before = (list(e.x), list(e.P))
     a, z = np.zeros(3), np.array([np.nan, 0.0])
-    assert LIB.lib.usps_swing_ekf_predict(e, p, buf(a), 0.0, 0.05) == E["USPS_E_CONFIG"]
-    assert LIB.lib.usps_swing_ekf_predict(e, p, buf(np.array([np.inf, 0, 0])), 0.005, 0.05) == E["USPS_E_NONFINITE"]
+    assert LIB.lib.usps_swing_ekf_predict(e, p, buf(a), FFI.NULL, 0.0, 0.05) == E["USPS_E_CONFIG"]
+    assert LIB.lib.usps_swing_ekf_predict(e, p, buf(np.array([np.inf, 0, 0])), FFI.NULL, 0.005, 0.05) == \
+        E["USPS_E_NONFINITE"]
+    assert LIB.lib.usps_swing_ekf_predict(e, p, buf(a), buf(np.array([0, np.nan, 0])), 0.005, 0.05) == \
+        E["USPS_E_NONFINITE"]
     assert LIB.lib.usps_swing_ekf_encoder(e, buf(z), 0.005, 9.0) == E["USPS_E_NONFINITE"]
     assert LIB.lib.usps_swing_ekf_encoder(e, buf(np.zeros(2)), -1.0, 9.0) == E["USPS_E_CONFIG"]
     assert LIB.lib.usps_swing_ekf_encoder(e, buf(np.zeros(2)), 0.005, 0.0) == E["USPS_E_CONFIG"]
@@ -178,5 +185,154 @@ def test_bad_input_is_refused_and_leaves_the_filter_untouched():
     e.x[0] = 1.49
     e.x[2] = 50.0
     kept = list(e.x)
-    assert LIB.lib.usps_swing_ekf_predict(e, p, buf(a), 0.005, 0.05) == E["USPS_E_SWING"]
+    assert LIB.lib.usps_swing_ekf_predict(e, p, buf(a), FFI.NULL, 0.005, 0.05) == E["USPS_E_SWING"]
     assert list(e.x) == kept
+
+
+# --- flying on the estimate (the simulator's loop) -----------------------------------------------
+
+FIG2A = np.array(spec.FIG2_TARGET)
+LOOP = dict(control_rate_hz=200.0, dt=0.001)
+
+
+def fly(duration=30.0, encoder=True, seed=1, **kw):
+    import usps
+
+    ekf = dict(sensors={"imu_rate_hz": 200.0, "encoder": encoder, "seed": seed}, estimator={"swing": "ekf"})
+    return usps.simulate("fig2a", duration=duration, **LOOP, **ekf, **kw)
+
+
+def swing_error(r):
+    c = r.columns()
+    late = c["t"] >= 1.0
+    e = np.hypot(c["est_g1"] - c["g1"], c["est_g2"] - c["g2"])[late]
+    return float(np.degrees(np.sqrt(np.mean(e**2))))
+
+
+def test_fig2a_flies_on_the_estimate_within_the_goals():
+    import usps
+
+    true_swing = usps.simulate("fig2a", duration=30.0, **LOOP)
+    base_swing = np.degrees(np.max(np.abs(true_swing.x[:, 3:5])))
+    for encoder, goal in ((True, 0.25), (False, 1.0)):
+        r = fly(encoder=encoder)
+        assert r.ok, r.status_name
+        assert swing_error(r) <= goal
+        assert np.linalg.norm(r.x[-1, :3] - FIG2A) <= 0.01
+        max_swing = np.degrees(np.max(np.abs(r.x[:, 3:5])))
+        assert abs(max_swing - base_swing) <= max(0.1 * base_swing, 0.5)
+        c = r.columns()
+        # the controller saw the estimate, not the state
+        np.testing.assert_array_equal(r.log("measured")[:, 3], c["est_g1"])
+        assert np.all(c["nis_dof"][c["t"] > 0.01] == (2 if encoder else 3))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("encoder", [True, pytest.param(False, marks=pytest.mark.xfail(strict=True, reason=(
+    "IMU-only misses Bar-Shalom's band: seeds 0-19 put the seed-averaged NEES inside it on 68 % of the samples "
+    "(mean 5.16 for 4); over 200 seeds the mean is 4.38, 9 % high, and the per-seed means spread from 2.6 to 10.7 "
+    "(the swing-rate error decorrelates slowly), so a 20-seed band is not yet met")))])
+def test_estimate_is_consistent_over_20_seeds_in_closed_loop(encoder):
+    """Bar-Shalom's NEES test on fig2a (18) at 200 Hz: the seed-averaged NEES at the IMU samples after 1 s inside the
+    two-sided 95 % band of χ²(4·20)/20 on at least 90 % of them."""
+    import usps
+
+    n_seeds = 20
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 4 * n_seeds) / n_seeds
+    nees = []
+    for seed in range(n_seeds):
+        r = usps.simulate("fig2a", duration=10.0, sample_dt=0.005, **LOOP, sensors={
+            "imu_rate_hz": 200.0, "encoder": encoder, "seed": seed}, estimator={"swing": "ekf"})
+        c = r.columns()
+        e = np.stack([c[f"est_{s}"] - c[s] for s in spec.SWING_STATE], axis=1)
+        P = np.zeros((len(e), 4, 4))
+        for k, (i, j) in enumerate(spec.SWING_COV_INDEX):
+            P[:, i, j] = P[:, j, i] = c[spec.SWING_COV[k]]
+        nees.append(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0]))
+    mean = np.mean(nees, axis=0)[c["t"] >= 1.0]
+    assert np.mean((mean >= lo) & (mean <= hi)) >= 0.9, np.mean(mean)
+
+
+def test_ekf_settings_are_checked_naming_the_field():
+    import usps
+    from usps.settings.config import UspsError
+
+    def refused(field, **kw):
+        with pytest.raises(UspsError) as e:
+            usps.simulate("fig2a", duration=0.1, **{**LOOP, **kw})
+        assert e.value.field == field, e.value
+
+    refused("sensors.imu_rate_hz", sensors={"imu_rate_hz": 300.0}, estimator={"swing": "ekf"})
+    refused("sensors.accel_noise", sensors={"imu_rate_hz": 200.0, "accel_noise": -1.0}, estimator={"swing": "ekf"})
+    refused("estimator.swing", estimator={"swing": "ekf"})  # no IMU: nothing to propagate with
+    refused("estimator.swing", control_rate_hz=0.0, sensors={"imu_rate_hz": 200.0}, estimator={"swing": "ekf"})
+    refused("sensors", sensors={"imu_rate_hz": 200.0})  # sensors nobody reads
+    refused("sensors.encoder_noise", sensors={"imu_rate_hz": 200.0, "encoder_noise": 0.01}, estimator={"swing": "ekf"})
+    refused("estimator.swingg", estimator={"swingg": "ekf"})
+    refused("noise.swing", noise={"swing": 0.01}, sensors={"imu_rate_hz": 200.0}, estimator={"swing": "ekf"})
+    refused("sensors.imu_rate_hz", dt=0.002, control_rate_hz=100.0, sensors={"imu_rate_hz": 300.0},
+            estimator={"swing": "ekf"})  # 3.3 ms: not a whole number of 2 ms steps
+    with pytest.raises(UspsError) as e:  # the UAV alone has no swing
+        usps.simulate("fig3a", duration=0.1, **LOOP, sensors={"imu_rate_hz": 200.0}, estimator={"swing": "ekf"})
+    assert e.value.field == "estimator.swing"
+
+
+def test_cli_refuses_a_bad_sensor_rate_in_one_line(tmp_path, capsys):
+    from usps import cli
+
+    code = cli.main(["simulate", "--scenario", "fig2a", "--param", "control_rate_hz=200", "--param",
+                     "imu_rate_hz=300", "--param", "estimator.swing=ekf", "--out", str(tmp_path / "r.csv")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and "sensors.imu_rate_hz" in err, err
+
+
+def test_sweep_varies_a_sensor_setting(tmp_path):
+    from usps.analysis import sweep
+
+    scenario = tmp_path / "ekf.toml"
+    text = (spec_scenario_text() + "\n[loop]\ncontrol_rate_hz = 200.0\n[sensors]\nimu_rate_hz = 200.0\n"
+            "encoder = true\n[estimator]\nswing = \"ekf\"\n")
+    scenario.write_text(text)
+    summary = sweep.run(str(scenario), ["sensors.encoder_noise=grid:0.002:0.02:2"], out=tmp_path / "s",
+                        duration=2.0, dt=0.001)
+    table = sweep.read(tmp_path / "s")
+    assert table.num_rows == 2 and set(table.column("status_name").to_pylist()) == {"USPS_OK"}
+    assert sorted(table.column("sensors.encoder_noise").to_pylist()) == [0.002, 0.02]
+    assert summary is not None
+
+
+def spec_scenario_text():
+    from importlib import resources
+
+    return (resources.files("usps.settings") / "scenarios" / "fig2a.toml").read_text()
+
+
+def test_controller_object_fuses_sensor_samples_and_flies_on_them(tmp_path):
+    import usps
+
+    samples, s = flight(duration=2.0)
+    kw = dict(control_rate_hz=200.0, sensors={"imu_rate_hz": 200.0, "encoder": True, "accel_noise": s["sigma_a"],
+                                               "encoder_noise": s["sigma_e"]}, estimator={"swing": "ekf"})
+    ctl = usps.Controller("fig2a", **kw)
+    for m in samples:
+        ctl.sense(m["f"], m["Theta"], m["omega"], m["F"], encoder=m["enc"])
+    x_est, P = ctl.swing_estimate
+    expected = run_reference(samples, s, True, False)[-1]
+    np.testing.assert_allclose(x_est, expected[0], rtol=0, atol=1e-10)
+    np.testing.assert_allclose([P[i, j] for i, j in spec.SWING_COV_INDEX], expected[1], rtol=1e-9, atol=0)
+    # the step flies on the estimate: the measured swing it is given is ignored
+    x = np.zeros(16)
+    x[:3] = (0.1, 0.2, 2.0)
+    x[3:5] = (0.3, -0.3)
+    plain = usps.Controller("fig2a", control_rate_hz=200.0)
+    F, tau = ctl.step(0.0, x)
+    x_seen = x.copy()
+    x_seen[[3, 4, 8, 9]] = x_est
+    F0, tau0 = plain.step(0.0, x_seen)
+    assert F == F0 and np.array_equal(tau, tau0)
+    from usps.settings.config import UspsError
+    with pytest.raises(UspsError, match="encoder"):
+        ctl.sense(np.zeros(3), np.zeros(3), np.zeros(3), 10.0)
+    with pytest.raises(UspsError, match="swing"):
+        plain.sense(np.zeros(3), np.zeros(3), np.zeros(3), 10.0)

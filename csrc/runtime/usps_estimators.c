@@ -153,14 +153,18 @@ int usps_swing_ekf_reset(usps_swing_ekf* e, const usps_real* x0, usps_real sigma
   return USPS_OK;
 }
 
-int usps_swing_ekf_predict(usps_swing_ekf* e, const usps_params* p, const usps_real* a, usps_real h, usps_real sigma) {
+int usps_swing_ekf_predict(usps_swing_ekf* e, const usps_params* p, const usps_real* a, const usps_real* adot,
+                           usps_real h, usps_real sigma) {
+  static const usps_real held[3] = {USPS_R(0.0), USPS_R(0.0), USPS_R(0.0)};
   usps_real pv[USPS_N_PARAMS], x[4], P[USPS_N_SWING_COV];
-  const usps_real* arg[6];
+  const usps_real* arg[7];
   usps_real* res[2];
   int i, status = usps_params_check(p, 1);
   if (e == NULL || a == NULL) return USPS_E_NULL;
   if (status != USPS_OK) return status;
-  if (!usps_all_finite(a, 3) || !usps_isfinite(h) || !usps_isfinite(sigma) || !swing_ekf_sane(e)) {
+  if (adot == NULL) adot = held;
+  if (!usps_all_finite(a, 3) || !usps_all_finite(adot, 3) || !usps_isfinite(h) || !usps_isfinite(sigma) ||
+      !swing_ekf_sane(e)) {
     return USPS_E_NONFINITE;
   }
   if (!(h > 0) || sigma < 0) return USPS_E_CONFIG;
@@ -168,9 +172,10 @@ int usps_swing_ekf_predict(usps_swing_ekf* e, const usps_params* p, const usps_r
   arg[0] = e->x;
   arg[1] = e->P;
   arg[2] = a;
-  arg[3] = &h;
-  arg[4] = &sigma;
-  arg[5] = pv;
+  arg[3] = adot;
+  arg[4] = &h;
+  arg[5] = &sigma;
+  arg[6] = pv;
   res[0] = x;
   res[1] = P;
   usps_call(usps_swing_predict, arg, res);

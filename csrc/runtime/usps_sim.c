@@ -486,7 +486,11 @@ static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_cont
   if (usps_swing_ekf_reset(&fc->ekf, NULL, cfg->flight.swing_prior, cfg->flight.swing_prior) != USPS_OK) {
     (void)usps_swing_ekf_reset(&fc->ekf, NULL, USPS_R(1.0), USPS_R(1.0));
   }
-  for (i = 0; i < 3; ++i) fc->a_prev[i] = USPS_R(0.0);
+  for (i = 0; i < 3; ++i) {
+    fc->a_prev[i] = USPS_R(0.0);
+    fc->adot_prev[i] = USPS_R(0.0);
+  }
+  fc->F_sensed = USPS_R(0.0);
   fc->sensed = 0;
 }
 
@@ -505,12 +509,12 @@ static int sense_into(const usps_sim_config* cfg, usps_flight_controller* fc, co
   const usps_params* p = believed(cfg);
   usps_real pv[USPS_N_PARAMS], sigma = usps_sqrt(f->accel_noise * f->accel_noise +
                                                  f->swing_process_noise * f->swing_process_noise);
-  const usps_real* arg[3];
-  usps_real* res[1];
-  usps_real a[3];
+  const usps_real* arg[5];
+  usps_real* res[2];
+  usps_real a[3], adot[3];
   int i, status = USPS_OK;
   if (fc->sensed > 0) {
-    status = usps_swing_ekf_predict(&fc->ekf, p, fc->a_prev, f->imu_period, sigma);
+    status = usps_swing_ekf_predict(&fc->ekf, p, fc->a_prev, fc->adot_prev, f->imu_period, sigma);
     if (status == USPS_OK) {
       status = f->encoder ? usps_swing_ekf_encoder(&fc->ekf, s->encoder, f->encoder_noise, f->swing_gate[1])
                           : usps_swing_ekf_accel(&fc->ekf, p, s->f, s->Theta, s->F, f->accel_noise, f->swing_gate[2],
@@ -527,11 +531,18 @@ static int sense_into(const usps_sim_config* cfg, usps_flight_controller* fc, co
   USPS_PARAMS_PACK(pv, p);
   arg[0] = s->Theta;
   arg[1] = s->f;
-  arg[2] = pv;
+  arg[2] = s->omega;
+  arg[3] = &s->F;
+  arg[4] = pv;
   res[0] = a;
+  res[1] = adot;
   usps_call(usps_imu_acceleration, arg, res);
-  if (!usps_all_finite(a, 3)) return USPS_E_NONFINITE;
-  for (i = 0; i < 3; ++i) fc->a_prev[i] = a[i];
+  if (!usps_all_finite(a, 3) || !usps_all_finite(adot, 3)) return USPS_E_NONFINITE;
+  for (i = 0; i < 3; ++i) {
+    fc->a_prev[i] = a[i];
+    fc->adot_prev[i] = adot[i];
+  }
+  fc->F_sensed = s->F;
   fc->sensed = 1;
   return USPS_OK;
 }
@@ -599,12 +610,42 @@ static int flight_controller_step(const usps_sim_config* cfg, usps_flight_contro
                            : control_at(cfg, fc->d, t, x_seen, chibar, out);
 }
 
+/* The EKF's input after a new command: the last sample's acceleration plus what the model says the thrust's change
+ * does to q'' (the sample saw the thrust applied before it). Without this the swing lags the command by a sample. */
+static int swing_input_applied(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_real* x_seen,
+                               usps_real F_applied) {
+  usps_real pv[USPS_N_PARAMS], a_new[3], a_old[3];
+  const usps_real* arg[3];
+  usps_real* res[1];
+  int i;
+  if (!cfg->flight.swing_ekf || !fc->sensed || !(F_applied < fc->F_sensed || F_applied > fc->F_sensed)) {
+    return USPS_OK;
+  }
+  USPS_PARAMS_PACK(pv, believed(cfg));
+  arg[0] = x_seen;
+  arg[2] = pv;
+  arg[1] = &F_applied;
+  res[0] = a_new;
+  usps_call(usps_model_accel_payload, arg, res);
+  arg[1] = &fc->F_sensed;
+  res[0] = a_old;
+  usps_call(usps_model_accel_payload, arg, res);
+  if (!usps_all_finite(a_new, 3) || !usps_all_finite(a_old, 3)) return USPS_E_NONFINITE;
+  for (i = 0; i < 3; ++i) {
+    fc->a_prev[i] += a_new[i] - a_old[i];
+    if (fc->F_sensed > 0) fc->adot_prev[i] *= F_applied / fc->F_sensed; /* the thrust's turn scales with it */
+  }
+  fc->F_sensed = F_applied;
+  return USPS_OK;
+}
+
 static int flight_controller_applied(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_real* x_seen,
                                      usps_real F_applied) {
-  return cfg->flight.observer ? usps_observer_predict(&fc->obs, believed(cfg),
-                                                      usps_controller_has_payload(cfg->gains.controller), x_seen,
-                                                      F_applied)
-                              : USPS_OK;
+  int status = cfg->flight.observer ? usps_observer_predict(&fc->obs, believed(cfg),
+                                                            usps_controller_has_payload(cfg->gains.controller),
+                                                            x_seen, F_applied)
+                                    : USPS_OK;
+  return status != USPS_OK ? status : swing_input_applied(cfg, fc, x_seen, F_applied);
 }
 
 int usps_flight_controller_reset(const usps_sim_config* cfg, usps_flight_controller* fc) {
@@ -641,7 +682,8 @@ int usps_flight_controller_sense(const usps_sim_config* cfg, usps_flight_control
   if (status != USPS_OK) return status;
   if (fc == NULL || s == NULL) return USPS_E_NULL;
   if (!cfg->flight.swing_ekf) return USPS_E_CONFIG;
-  if (!usps_all_finite(s->f, 3) || !usps_all_finite(s->Theta, 3) || !usps_isfinite(s->F) ||
+  if (!usps_all_finite(s->f, 3) || !usps_all_finite(s->Theta, 3) || !usps_all_finite(s->omega, 3) ||
+      !usps_isfinite(s->F) ||
       !usps_all_finite(s->encoder, 2) || !usps_isfinite(s->tension)) {
     return USPS_E_NONFINITE;
   }
@@ -771,6 +813,7 @@ static int sense(flight_loop* lp, int j, usps_real t, const usps_real* x) {
     s.f[i] = fs[i] + f->accel_bias[i] + f->accel_noise * z[i];
     s.Theta[i] = x[USPS_P_PHI + i] + f->noise[USPS_P_PHI + i] * z[9 + i];
     lp->gyro[i] = x[USPS_P_WX + i] + f->gyro_noise * z[6 + i];
+    s.omega[i] = lp->gyro[i];
   }
   lp->gyro_sampled = 1;
   s.tension = log[USPS_LOG_TENSION] + f->load_cell_noise * z[3];

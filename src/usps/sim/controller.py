@@ -25,7 +25,7 @@ from usps.validate import UspsError, finite, short, warn
 
 # what the controller side of a tick reads: the scenario's other tables (rate, delay, sensors, plant, actuators)
 # belong to the loop that calls step()
-CONTROLLER_TABLES = ("params", "gains", "controller_model", "estimator", "limits", "commands", "")
+CONTROLLER_TABLES = ("params", "gains", "controller_model", "loop", "sensors", "estimator", "limits", "commands", "")
 _LOOP_ONLY_TOP = ("thrust_max", "torque_max", "stop_on_slack")
 _LOOP_TABLES = ("wind", "drag", "noise", "actuators")
 _LIMITS = ("thrust_max", "torque_max")  # 0: unlimited
@@ -90,7 +90,9 @@ class Controller:
         self._dchibar = np.zeros(spec.N_CHIBAR, dtype=lib.dtype)  # the last step's rate, after anti-windup
         self._dchibar_b = buf("usps_real[]", self._dchibar)
         self._observer = config.estimator is not None and config.estimator.observer
+        self._ekf = config.estimator is not None and config.estimator.ekf
         self._ticked = self._observer or (config.commands is not None and config.commands.filtered)
+        self._sample = ffi.new("usps_sensor_sample*")
         self._period = config.loop.period
         self._step, self._applied = c.usps_flight_controller_step, c.usps_flight_controller_applied
         self._rate = c.usps_integrator_rate
@@ -122,7 +124,7 @@ class Controller:
             self._chibar += (t - last) * self._dchibar
         h = t - last if last is not None else (self._period or 1.0)
         status = self._step(self._cfg, self._fc, t, h, self._xb, self._cb, self._out)
-        if status == 0 and self._observer:
+        if status == 0 and (self._observer or self._ekf):
             status = self._applied(self._cfg, self._fc, self._xb, self._out.F)
             self._x_applied[:] = self._x
         rate = self._dchibar.copy()
@@ -146,6 +148,44 @@ class Controller:
         status = self._applied(self._cfg, self._fc, self._x_applied_b, finite("F", F))
         if status != 0:
             raise bindings.CError(status, "Controller.thrust_applied")
+
+    def sense(self, f: npt.ArrayLike, Theta: npt.ArrayLike, omega: npt.ArrayLike, F: float,
+              encoder: npt.ArrayLike | None = None, tension: float | None = None) -> None:
+        """One sensor sample into the swing EKF ([estimator] swing = "ekf"), sensors.imu_rate_hz after the previous
+        one: the accelerometer's specific force f (body frame, m/s², 3), the attitude Theta (rad, 3), the gyro's
+        body rates omega (rad/s, 3), the thrust F (N) applied up to the sample, and the encoder's angles (rad, 2) and the load cell's tension (N) when the
+        scenario has them. Take the samples of a tick before its step(): the step flies on their posterior."""
+        if not self._ekf:
+            raise UspsError("sense", 'needs [estimator] swing = "ekf": without it nothing reads the sensors')
+        s, sensors = self._sample, self.config.sensors
+        for name, value, n, on in (("f", f, 3, True), ("Theta", Theta, 3, True), ("omega", omega, 3, True),
+                                   ("encoder", encoder, 2, sensors.encoder)):
+            if value is None and on:
+                raise UspsError(name, "is required" + (" (the scenario has sensors.encoder = true)"
+                                                       if name == "encoder" else ""))
+            if value is not None and not on:
+                raise UspsError(name, "has no effect: the scenario has no encoder (sensors.encoder = false)")
+            a = np.asarray(value if value is not None else np.zeros(n), dtype=float)
+            if a.shape != (n,) or not np.all(np.isfinite(a)):
+                raise UspsError(name, f"must be {n} finite numbers, got {short(value)}")
+            getattr(s, name)[0:n] = a.tolist()
+        if (tension is None) == sensors.load_cell:
+            raise UspsError("tension", "is required (sensors.load_cell = true)" if sensors.load_cell else
+                            "has no effect: the scenario has no load cell (sensors.load_cell = false)")
+        s.tension = finite("tension", tension) if tension is not None else 0.0
+        s.F = finite("F", F)
+        status = self._lib.lib.usps_flight_controller_sense(self._cfg, self._fc, s)
+        if status != 0:
+            raise bindings.CError(status, "Controller.sense")
+
+    @property
+    def swing_estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """The swing EKF's estimate (γ₁, γ₂, γ̇₁, γ̇₂) and its 4×4 covariance."""
+        e = self._fc.ekf
+        P = np.zeros((4, 4))
+        for k, (i, j) in enumerate(spec.SWING_COV_INDEX):
+            P[i, j] = P[j, i] = e.P[k]
+        return np.array(list(e.x), dtype=float), P
 
     @property
     def outputs(self) -> dict[str, np.ndarray]:

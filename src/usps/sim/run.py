@@ -107,7 +107,7 @@ class Result:
         for name in extra:
             for i in range(slices[name].start, slices[name].stop):
                 cols[names[i]] = self.aux[:, i]
-        if self.config.noise is not None:
+        if self.config.noise is not None or self.config.sensors is not None:  # what the controller saw
             start = slices["measured"].start
             plant = [n for n in self.state_names if not n.startswith("chibar")]
             for name in plant:
