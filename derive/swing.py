@@ -6,9 +6,9 @@ cell. The filter is built from the model's own rows:
 
 - Propagation: the swing rows of (2), M_γq q̈ + M_γγ γ̈ + (C ξ₂)_γ + G_γ = 0, solved for γ̈ with the UAV's
   acceleration q̈ as an input (a pendulum on an accelerating support). q̈ = R f − g e_z comes from the
-  accelerometer; over one IMU period h it is held and the swing state advanced by RK4. Φ = ∂x⁺/∂x and
-  Γ = ∂x⁺/∂q̈ by AD; the accelerometer's white noise (isotropic σ_a, so R Σ Rᵀ = σ_a² I) enters as
-  Q = σ_a² Γ Γᵀ: the matched filter.
+  accelerometer, moving over one IMU period h as the thrust turns with the gyro's rates (swing_predict); the
+  accelerometer's white noise (isotropic σ_a, so R Σ Rᵀ = σ_a² I) enters as Q = σ_a² (B h)(B h)ᵀ with
+  B = ∂γ̈/∂q̈ by AD: the matched filter.
 - Updates, each with its Jacobian by AD, the Joseph form P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ and a χ² gate on the
   normalised innovation squared ν = yᵀ S⁻¹ y:
   - encoder: z = (γ₁, γ₂) + noise;
@@ -43,7 +43,8 @@ def swing_acceleration() -> Sym:
     rows = -(M[3:, :3] * a_q) - (C * model.xi2)[3:, 0] - G[3:, 0]
     D = M[3:, 3:]
     assert D[0, 1] == 0 and D[1, 0] == 0, "the swing block of M is not diagonal"
-    gdd = sp.Matrix([sp.factor_terms(sp.simplify(rows[i] / D[i, i])) for i in range(2)])
+    # expand_trig: sin 2γ₂ as 2 sin γ₂ cos γ₂, whose factors the rest already needs (one sine less per call)
+    gdd = sp.Matrix([sp.factor_terms(sp.expand_trig(sp.simplify(rows[i] / D[i, i]))) for i in range(2)])
     assert not gdd.free_symbols & (set(model.q) | set(model.v)), "the swing rows depend on the UAV's q or q'"
     return gdd
 
@@ -101,21 +102,20 @@ def packed(full: SX) -> SX:
 
 
 def swing_predict() -> Function:
-    """usps_swing_predict: one IMU period h of the EKF, to second order in h along the swing rows of (2) (A = ∂ẋ/∂x,
-    B = ∂ẋ/∂a by AD at the prior), with the UAV's acceleration a(t) = a + ȧ t (inertial, m/s², m/s³; a = R f −
-    g e_z, ȧ the thrust's turn with the body rates): x⁺ = x + ẋ h + (A ẋ + B ȧ) h²/2, P⁺ = Φ P Φᵀ + sigma² Γ Γᵀ with
-    Φ = I + A h + (A h)²/2, Γ = (I + A h/2) B h, sigma the accelerometer's 1-sigma (m/s², isotropic). The local
-    error is O(h³): with the swing's 2 s period and a millisecond IMU period, about 1e-8 of the state, below the
-    sensors' noise, at a quarter of RK4's cost (one evaluation of the rows, whose Jacobian the covariance needs
-    anyway). Holding a instead (ȧ = 0) leaves an error the feedback correlates with the estimate's: it made the
-    filter overconfident in closed loop (NEES 5.2 for 4 IMU-only on fig2a)."""
+    """usps_swing_predict: one IMU period h of the EKF along the swing rows of (2) (A = ∂ẋ/∂x, B = ∂ẋ/∂a by AD at
+    the prior), with the UAV's acceleration a(t) = a + ȧ t (inertial, m/s², m/s³; a = R f − g e_z, ȧ the thrust's
+    turn with the body rates): x⁺ = x + ẋ h + (A ẋ + B ȧ) h²/2, P⁺ = Φ P Φᵀ + sigma² (B h)(B h)ᵀ with
+    Φ = I + A h + (A h)²/2, sigma the accelerometer's 1-sigma (m/s², isotropic). The local error is O(h³), about
+    1e-8 of the state for the swing's 2 s period at a millisecond IMU period. Φ keeps its second-order term: the
+    first-order I + A h of an undamped oscillator grows by (ω h)² per step, which made the filter measurably
+    conservative (mean NEES 3.50 for 4 on the open-loop truth of the tests); the noise's own O(h²) term is below
+    rounding. Holding a (ȧ = 0) would leave an error the closed loop correlates with the estimate's."""
     a, adot, h, sigma = ca.SX.sym("a", 3), ca.SX.sym("adot", 3), ca.SX.sym("h"), ca.SX.sym("sigma")
     rate = swing_rate(x, a)
     A, B = ca.jacobian(rate, x), ca.jacobian(rate, a)
     Ah, Bh = A * h, B * h
     Phi = ca.SX.eye(4) + Ah + Ah @ Ah / 2
-    Gam = (ca.SX.eye(4) + Ah / 2) @ Bh
-    Pn = Phi @ covariance(P) @ Phi.T + sigma * sigma * (Gam @ Gam.T)
+    Pn = Phi @ covariance(P) @ Phi.T + sigma * sigma * (Bh @ Bh.T)
     nxt = x + rate * h + (A @ rate + B @ adot) * (h * h / 2)
     outs = ca.cse([ca.densify(nxt), ca.densify(packed(Pn))])
     return ca.Function("usps_swing_predict", [x, P, a, adot, h, sigma, p], outs,
@@ -123,19 +123,28 @@ def swing_predict() -> Function:
 
 
 def kalman_update(z: SX, hx: SX, noise_var: SX) -> list[SX]:
-    """[x⁺, P⁺, y, ν] of one EKF update: H = ∂h/∂x by AD, S = H P Hᵀ + R, K = P Hᵀ S⁻¹, x⁺ = x + K y, Joseph form."""
-    Pf = covariance(P)
-    H = ca.jacobian(hx, x)
+    """[x⁺, P⁺, y, ν] of one EKF update with independent measurement noises (R diagonal), as scalar updates in turn:
+    H = ∂h/∂x by AD at the prior, y = z − h(x); for each row k, the innovation against the running estimate
+    y_k − H_k (x_k − x), s = H_k P H_kᵀ + r_k, K = P H_kᵀ / s, x_k+1 = x_k + K y_k', and the Joseph form
+    P ← (I − K H_k) P (I − K H_k)ᵀ + r_k K Kᵀ, kept symmetric by its upper triangle; ν = Σ y_k'² / s_k. For a linearised
+    h this is the batch update exactly (x⁺, P⁺ and ν = yᵀ S⁻¹ y of S = H P Hᵀ + R), without inverting S: its cost
+    is a third of the batch one's for the accelerometer's three rows."""
     n = z.shape[0]
-    Rm = ca.diag(noise_var) if noise_var.shape[0] == n else noise_var * ca.SX.eye(n)
-    S = H @ Pf @ H.T + Rm
-    Sinv = ca.inv_minor(S)
-    K = Pf @ H.T @ Sinv
+    H = ca.jacobian(hx, x)
     y = z - hx
-    ImKH = ca.SX.eye(4) - K @ H
-    Pn = ImKH @ Pf @ ImKH.T + K @ Rm @ K.T
-    nis = y.T @ Sinv @ y
-    return [x + K @ y, packed(Pn), y, nis]
+    xk, Pk, nis = x, covariance(P), ca.SX(0.0)
+    for k in range(n):
+        h = H[k, :]
+        r = noise_var[k] if noise_var.shape[0] == n else noise_var
+        yk = y[k] - h @ (xk - x)
+        b = Pk @ h.T
+        s = h @ b + r
+        gain = b / s
+        M = Pk - gain @ b.T  # (I − K H_k) P
+        Pk = covariance(packed(M - (M @ h.T) @ gain.T + r * (gain @ gain.T)))
+        xk = xk + gain * yk
+        nis = nis + yk * yk / s
+    return [xk, packed(Pk), y, nis]
 
 
 def _attitude_thrust(Theta: SX, F: SX) -> tuple[SX, SX]:

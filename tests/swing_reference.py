@@ -90,8 +90,7 @@ class SwingEKF(ExtendedKalmanFilter):
         B = jacobian(lambda s: swing_rate(self.x, s, self.model), np.asarray(a, float), 4)
         Ah = A * h
         self.F = np.eye(4) + Ah + Ah @ Ah / 2
-        G = (np.eye(4) + Ah / 2) @ B * h
-        self.Q = sigma**2 * G @ G.T
+        self.Q = sigma**2 * (B * h) @ (B * h).T
         self._next = self.x + f * h + (A @ f + B @ np.asarray(adot, float)) * h * h / 2
         self.predict()
 

@@ -325,7 +325,7 @@ def test_controller_object_fuses_sensor_samples_and_flies_on_them(tmp_path):
     x = np.zeros(16)
     x[:3] = (0.1, 0.2, 2.0)
     x[3:5] = (0.3, -0.3)
-    plain = usps.Controller("fig2a", control_rate_hz=200.0)
+    plain = usps.Controller("fig2a")
     F, tau = ctl.step(0.0, x)
     x_seen = x.copy()
     x_seen[[3, 4, 8, 9]] = x_est

@@ -148,6 +148,40 @@ static void measure(int controller, int saturation) {
                                        : usps_position_uav(&c.params, &c.gains, &r, x, chibar, c.d, &cmd)) |
                                   usps_command_filter_step(&cf, &cmd, h, w) |
                                   usps_attitude(&c.params, &c.gains, x + th, x + om, &cmd, &tq));
+  if (payload) { /* the swing EKF (derive/swing.py), one IMU sample each, then whole flight ticks */
+    static const usps_real x0[4] = {USPS_R(0.05), USPS_R(-0.04), USPS_R(0.1), USPS_R(-0.1)};
+    const usps_real a[3] = {USPS_R(0.3), USPS_R(-0.2), USPS_R(0.4)}, adot[3] = {USPS_R(0.5), USPS_R(0.2), USPS_R(0.0)};
+    const usps_real fs[3] = {USPS_R(0.9), USPS_R(-0.6), USPS_R(9.9)}, enc[2] = {USPS_R(0.051), USPS_R(-0.041)};
+    const usps_real sa = USPS_R(0.05), se = USPS_R(0.005), sl = USPS_R(0.05), gate = USPS_R(16.0);
+    const usps_real tmin = USPS_R(0.49), T = USPS_R(1.97), hi = USPS_R(0.005);
+    usps_quad quad = {USPS_R(0.2), USPS_R(0.016), USPS_R(4.0)};
+    usps_rotors rotors;
+    usps_swing_ekf ekf;
+    s |= usps_swing_ekf_reset(&ekf, x0, USPS_R(0.01), USPS_R(0.01));
+    MEASURE("swing_predict", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa));
+    MEASURE("swing_update_encoder", usps_swing_ekf_encoder(&ekf, enc, se, gate));
+    MEASURE("swing_update_accel", usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin));
+    MEASURE("swing_update_tension", usps_swing_ekf_tension(&ekf, &c.params, T, x + th, F, sl, gate));
+    /* one IMU sample of the estimator as the issue's [sensors] configure it (IMU and encoder): the propagation and
+     * the encoder's update; then on the IMU alone: the propagation and the accelerometer's update */
+    MEASURE("swing_estimator", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
+                                   usps_swing_ekf_encoder(&ekf, enc, se, gate));
+    MEASURE("swing_estimator_imu_only", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
+                                            usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin));
+    /* a flight controller's tick: swing EKF, observer, the step, the allocation */
+    MEASURE("flight_tick", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
+                               usps_swing_ekf_encoder(&ekf, enc, se, gate) | usps_observer_update(&obs, x + v, h, L) |
+                               usps_control_payload(&c.params, &c.gains, &r, x, obs.dhat, &out) |
+                               usps_allocate(&quad, out.F, out.tau, &rotors) |
+                               usps_observer_predict(&obs, &c.params, payload, x, F));
+    MEASURE("flight_tick_imu_only", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
+                                        usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin) |
+                                        usps_observer_update(&obs, x + v, h, L) |
+                                        usps_control_payload(&c.params, &c.gains, &r, x, obs.dhat, &out) |
+                                        usps_allocate(&quad, out.F, out.tau, &rotors) |
+                                        usps_observer_predict(&obs, &c.params, payload, x, F));
+    sink += ekf.x[0] + rotors.thrust[0];
+  }
 #undef MEASURE
   if (s != USPS_OK) printf("status %d for controller %d\n", s, controller);
   sink = out.tau[0] + tq.tau[0];

@@ -25,7 +25,7 @@ from usps.validate import UspsError, finite, short, warn
 
 # what the controller side of a tick reads: the scenario's other tables (rate, delay, sensors, plant, actuators)
 # belong to the loop that calls step()
-CONTROLLER_TABLES = ("params", "gains", "controller_model", "loop", "sensors", "estimator", "limits", "commands", "")
+CONTROLLER_TABLES = ("params", "gains", "controller_model", "sensors", "estimator", "limits", "commands", "")
 _LOOP_ONLY_TOP = ("thrust_max", "torque_max", "stop_on_slack")
 _LOOP_TABLES = ("wind", "drag", "noise", "actuators")
 _LIMITS = ("thrust_max", "torque_max")  # 0: unlimited
@@ -49,9 +49,12 @@ class Controller:
     def __init__(self, scenario: str | os.PathLike[str] | scenarios.Scenario, controller: str | None = None, *,
                  trajectory: Trajectory | Waypoints | None = None, precision: str = "double", **overrides: Any) -> None:
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
+        rate = []  # the control rate: the swing EKF's sensor period is a whole fraction of it
         for name in overrides:  # the names simulate() takes; the loop's own are the external loop's business
             table, _ = scenarios.resolve(name) if name not in scenarios.FLIGHT_TABLES else (name, "")
-            if table not in CONTROLLER_TABLES or name in _LOOP_ONLY_TOP:
+            if name == "control_rate_hz":
+                rate.append(name)
+            elif table not in CONTROLLER_TABLES or name in _LOOP_ONLY_TOP:
                 raise UspsError(name, "has no effect on a Controller: it is a setting of the simulated loop "
                                       "(the external loop sets its rate, delay, sensors and actuators)")
         if trajectory is not None and not isinstance(trajectory, (Trajectory, Waypoints)):
@@ -59,6 +62,9 @@ class Controller:
         config: SimConfig = scenarios.override(sc, overrides).config(controller)
         if trajectory is not None:  # a Waypoints or Trajectory instead of the scenario's reference
             config = dataclasses.replace(config, trajectory=trajectory)
+        if rate and not (config.estimator is not None and config.estimator.ekf):
+            raise UspsError(rate[0], "has no effect on a Controller without the swing EKF: it is a setting of the "
+                                     "simulated loop (the external loop sets its rate, delay, sensors and actuators)")
         self.config = config
         loop_side = [f"[{t}]" for t in _LOOP_TABLES if getattr(config, t) is not None]
         loop_side += ["loop.delay_periods"] if config.loop.delay_periods else []
