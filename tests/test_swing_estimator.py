@@ -230,7 +230,7 @@ def test_fig2a_flies_on_the_estimate_within_the_goals():
 @pytest.mark.slow
 @pytest.mark.parametrize("encoder", [True, pytest.param(False, marks=pytest.mark.xfail(strict=True, reason=(
     "IMU-only misses Bar-Shalom's band: seeds 0-19 put the seed-averaged NEES inside it on 68 % of the samples "
-    "(mean 5.16 for 4); over 200 seeds the mean is 4.38, 9 % high, and the per-seed means spread from 2.6 to 10.7 "
+    "(mean 5.15 for 4); over 200 seeds the mean is 4.37, 9 % high, and the per-seed means spread from 2.6 to 10.7 "
     "(the swing-rate error decorrelates slowly), so a 20-seed band is not yet met")))])
 def test_estimate_is_consistent_over_20_seeds_in_closed_loop(encoder):
     """Bar-Shalom's NEES test on fig2a (18) at 200 Hz: the seed-averaged NEES at the IMU samples after 1 s inside the

@@ -107,6 +107,7 @@ def write(out: pathlib.Path, progress: Progress | None = None) -> dict:
               f"{_verdict(pid_d < 0.1 * pd_d)}.\n"]
     lines += fig4_section(out, progress)
     lines += robustness_section()
+    lines += estimates_section()
     files.write_text(out / "metrics.md", "\n".join(lines))
     return m
 
@@ -246,3 +247,92 @@ def fig4_section(out: pathlib.Path, progress: Progress | None = None) -> list[st
               "out: the paper names turbulence and actuator vibration, and the start of the flight (take-off, first "
               "transient) is not printed.\n"]
     return lines
+
+
+# "Flying on estimates": the swing EKF's runs (issue 26's goals: RMS swing error in degrees, final error in m)
+EKF_RATE, EKF_DT, EKF_SEEDS, WIDE_SEEDS = 200.0, 0.001, 20, 200
+GOAL_RMS = {"IMU + encoder": 0.25, "IMU only": 1.0}
+GOAL_FINAL, GOAL_SWING_REL, GOAL_SWING_ABS = 0.01, 0.10, 0.5
+
+
+def _sensing(encoder: bool, seed: int = 1) -> dict[str, Any]:
+    return {"sensors": {"imu_rate_hz": EKF_RATE, "encoder": encoder, "seed": seed}, "estimator": {"swing": "ekf"}}
+
+
+def swing_error_deg(r: Any, after: float = 1.0) -> float:
+    """RMS of |γ̂ − γ| over both angles after `after` seconds (deg)."""
+    c = r.columns()
+    e = np.hypot(c["est_g1"] - c["g1"], c["est_g2"] - c["g2"])[c["t"] >= after]
+    return float(np.degrees(np.sqrt(np.mean(e**2))))
+
+
+def nees_series(encoder: bool, seeds: int = EKF_SEEDS, duration: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
+    """(NEES, NIS / dof) per IMU sample after 1 s, averaged over the seeds."""
+    nees, nis = [], []
+    for seed in range(seeds):
+        r = sim.simulate("fig2a", duration=duration, dt=EKF_DT, sample_dt=1.0 / EKF_RATE, control_rate_hz=EKF_RATE,
+                         **_sensing(encoder, seed))
+        c = r.columns()
+        e = np.stack([c[f"est_{s}"] - c[s] for s in spec.SWING_STATE], axis=1)
+        P = np.zeros((len(e), 4, 4))
+        for k, (i, j) in enumerate(spec.SWING_COV_INDEX):
+            P[:, i, j] = P[:, j, i] = c[spec.SWING_COV[k]]
+        late = c["t"] >= 1.0
+        nees.append(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0])[late])
+        nis.append((c["nis"] / np.maximum(c["nis_dof"], 1))[late])
+    return np.mean(nees, axis=0), np.mean(nis, axis=0)
+
+
+def estimates_section() -> list[str]:
+    """fig2a (18) and fig4 flown on the swing EKF (derive/swing.py) against the same flights on the true swing."""
+    from scipy import stats
+
+    base = sim.simulate("fig2a", duration=30.0, dt=EKF_DT, control_rate_hz=EKF_RATE)
+    target = np.asarray(spec.FIG2_TARGET)
+    true_max = float(np.degrees(np.max(np.abs(base.x[:, 3:5]))))
+    rows = [f"| true swing | - | {np.linalg.norm(base.x[-1, :3] - target):.1e} m | {true_max:.3f} deg | - |"]
+    goals = []
+    for label, encoder in (("IMU + encoder", True), ("IMU only", False)):
+        r = sim.simulate("fig2a", duration=30.0, dt=EKF_DT, control_rate_hz=EKF_RATE, **_sensing(encoder))
+        rms, final = swing_error_deg(r), float(np.linalg.norm(r.x[-1, :3] - target))
+        peak = float(np.degrees(np.max(np.abs(r.x[:, 3:5]))))
+        lo, hi = stats.chi2.ppf([0.025, 0.975], 4 * EKF_SEEDS) / EKF_SEEDS
+        nees, nis = nees_series(encoder)
+        inside = float(np.mean((nees >= lo) & (nees <= hi)))
+        rows.append(f"| {label} | {rms:.3f} deg | {final:.1e} m | {peak:.3f} deg | {inside:.0%} (mean NEES "
+                    f"{np.mean(nees):.2f}, NIS/dof {np.mean(nis):.2f}) |")
+        swing_ok = abs(peak - true_max) <= max(GOAL_SWING_REL * true_max, GOAL_SWING_ABS)
+        goals.append(f"- {label}: RMS swing error {rms:.3f} deg (goal <= {GOAL_RMS[label]:g}): "
+                     f"{_goal(rms <= GOAL_RMS[label])}; final error {final:.1e} m (goal <= {GOAL_FINAL:g} m): "
+                     f"{_goal(final <= GOAL_FINAL)}; max swing {peak:.3f} deg against {true_max:.3f} deg "
+                     f"(within 10 % or 0.5 deg): {_goal(swing_ok)}; NEES inside the band on {inside:.0%} of the "
+                     f"samples (goal >= 90 %): {_goal(inside >= 0.9)}.")
+    sc = scenarios.load("fig4")
+    fig4 = []
+    for c in FIG4:
+        kw = dict(noise={"swing": 0.0, "swing_rate": 0.0, "body_rate": 0.0},
+                  sensors={"imu_rate_hz": 500.0, "encoder": True, "encoder_noise": 0.005, "gyro_noise": 0.0035},
+                  estimator={"swing": "ekf"})
+        r = sim.simulate(sc, c, **kw)
+        ref = sim.simulate(sc, c)
+        m, m0 = metrics.experiment(r), metrics.experiment(ref)
+        fig4.append(f"| {EQ[c]} | {r.status_name} | {swing_error_deg(r):.3f} deg | {m['mae_after_settling_m']:.3f} "
+                    f"/ {m0['mae_after_settling_m']:.3f} m | {m['swing_max_deg']:.2f} / {m0['swing_max_deg']:.2f} deg |")
+    return ["\n## Flying on estimates: the swing EKF\n",
+            f"The controller flies on the swing EKF of derive/swing.py instead of the true gamma, gamma' (no vehicle "
+            f"measures them). Fig. 2(a) with (18) at {EKF_RATE:g} Hz (dt {EKF_DT:g} s, 30 s): the IMU (accelerometer "
+            "0.05 m/s^2, gyro 0.005 rad/s, 1-sigma) at the control rate, with a tether-angle encoder (0.005 rad) or "
+            "alone (the accelerometer's force residual m_q f - F e_z then measures the cable's direction); "
+            "the EKF matched to those sigmas. RMS error of |gamma_hat - gamma| after 1 s; NEES (Bar-Shalom) over "
+            f"{EKF_SEEDS} seeds of 10 s runs at each IMU sample after 1 s, against the two-sided 95 % band of "
+            f"chi2({4 * EKF_SEEDS})/{EKF_SEEDS}.\n",
+            "| swing from | RMS swing error | final abs(q - q_d) | max swing | NEES in band |\n|---|---|---|---|---|",
+            *rows, "\nGoals:\n", *goals,
+            "\nThe IMU-only estimate's swing-rate error decorrelates slowly: per-seed mean NEES range over a factor "
+            f"4, so a 20-seed band is a noisy test; over {WIDE_SEEDS} seeds the mean NEES is "
+            f"{np.mean(nees_series(False, WIDE_SEEDS)[0]):.2f} IMU-only, {np.mean(nees_series(True, WIDE_SEEDS)[0]):.2f} "
+            "with the encoder, for 4.\n",
+            "Fig. 4's flight (its rotors, delay, drag and motion-capture noise) on the EKF: IMU at 500 Hz and an "
+            "encoder, against the same flight on the measured swing ([noise] swing 0.005 rad):\n",
+            "| controller | status | RMS swing error | MAE after settling (EKF / measured) | max swing (EKF / "
+            "measured) |\n|---|---|---|---|---|", *fig4, ""]
