@@ -34,6 +34,7 @@ nav:
       - References: references.md
       - The flight-like loop: flight-loop.md
       - Estimators: estimators.md
+      - Flying on a swing estimate: swing-estimator.md
       - Driving the controller from your loop: external-loops.md
       - Sweeps: sweeps.md
       - Gymnasium environments: gym.md

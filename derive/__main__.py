@@ -101,7 +101,8 @@ def c_api_context() -> Any:
     log_fields = [(name, s.start, s.stop - s.start) for name, s in spec.log_slices().items()]
     return by_key, inner, dict(
         payload_state=spec.PAYLOAD_STATE, uav_state=spec.UAV_STATE, n_payload=spec.N_PAYLOAD_STATE,
-        n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_swing_cov=spec.N_SWING_COV, n_log=spec.N_LOG, n_reference=spec.N_REFERENCE,
+        n_uav=spec.N_UAV_STATE, n_chibar=spec.N_CHIBAR, n_swing_cov=spec.N_SWING_COV, n_log=spec.N_LOG,
+        n_reference=spec.N_REFERENCE,
         n_gains=spec.N_GAINS, limits=spec.LIMITS, n_limits=spec.N_LIMITS, limited_bits=spec.LIMITED_BITS,
         tilt_max_limit=spec.TILT_MAX_LIMIT, statuses=spec.STATUS, controllers=table, saturations=spec.SATURATIONS,
         gain_vectors=spec.GAIN_VECTORS, gain_scalars=spec.GAIN_SCALARS, gain_flags=spec.GAIN_FLAGS,

@@ -65,6 +65,14 @@ def test_fig2a_on_qemu_matches_the_host_double_run(report, precision):
     assert diff < 1e-3
 
 
+def test_swing_estimator_stack_is_within_the_budget(report):
+    for precision in ("double", "single"):
+        stacks = report[precision]["swing_stack"]
+        assert set(stacks) == set(firmware.SWING_CHAINS) and all(v > 0 for v in stacks.values()), stacks
+        if precision == "single":
+            assert max(stacks.values()) <= firmware.BUDGET["control_stack"], stacks
+
+
 def test_instruction_counts_are_calibrated_and_within_their_ceilings(report):
     costs = report["instructions"]
     for target in costs.values():
@@ -82,5 +90,10 @@ def test_instruction_counts_are_calibrated_and_within_their_ceilings(report):
         # the estimators' ticks: each call returned USPS_OK (cycles.c prints a status line otherwise)
         for what in ("observer", "command_filter", "step_with_observer", "step_with_filter"):
             assert single[(what, c.equation, "tanh")] > 0, what
+        if c.has_payload:  # the swing EKF's goals (issue 26), with the encoder; IMU-only is measured beside them
+            assert 0 < single[("swing_estimator", c.equation, "tanh")] <= firmware.SWING_CEILING
+            assert single[("swing_estimator_imu_only", c.equation, "tanh")] > 0
+            if c.equation == 18:
+                assert 0 < single[("flight_tick", 18, "tanh")] <= firmware.FLIGHT_TICK_CEILING
     for target in costs.values():
         assert target["errors"] == [], target["errors"]

@@ -3,8 +3,8 @@ independent filterpy EKF (1e-10 over 10 s), its consistency on a matched truth, 
 
 import numpy as np
 import pytest
-import sympy as sp
 import swing_reference as ref
+import sympy as sp
 from scipy import stats
 
 from derive import model, swing
@@ -64,7 +64,8 @@ def flight(duration=10.0, seed=0, outliers=()):
         if k // every in outliers:
             enc = enc + 0.2
         w = ref.body_rates(attitude, t[k]) + rng.normal(0, 0.005, 3)
-        samples.append(dict(t=t[k], x=xs[k], f=f, f_true=f_true, omega=w, adot=ref.thrust_turn(Th, w, F, PARAMS), Theta=Th, F=F, a=ref.rotation(Th) @ f - [0, 0, PARAMS[3]],
+        samples.append(dict(t=t[k], x=xs[k], f=f, f_true=f_true, omega=w, adot=ref.thrust_turn(Th, w, F, PARAMS),
+                            Theta=Th, F=F, a=ref.rotation(Th) @ f - [0, 0, PARAMS[3]],
                             enc=enc, load=Ts[k] + rng.normal(0, sigma_l)))
     return samples, dict(h=every * 1e-3, sigma_a=sigma_a, sigma_e=sigma_e, sigma_l=sigma_l)
 

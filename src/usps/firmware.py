@@ -45,6 +45,9 @@ COST_TARGETS = {
 # ceilings on the single-precision step (instructions, the full-checked usps_control_*): the cycle goal,
 # (18) <= 2000 and (20) <= 2300, held as a regression test
 COST_CEILING = {18: 2000, 20: 2300}
+# the swing EKF (issue 26's goals, Cortex-M4F single, with the encoder): one IMU sample, and a whole flight tick of
+# (18) (EKF, disturbance observer, step, allocation)
+SWING_CEILING, FLIGHT_TICK_CEILING = 1500, 5000
 # the same step at large angles (cycles.c: swing and roll/pitch 0.9 rad, heading 2 rad), where every sine and
 # cosine takes the full reduction: its worst case; regression ceilings a little above what is measured now
 LARGE_ANGLE_CEILING = {18: 2300, 20: 2450}
@@ -162,6 +165,23 @@ def stack_usage(objdir: pathlib.Path) -> dict[str, tuple[int, str]]:
     return out
 
 
+# the swing EKF's call chains (entry point, its runtime helpers, its generated kernel): their static frames add up
+SWING_CHAINS = {
+    "usps_swing_ekf_predict": ("usps_swing_ekf_predict", "usps_params_check", "usps_swing_predict"),
+    "usps_swing_ekf_encoder": ("usps_swing_ekf_encoder", "swing_ekf_accept", "usps_swing_update_encoder"),
+    "usps_swing_ekf_accel": ("usps_swing_ekf_accel", "tension_update", "swing_ekf_accept", "usps_params_check",
+                             "usps_swing_update_accel"),
+    "usps_swing_ekf_tension": ("usps_swing_ekf_tension", "tension_update", "swing_ekf_accept", "usps_params_check",
+                               "usps_swing_update_tension"),
+}
+
+
+def swing_stack(su: dict[str, tuple[int, str]]) -> dict[str, int]:
+    """Stack of each swing-EKF entry point: the sum of its chain's static frames (-fstack-usage; a helper the
+    compiler inlined has no frame of its own and adds nothing), an upper bound of the deepest path."""
+    return {entry: sum(su[f][0] for f in chain if f in su) for entry, chain in SWING_CHAINS.items()}
+
+
 def text_size(elf: pathlib.Path) -> int:
     return int(run(["arm-none-eabi-size", "-A", elf]).split(".text")[1].split()[0])
 
@@ -272,6 +292,7 @@ def build_all(out: pathlib.Path) -> dict[str, Any]:
             "stack_static": {f: su[f][0] for f in ("usps_control_payload", "control_eval", "usps_sim_run", "integrate",
                                                     "usps_sim_derivative") if f in su},
             "kernel_stack_max": max(v[0] for k, v in su.items() if KERNEL.match(k)),
+            "swing_stack": swing_stack(su),
             "example": {k: v for k, v in ex.items() if k != "output"},
             "example_output": ex["output"],
         }
@@ -300,6 +321,9 @@ def write_report(report: dict[str, Any], out: pathlib.Path) -> None:
                  f"{s['example']['stack_sim']} | |")
     lines.append(f"| largest kernel frame (B, -fstack-usage) | {report['double']['kernel_stack_max']} | "
                  f"{s['kernel_stack_max']} | |")
+    lines.append("| stack of the swing EKF's deepest entry point (B, sum of -fstack-usage frames) | "
+                 f"{max(report['double']['swing_stack'].values())} | {max(s['swing_stack'].values())} | "
+                 f"{BUDGET['control_stack']} |")
     lines.append("\nStatic frames (-fstack-usage, single): " +
                  ", ".join(f"{k} {v} B" for k, v in s["stack_static"].items()))
     lines.append("\nObject checks (no heap, no I/O, no mutable static state): " +

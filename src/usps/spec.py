@@ -271,7 +271,8 @@ def log_units() -> tuple:
     """The SI unit of every column of a log row, in the order of log_columns()."""
     units = {"measured": tuple(state_unit(s) for s in PAYLOAD_STATE),
              "est": tuple(_swing_unit(s) for s in SWING_STATE),
-             "cov": tuple(("rad^2", "rad^2/s", "rad^2/s^2")[SWING_STATE[i].startswith("d") + SWING_STATE[j].startswith("d")]
+             "cov": tuple(("rad^2", "rad^2/s", "rad^2/s^2")[_swing_unit(SWING_STATE[i]).count("/s") +
+                                                            _swing_unit(SWING_STATE[j]).count("/s")]
                           for i, j in SWING_COV_INDEX)}
     return tuple(u for name, n in LOG for u in units.get(name, (LOG_UNITS.get(name, ""),) * n))
 

@@ -310,14 +310,14 @@ def estimates_section() -> list[str]:
     sc = scenarios.load("fig4")
     fig4 = []
     for c in FIG4:
-        kw = dict(noise={"swing": 0.0, "swing_rate": 0.0, "body_rate": 0.0},
-                  sensors={"imu_rate_hz": 500.0, "encoder": True, "encoder_noise": 0.005, "gyro_noise": 0.0035},
-                  estimator={"swing": "ekf"})
-        r = sim.simulate(sc, c, **kw)
+        r = sim.simulate(sc, c, noise={"swing": 0.0, "swing_rate": 0.0, "body_rate": 0.0},
+                         sensors={"imu_rate_hz": 500.0, "encoder": True, "encoder_noise": 0.005, "gyro_noise": 0.0035},
+                         estimator={"swing": "ekf"})
         ref = sim.simulate(sc, c)
         m, m0 = metrics.experiment(r), metrics.experiment(ref)
         fig4.append(f"| {EQ[c]} | {r.status_name} | {swing_error_deg(r):.3f} deg | {m['mae_after_settling_m']:.3f} "
-                    f"/ {m0['mae_after_settling_m']:.3f} m | {m['swing_max_deg']:.2f} / {m0['swing_max_deg']:.2f} deg |")
+                    f"/ {m0['mae_after_settling_m']:.3f} m | {m['swing_max_deg']:.2f} / {m0['swing_max_deg']:.2f} "
+                    "deg |")
     return ["\n## Flying on estimates: the swing EKF\n",
             f"The controller flies on the swing EKF of derive/swing.py instead of the true gamma, gamma' (no vehicle "
             f"measures them). Fig. 2(a) with (18) at {EKF_RATE:g} Hz (dt {EKF_DT:g} s, 30 s): the IMU (accelerometer "
@@ -330,7 +330,8 @@ def estimates_section() -> list[str]:
             *rows, "\nGoals:\n", *goals,
             "\nThe IMU-only estimate's swing-rate error decorrelates slowly: per-seed mean NEES range over a factor "
             f"4, so a 20-seed band is a noisy test; over {WIDE_SEEDS} seeds the mean NEES is "
-            f"{np.mean(nees_series(False, WIDE_SEEDS)[0]):.2f} IMU-only, {np.mean(nees_series(True, WIDE_SEEDS)[0]):.2f} "
+            f"{np.mean(nees_series(False, WIDE_SEEDS)[0]):.2f} IMU-only, "
+            f"{np.mean(nees_series(True, WIDE_SEEDS)[0]):.2f} "
             "with the encoder, for 4.\n",
             "Fig. 4's flight (its rotors, delay, drag and motion-capture noise) on the EKF: IMU at 500 Hz and an "
             "encoder, against the same flight on the measured swing ([noise] swing 0.005 rad):\n",

@@ -159,11 +159,13 @@ class Controller:
               encoder: npt.ArrayLike | None = None, tension: float | None = None) -> None:
         """One sensor sample into the swing EKF ([estimator] swing = "ekf"), sensors.imu_rate_hz after the previous
         one: the accelerometer's specific force f (body frame, m/s², 3), the attitude Theta (rad, 3), the gyro's
-        body rates omega (rad/s, 3), the thrust F (N) applied up to the sample, and the encoder's angles (rad, 2) and the load cell's tension (N) when the
-        scenario has them. Take the samples of a tick before its step(): the step flies on their posterior."""
+        body rates omega (rad/s, 3), the thrust F (N) applied up to the sample, and the encoder's angles (rad, 2)
+        and the load cell's tension (N) when the scenario has them. Take the samples of a tick before its step():
+        the step flies on their posterior."""
         if not self._ekf:
             raise UspsError("sense", 'needs [estimator] swing = "ekf": without it nothing reads the sensors')
         s, sensors = self._sample, self.config.sensors
+        assert sensors is not None, "the config check makes the EKF need [sensors]"
         for name, value, n, on in (("f", f, 3, True), ("Theta", Theta, 3, True), ("omega", omega, 3, True),
                                    ("encoder", encoder, 2, sensors.encoder)):
             if value is None and on:
