@@ -337,3 +337,30 @@ def test_controller_object_fuses_sensor_samples_and_flies_on_them(tmp_path):
         ctl.sense(np.zeros(3), np.zeros(3), np.zeros(3), 10.0)
     with pytest.raises(UspsError, match="swing"):
         plain.sense(np.zeros(3), np.zeros(3), np.zeros(3), 10.0)
+
+
+def test_single_precision_flies_on_the_estimate_like_double():
+    """The float build (the target's arithmetic, fma contracted as its compiler does on the host: usps._cusps_single)
+    runs the same filter: its estimate and its flight stay within float rounding's reach of double's."""
+    d, s = fly(duration=10.0), fly(duration=10.0, precision="single")
+    assert d.ok and s.ok, (d.status_name, s.status_name)
+    assert swing_error(s) <= 0.25
+    np.testing.assert_allclose(s.log("est"), d.log("est"), rtol=0, atol=2e-4)
+    assert np.max(np.abs(s.x[:, :3] - d.x[:, :3])) <= 1e-3
+
+
+def test_a_gym_env_on_an_ekf_scenario_observes_the_estimate(tmp_path):
+    gym = pytest.importorskip("gymnasium")
+    import usps.gym  # noqa: F401
+
+    scenario = tmp_path / "ekf.toml"
+    scenario.write_text(spec_scenario_text() + "\n[loop]\ncontrol_rate_hz = 100.0\n[sensors]\nimu_rate_hz = 100.0\n"
+                        "encoder = true\n[estimator]\nswing = \"ekf\"\n")
+    env = gym.make("usps/PayloadHover-v0", scenario=str(scenario), action_mode="residual")
+    obs, _ = env.reset(seed=0)
+    # at t = 0 the controller and the agent see the EKF's prior, the hanging rest, not fig2a's (5, -5) deg swing
+    assert obs[3] == 0.0 and obs[4] == 0.0
+    for _ in range(50):
+        obs, _, terminated, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        assert not terminated, info
+    assert 0 < np.max(np.abs(obs[3:5])) < 0.2

@@ -79,6 +79,20 @@ def _table(table: str) -> Any:
                                       namespace={"__post_init__": __post_init__})
 
 
+def whole_steps(name: str, rate_hz: float, dt: float) -> None:
+    """A rate's period (0 Hz: none) must be a whole number of integration steps dt, and fewer than C counts."""
+    if not rate_hz > 0:
+        return
+    period = 1.0 / rate_hz
+    ratio = period / positive("dt", dt)
+    if not ratio < MAX_TICK_STEPS:
+        raise UspsError(name, f"= {rate_hz:g} Hz: its period {period:g} s is more than {MAX_TICK_STEPS:g} "
+                              f"integration steps dt = {dt:g} s")
+    if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * round(ratio):
+        raise UspsError(name, f"= {rate_hz:g} Hz: its period {period:g} s is not a whole number of integration "
+                              f"steps dt = {dt:g} s")
+
+
 class Loop(_table("loop")):  # type: ignore[misc]
     """[loop]: when the controller runs and when its command applies."""
 
@@ -89,15 +103,7 @@ class Loop(_table("loop")):  # type: ignore[misc]
 
     def check_step(self, dt: float) -> None:
         """The control period must be a whole number of integration steps dt."""
-        if not self.control_rate_hz > 0:
-            return
-        ratio = self.period / positive("dt", dt)
-        if not ratio < MAX_TICK_STEPS:
-            raise UspsError("loop.control_rate_hz", f"= {self.control_rate_hz:g} Hz: its period {self.period:g} s is "
-                                                    f"more than {MAX_TICK_STEPS:g} integration steps dt = {dt:g} s")
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * round(ratio):
-            raise UspsError("loop.control_rate_hz", f"= {self.control_rate_hz:g} Hz: its period {self.period:g} s is "
-                                                    f"not a whole number of integration steps dt = {dt:g} s")
+        whole_steps("loop.control_rate_hz", self.control_rate_hz, dt)
 
 
 class Wind(_table("wind")):  # type: ignore[misc]
@@ -155,12 +161,7 @@ class Sensors(_table("sensors")):  # type: ignore[misc]
 
     def check_step(self, dt: float) -> None:
         """The IMU period must be a whole number of integration steps dt."""
-        if not self.imu_rate_hz > 0:
-            return
-        ratio = self.imu_period / positive("dt", dt)
-        if round(ratio) < 1 or abs(ratio - round(ratio)) > 1e-6 * round(ratio):
-            raise UspsError("sensors.imu_rate_hz", f"= {self.imu_rate_hz:g} Hz: its period {self.imu_period:g} s is "
-                                                   f"not a whole number of integration steps dt = {dt:g} s")
+        whole_steps("sensors.imu_rate_hz", self.imu_rate_hz, dt)
 
 
 class Estimator(_table("estimator")):  # type: ignore[misc]
