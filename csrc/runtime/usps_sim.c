@@ -695,7 +695,8 @@ int usps_flight_controller_sense(const usps_sim_config* cfg, usps_flight_control
 
 int usps_flight_controller_applied(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_real* x_measured,
                                    usps_real F_applied) {
-  int status = usps_sim_check(cfg);
+  usps_real seen[USPS_N_PAYLOAD_STATE];
+  int i, status = usps_sim_check(cfg);
   if (status != USPS_OK) return status;
   if (fc == NULL || x_measured == NULL) return USPS_E_NULL;
   if (!usps_isfinite(F_applied) ||
@@ -703,7 +704,11 @@ int usps_flight_controller_applied(const usps_sim_config* cfg, usps_flight_contr
                                                                                 : USPS_N_UAV_STATE)) {
     return USPS_E_NONFINITE;
   }
-  return flight_controller_applied(cfg, fc, x_measured, F_applied);
+  if (!cfg->flight.swing_ekf) return flight_controller_applied(cfg, fc, x_measured, F_applied);
+  /* the models predict from the swing the step flew on, as the simulator's tick does */
+  for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) seen[i] = x_measured[i];
+  swing_seen(cfg, fc, seen);
+  return flight_controller_applied(cfg, fc, seen, F_applied);
 }
 
 static int command_of(const usps_sim_config* cfg, command* out);

@@ -160,6 +160,8 @@ class Runs:
         loop = cfg.loop if cfg.loop.control_rate_hz > 0 else flight.Loop(control_rate_hz=self.rate)
         cfg = dataclasses.replace(cfg, trajectory=self.reference, loop=loop, stream=stream)
         cfg.loop.check_step(self.dt)
+        if cfg.sensors is not None:
+            cfg.sensors.check_step(self.dt)
         return cfg
 
     def _scales(self, cfg: SimConfig) -> None:
