@@ -364,3 +364,66 @@ def test_a_gym_env_on_an_ekf_scenario_observes_the_estimate(tmp_path):
         obs, _, terminated, _, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
         assert not terminated, info
     assert 0 < np.max(np.abs(obs[3:5])) < 0.2
+
+
+FMA_PROGRAM = r"""
+#include <stdio.h>
+#include "usps_estimators.h"
+#include "usps_paper_config.h"
+
+/* stdin: h sigma_a sigma_e gate2 gate3 tension_min, then per sample a[3] adot[3] f[3] Theta[3] F enc[2];
+ * stdout: x[4] and gated after each sample */
+int main(void) {
+  usps_sim_config c;
+  usps_swing_ekf e;
+  float h, sa, se, g2, g3, tmin, v[15], prev[6] = {0};
+  int encoder, j = 0, k, s = 0;
+  usps_paper_config(&c, 18);
+  if (scanf("%d %f %f %f %f %f %f", &encoder, &h, &sa, &se, &g2, &g3, &tmin) != 7) return 2;
+  s |= usps_swing_ekf_reset(&e, NULL, 0.1f, 0.1f);
+  while (1) {
+    for (k = 0; k < 15; ++k) if (scanf("%f", &v[k]) != 1) break;
+    if (k < 15) break;
+    if (j > 0) {
+      s |= usps_swing_ekf_predict(&e, &c.params, prev, prev + 3, h, sa);
+      s |= encoder ? usps_swing_ekf_encoder(&e, v + 13, se, g2)
+                   : usps_swing_ekf_accel(&e, &c.params, v + 6, v + 9, v[12], sa, g3, tmin);
+    }
+    for (k = 0; k < 6; ++k) prev[k] = v[k];
+    printf("%.9g %.9g %.9g %.9g %d\n", (double)e.x[0], (double)e.x[1], (double)e.x[2], (double)e.x[3], e.gated);
+    ++j;
+  }
+  return s != USPS_OK;
+}
+"""
+
+
+@pytest.mark.toolchain
+@pytest.mark.parametrize("encoder", [True, False])
+def test_single_precision_filter_with_fma_follows_the_double_reference(tmp_path, encoder):
+    """The EKF as the Cortex-M4F computes it (float, hardware fma: -mfma on the host) against the double filterpy
+    reference on the same 10 s of samples: within a fiftieth of the encoder's sigma, the same gate decisions."""
+    import subprocess
+
+    from tests.cbuild import GENERATED, STRICT
+
+    src, exe = tmp_path / "ekf.c", tmp_path / "ekf"
+    src.write_text(FMA_PROGRAM)
+    flags = [f for f in STRICT if f != "-Wmissing-prototypes"]
+    build = subprocess.run(["gcc", *flags, "-O2", "-mfma", "-DUSPS_SINGLE_PRECISION", f"-I{GENERATED}", str(src),
+                            *map(str, sorted(GENERATED.glob("*.c"))), "-lm", "-o", str(exe)],
+                           capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr[-3000:]
+    samples, s = flight(outliers=(300, 301, 1500))
+    tmin = spec.SWING_TAUT_FRACTION * PARAMS[1] * PARAMS[3]
+    lines = [f"{int(encoder)} {s['h']!r} {s['sigma_a']!r} {s['sigma_e']!r} {GATES[2]!r} {GATES[3]!r} {tmin!r}"]
+    lines += [" ".join(repr(float(v)) for v in (*m["a"], *m["adot"], *m["f"], *m["Theta"], m["F"], *m["enc"]))
+              for m in samples]
+    out = subprocess.run([str(exe)], input="\n".join(lines) + "\n", capture_output=True, text=True, check=True)
+    rows = np.array([[float(v) for v in line.split()] for line in out.stdout.splitlines()])
+    reference = run_reference(samples, s, encoder, False, sigma0=0.1)
+    x_ref = np.array([r[0] for r in reference])
+    assert rows.shape == (len(samples), 5)
+    print(f"float + fma against double: max abs(x) difference {np.max(np.abs(rows[:, :4] - x_ref)):.2e}")
+    assert np.max(np.abs(rows[:, :4] - x_ref)) <= s["sigma_e"] / 50
+    np.testing.assert_array_equal(rows[:, 4], [r[5] for r in reference])

@@ -428,6 +428,16 @@ typedef struct {
 
 static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_controller* fc);
 
+/* Integration steps per period (the control tick's, the sensors'): a whole number of them; 0 for no period. */
+static int steps_per(usps_real period, usps_real dt, int* n) {
+  usps_real ratio = period / dt, m = usps_floor(ratio + USPS_R(0.5));
+  *n = 0;
+  if (!(period > 0)) return USPS_OK;
+  if (!(m >= 1) || m > USPS_R(1e9) || usps_fabs(ratio - m) > USPS_R(1e-6) * m) return USPS_E_CONFIG;
+  *n = (int)m;
+  return USPS_OK;
+}
+
 static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t stream, usps_real dt) {
   const usps_flight* f = &cfg->flight;
   int i;
@@ -446,20 +456,12 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
   for (i = 0; i < lp->n_plant; ++i) lp->noisy = lp->noisy || f->noise[i] > 0;
   lp->dragged = f->drag[0] > 0 || f->drag[1] > 0;
   lp->ticks = 0;
-  if (f->control_period > 0) {
-    /* the period must be a whole number of integration steps */
-    usps_real ratio = f->control_period / dt, m = usps_floor(ratio + USPS_R(0.5));
-    if (!(m >= 1) || m > USPS_R(1e9) || usps_fabs(ratio - m) > USPS_R(1e-6) * m) return USPS_E_CONFIG;
-    lp->ticks = (int)m;
-  }
-  lp->imu_steps = 0;
   lp->gyro_sampled = 0;
   lp->sensor_key[0] = f->sensor_seed;
   lp->sensor_key[1] = stream;
-  if (f->imu_period > 0) {
-    usps_real ratio = f->imu_period / dt, m = usps_floor(ratio + USPS_R(0.5));
-    if (!(m >= 1) || m > USPS_R(1e9) || usps_fabs(ratio - m) > USPS_R(1e-6) * m) return USPS_E_CONFIG;
-    lp->imu_steps = (int)m;
+  if (steps_per(f->control_period, dt, &lp->ticks) != USPS_OK || steps_per(f->imu_period, dt, &lp->imu_steps) !=
+      USPS_OK) {
+    return USPS_E_CONFIG;
   }
   lp->applied = 0;
   flight_controller_reset(cfg, &lp->fc);
@@ -482,9 +484,9 @@ static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_cont
   usps_observer_reset(&fc->obs);
   usps_command_filter_reset(&fc->cf);
   for (i = 0; i < 3; ++i) fc->d[i] = cfg->flight.disturbance_unknown ? USPS_R(0.0) : cfg->d[i];
-  /* the prior: hanging at rest (a checked cfg has swing_prior > 0 with the EKF; without it the EKF is never read) */
-  if (usps_swing_ekf_reset(&fc->ekf, NULL, cfg->flight.swing_prior, cfg->flight.swing_prior) != USPS_OK) {
-    (void)usps_swing_ekf_reset(&fc->ekf, NULL, USPS_R(1.0), USPS_R(1.0));
+  { /* the prior: hanging at rest (a checked cfg has swing_prior > 0 with the EKF; without it nothing reads it) */
+    usps_real prior = cfg->flight.swing_prior > 0 ? cfg->flight.swing_prior : USPS_R(1.0);
+    (void)usps_swing_ekf_reset(&fc->ekf, NULL, prior, prior);
   }
   for (i = 0; i < 3; ++i) {
     fc->a_prev[i] = USPS_R(0.0);
@@ -501,6 +503,17 @@ static void swing_seen(const usps_sim_config* cfg, const usps_flight_controller*
   x[USPS_P_G2] = fc->ekf.x[1];
   x[USPS_P_DG1] = fc->ekf.x[2];
   x[USPS_P_DG2] = fc->ekf.x[3];
+}
+
+/* The state an external loop's tick flies on: its measurement, with the EKF's gamma, gamma' in place (the simulator's
+ * tick writes them into its own measurement); `seen` holds the copy (the EKF runs on payload plants only). */
+static const usps_real* flown(const usps_sim_config* cfg, const usps_flight_controller* fc, const usps_real* x,
+                              usps_real* seen) {
+  int i;
+  if (!cfg->flight.swing_ekf) return x;
+  for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) seen[i] = x[i];
+  swing_seen(cfg, fc, seen);
+  return seen;
 }
 
 /* One sensor sample into the EKF (usps_flight_controller_sense, checked), on fc itself. */
@@ -590,16 +603,9 @@ static int filtered_control_at(const usps_sim_config* cfg, usps_command_filter* 
 
 /* A tick's controller side: the observer's update, then the controller (through the filter when it is on). */
 static int flight_controller_step(const usps_sim_config* cfg, usps_flight_controller* fc, usps_real t, usps_real h,
-                                  const usps_real* x_measured, const usps_real* chibar, usps_control* out) {
+                                  const usps_real* x_seen, const usps_real* chibar, usps_control* out) {
   const usps_flight* f = &cfg->flight;
-  usps_real seen[USPS_N_PAYLOAD_STATE];
-  const usps_real* x_seen = x_measured;
   int i, status;
-  if (f->swing_ekf) {
-    for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) seen[i] = x_measured[i];
-    swing_seen(cfg, fc, seen);
-    x_seen = seen;
-  }
   if (f->observer) {
     int v = usps_controller_has_payload(cfg->gains.controller) ? USPS_P_VQX : USPS_U_VQX;
     status = usps_observer_update(&fc->obs, x_seen + v, h, f->observer_bandwidth);
@@ -659,6 +665,7 @@ int usps_flight_controller_step(const usps_sim_config* cfg, usps_flight_controll
                                 const usps_real* x_measured, const usps_real* chibar, usps_control* out) {
   usps_flight_controller next;
   usps_control c;
+  usps_real seen[USPS_N_PAYLOAD_STATE];
   int payload, n, status = usps_sim_check(cfg);
   if (status != USPS_OK) return status;
   payload = usps_controller_has_payload(cfg->gains.controller);
@@ -669,7 +676,7 @@ int usps_flight_controller_step(const usps_sim_config* cfg, usps_flight_controll
     return USPS_E_NONFINITE;
   }
   next = *fc;
-  status = flight_controller_step(cfg, &next, t, h, x_measured, chibar, &c);
+  status = flight_controller_step(cfg, &next, t, h, flown(cfg, fc, x_measured, seen), chibar, &c);
   if (status != USPS_OK) return status;
   *fc = next;
   *out = c;
@@ -696,7 +703,7 @@ int usps_flight_controller_sense(const usps_sim_config* cfg, usps_flight_control
 int usps_flight_controller_applied(const usps_sim_config* cfg, usps_flight_controller* fc, const usps_real* x_measured,
                                    usps_real F_applied) {
   usps_real seen[USPS_N_PAYLOAD_STATE];
-  int i, status = usps_sim_check(cfg);
+  int status = usps_sim_check(cfg);
   if (status != USPS_OK) return status;
   if (fc == NULL || x_measured == NULL) return USPS_E_NULL;
   if (!usps_isfinite(F_applied) ||
@@ -704,11 +711,8 @@ int usps_flight_controller_applied(const usps_sim_config* cfg, usps_flight_contr
                                                                                 : USPS_N_UAV_STATE)) {
     return USPS_E_NONFINITE;
   }
-  if (!cfg->flight.swing_ekf) return flight_controller_applied(cfg, fc, x_measured, F_applied);
   /* the models predict from the swing the step flew on, as the simulator's tick does */
-  for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) seen[i] = x_measured[i];
-  swing_seen(cfg, fc, seen);
-  return flight_controller_applied(cfg, fc, seen, F_applied);
+  return flight_controller_applied(cfg, fc, flown(cfg, fc, x_measured, seen), F_applied);
 }
 
 static int command_of(const usps_sim_config* cfg, command* out);
@@ -758,6 +762,11 @@ static int integrator_rate(const usps_sim_config* cfg, const command* cmd, usps_
   return usps_integrator_rate(cmd->c.dchibar, cmd->c.limited, saturated, rate);
 }
 
+/* The thrust a command hands the plant as the controller knows it: the allocation's with rotors (their lag unseen). */
+static usps_real thrust_of(const flight_loop* lp, const command* c) {
+  return lp->cfg->flight.actuators ? c->rotors.F : c->F;
+}
+
 /* A control tick: measure (state + noise), estimate d, run the controller, queue its command, advance (31)'s
  * integrator once per period as firmware does (usps_integrator_step, with anti-windup), and give the observer the
  * thrust now applied. */
@@ -786,7 +795,7 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   }
   /* the slot after this one holds the command of tick k - delay_periods (or tick 0's) */
   lp->applied = (k + 1) % depth;
-  F_applied = f->actuators ? lp->queue[lp->applied].rotors.F : lp->queue[lp->applied].F;
+  F_applied = thrust_of(lp, &lp->queue[lp->applied]);
   status = ext->step != NULL ? (ext->applied != NULL ? ext->applied(ext->ctx, lp->measured, F_applied) : USPS_OK)
                              : flight_controller_applied(lp->cfg, &lp->fc, lp->measured, F_applied);
   if (status != USPS_OK) return status;
@@ -801,7 +810,6 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
  * the encoder's angles, the load cell's tension and the gyro, each with its noise; then into the EKF. */
 static int sense(flight_loop* lp, int j, usps_real t, const usps_real* x) {
   const usps_flight* f = &lp->cfg->flight;
-  const command* applied = &lp->queue[lp->applied];
   usps_real xdot[USPS_MAX_EXT], log[USPS_N_LOG], fs[3], z[12];
   const usps_real* arg[3];
   usps_real* res[1];
@@ -828,7 +836,7 @@ static int sense(flight_loop* lp, int j, usps_real t, const usps_real* x) {
                                                                                   USPS_R(0.5))
                                              : e;
   }
-  s.F = f->actuators ? applied->rotors.F : applied->F;
+  s.F = thrust_of(lp, &lp->queue[lp->applied]);
   return sense_into(lp->cfg, &lp->fc, &s);
 }
 
