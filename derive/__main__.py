@@ -57,16 +57,16 @@ def paper_outputs() -> dict[str, str]:
 
 
 DYNAMICS_SOURCE = ("derive/dynamics.py, derive/actuators.py, derive/aero.py, derive/wind.py, derive/estimators.py, "
-                   "derive/swing.py, derive/px4.py, derive/model.py")
+                   "derive/swing.py, derive/tether.py, derive/px4.py, derive/model.py")
 
 
 def dynamics_outputs() -> dict[str, str]:
     """One file per dynamics function (usps_<name>.c/.h, documented), and usps_dynamics.h including every header."""
-    from derive import actuators, aero, codegen, dynamics, estimators, px4, swing, wind
+    from derive import actuators, aero, codegen, dynamics, estimators, px4, swing, tether, wind
 
     files, headers = {}, []
     for f, doc in dynamics.functions() + actuators.functions() + aero.functions() + wind.functions() + \
-            estimators.functions() + swing.functions() + px4.functions():
+            estimators.functions() + swing.functions() + tether.functions() + px4.functions():
         files.update(codegen.generate([f], f.name(), f.name(), DYNAMICS_SOURCE, doc=codegen.function_doc(f, doc)))
         headers.append(f.name() + ".h")
     files["usps_dynamics.h"] = render("usps_dynamics.h.j2", banner=provenance.c_banner(DYNAMICS_SOURCE),
@@ -117,7 +117,7 @@ def c_api_context() -> Any:
         random_channels=spec.RANDOM_CHANNELS, dryden_min_altitude=spec.DRYDEN_MIN_ALTITUDE,
         dryden_min_airspeed=spec.DRYDEN_MIN_AIRSPEED,
         waypoint_degree=spec.WAYPOINT_DEGREE, yaw_degree=spec.YAW_DEGREE,
-        px4_mix=px4.mix_literals(),
+        px4_mix=px4.mix_literals(), tether_events=spec.TETHER_EVENTS, event_time_tol=spec.EVENT_TIME_TOL,
     )
 
 

@@ -97,6 +97,8 @@ class SympyToCasadi:
             return b ** self(exponent)
         if e.func in _UNARY:
             return _UNARY[e.func](self(e.args[0]))
+        if e.func is sp.atan2:
+            return ca.atan2(self(e.args[0]), self(e.args[1]))
         raise TypeError(f"no CasADi conversion for {e.func}: {e}")
 
 

@@ -129,7 +129,7 @@ static int flight_active(const usps_flight* f) {
               f->disturbance_unknown != 0 || f->actuators != 0 || f->turbulence > 0 || f->turbulence < 0 ||
               f->drag[0] > 0 || f->drag[0] < 0 || f->drag[1] > 0 || f->drag[1] < 0 || !usps_isfinite(f->control_period) ||
               f->observer != 0 || f->command_filter != 0 || f->swing_ekf != 0 || f->imu_period > 0 ||
-              f->imu_period < 0;
+              f->imu_period < 0 || f->tether_model != 0 || f->tether_slack != 0 || f->uncontrolled != 0;
   for (i = 0; i < 3; ++i) on = on || f->wind_mean[i] > 0 || f->wind_mean[i] < 0;
   for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) on = on || f->noise[i] > 0 || f->noise[i] < 0;
   return on;
@@ -185,6 +185,12 @@ static int flight_check(const usps_flight* f, int has_payload) {
   if (f->command_filter && !(f->filter_bandwidth > 0)) return USPS_E_CONFIG;
   status = sensors_check(f, has_payload);
   if (status != USPS_OK) return status;
+  /* the tether is the payload's; a slack cable leaves the sphere, which the angles cannot describe */
+  if ((f->tether_model != USPS_TETHER_MODEL_ANGLES || f->tether_slack != USPS_TETHER_SLACK_STOP) && !has_payload) {
+    return USPS_E_CONFIG;
+  }
+  if (f->tether_slack == USPS_TETHER_SLACK_HYBRID && f->tether_model != USPS_TETHER_MODEL_S2) return USPS_E_CONFIG;
+  if (f->uncontrolled < 0 || f->uncontrolled > 1 || (f->uncontrolled && f->command_filter)) return USPS_E_CONFIG;
   if (f->controller_model) {
     status = usps_params_check(&f->controller_params, has_payload);
     if (status != USPS_OK) return status;
@@ -248,14 +254,18 @@ static usps_real position_error(const usps_real* x, const usps_real* aux) {
 /* Bookkeeping at every accepted state; a slack tether stops the run when asked. */
 static int observe(const usps_sim_config* cfg, int has_payload, usps_real t, const usps_real* x,
                    const usps_real* aux, run_stats* st) {
+  const usps_flight* f = &cfg->flight;
   if (aux[USPS_LOG_TENSION] < st->min_tension) st->min_tension = aux[USPS_LOG_TENSION];
   if (has_payload) {
     usps_real s = usps_fmax(usps_fabs(x[USPS_P_G1]), usps_fabs(x[USPS_P_G2]));
     if (s > st->max_swing) st->max_swing = s;
-    if (cfg->stop_on_slack && !(aux[USPS_LOG_TENSION] > 0)) return USPS_E_SLACK;
+    if (cfg->stop_on_slack && f->tether_slack != USPS_TETHER_SLACK_HYBRID && !(aux[USPS_LOG_TENSION] > 0)) {
+      return USPS_E_SLACK;
+    }
     /* the model's domain ends the run whatever commands it (an external controller, an environment's action):
-     * Assumption 1 and the singularity of Pi, the guards the controller applies to what it is given */
-    if (!(s < USPS_SWING_LIMIT)) return USPS_E_SWING;
+     * Assumption 1 and the singularity of Pi, the guards the controller applies to what it is given; on S^2 the
+     * plant has no chart to leave (the controller is given the swing clipped: within_chart) */
+    if (!(s < USPS_SWING_LIMIT) && f->tether_model != USPS_TETHER_MODEL_S2) return USPS_E_SWING;
   }
   if (!(usps_fabs(x[has_payload ? USPS_P_THETA : USPS_U_THETA]) < USPS_PITCH_LIMIT)) return USPS_E_PITCH;
   if (position_error(x, aux) > st->settle_tol) st->t_settle = t;
@@ -264,7 +274,10 @@ static int observe(const usps_sim_config* cfg, int has_payload, usps_real t, con
 
 /* --- the flight-like loop ------------------------------------------------------------------------------ */
 
-#define USPS_MAX_EXT (USPS_MAX_STATE + USPS_N_ROTORS)
+#define USPS_N_TETHER 6 /* tether.model = s2: r = (p - q)/l and r' after the rotors */
+#define USPS_MAX_EXT (USPS_MAX_STATE + USPS_N_ROTORS + USPS_N_TETHER)
+/* |r|^2 - 1 a slack cable may reach by rounding alone, not yet taut */
+#define USPS_TETHER_ROUNDING (sizeof(usps_real) < sizeof(double) ? USPS_R(1e-6) : USPS_R(1e-12))
 
 /* Philox4x64-10 (Salmon, Moraes, Dror, Shaw, "Parallel random numbers: as easy as 1, 2, 3", SC 2011; the
  * generator of Random123 and numpy.random.Philox): a keyed bijection of a 256-bit counter, so every draw is
@@ -424,6 +437,13 @@ typedef struct {
   usps_real measured[USPS_N_PAYLOAD_STATE];
   gust g;
   usps_flight_controller fc;  /* the estimators and the disturbance the controller is told */
+  int s2;          /* tether.model = s2: r, r' at x[tail] (the gamma slots follow them: tether_chart) */
+  int hybrid;      /* tether.slack = hybrid */
+  int taut;        /* the cable holds (always, but in a hybrid run's slack phases) */
+  int tail;        /* where r starts in the extended state */
+  int n_events;    /* the hybrid tether's events so far, the first event_capacity of them written to events */
+  int event_capacity;
+  usps_tether_event* events;
 } flight_loop;
 
 static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_controller* fc);
@@ -447,6 +467,14 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
   lp->n_x = lp->n_plant + USPS_N_CHIBAR;
   lp->lag = f->actuators && f->motor_time_constant > 0;
   lp->n_ext = lp->n_x + (lp->lag ? USPS_N_ROTORS : 0);
+  lp->s2 = lp->has_payload && f->tether_model == USPS_TETHER_MODEL_S2;
+  lp->hybrid = lp->s2 && f->tether_slack == USPS_TETHER_SLACK_HYBRID;
+  lp->taut = 1;
+  lp->tail = lp->n_ext;
+  if (lp->s2) lp->n_ext += USPS_N_TETHER;
+  lp->n_events = 0;
+  lp->event_capacity = 0;
+  lp->events = NULL;
   USPS_PARAMS_PACK(lp->pv, &cfg->params);
   lp->noise_key[0] = f->noise_seed;
   lp->noise_key[1] = stream;
@@ -560,12 +588,30 @@ static int sense_into(const usps_sim_config* cfg, usps_flight_controller* fc, co
   return USPS_OK;
 }
 
+/* What the paper's controllers are given of an S^2 cable: its chart, the swing clipped to just inside their domain
+ * (Assumption 1: |gamma| < USPS_SWING_LIMIT), where the plant itself goes on. */
+static const usps_real* within_chart(const usps_sim_config* cfg, const usps_real* x, usps_real* buf) {
+  const usps_real edge = USPS_R(0.999) * USPS_SWING_LIMIT;
+  int i;
+  if (cfg->flight.tether_model != USPS_TETHER_MODEL_S2) return x;
+  for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) buf[i] = x[i];
+  buf[USPS_P_G1] = clip(buf[USPS_P_G1], edge);
+  buf[USPS_P_G2] = clip(buf[USPS_P_G2], edge);
+  return buf;
+}
+
 /* The whole controller step on what it measures, by its model, with the disturbance d it is told. */
 static int control_at(const usps_sim_config* cfg, const usps_real* d, usps_real t, const usps_real* x_seen,
                       const usps_real* chibar, usps_control* out) {
   usps_reference r;
+  usps_real buf[USPS_N_PAYLOAD_STATE];
   int status = usps_trajectory_eval(&cfg->traj, t, &r);
   if (status != USPS_OK) return status;
+  if (cfg->flight.uncontrolled) {
+    memset(out, 0, sizeof *out); /* IEEE 754: all-zero bits are 0.0 */
+    return USPS_OK;
+  }
+  x_seen = within_chart(cfg, x_seen, buf);
   return usps_controller_has_payload(cfg->gains.controller)
              ? usps_control_payload_prechecked(believed(cfg), &cfg->gains, &r, x_seen, d, out)
              : usps_control_uav_prechecked(believed(cfg), &cfg->gains, &r, x_seen, chibar, d, out);
@@ -579,8 +625,10 @@ static int filtered_control_at(const usps_sim_config* cfg, usps_command_filter* 
   usps_command cmd;
   usps_torque torque;
   int payload = usps_controller_has_payload(cfg->gains.controller);
+  usps_real buf[USPS_N_PAYLOAD_STATE];
   int i, status = usps_trajectory_eval(&cfg->traj, t, &r);
   int theta = payload ? USPS_P_PHI : USPS_U_PHI, omega = payload ? USPS_P_WX : USPS_U_WX;
+  x_seen = within_chart(cfg, x_seen, buf);
   if (status != USPS_OK) return status;
   status = payload ? usps_position_payload(p, &cfg->gains, &r, x_seen, d, &cmd)
                    : usps_position_uav(p, &cfg->gains, &r, x_seen, chibar, d, &cmd);
@@ -853,6 +901,174 @@ static int begin_step(flight_loop* lp, int step, usps_real t, usps_real* x) {
   return status;
 }
 
+/* --- the tether: the paper's angles, or the cable on S^2 with a hybrid slack (derive/tether.py) ---------------- */
+
+/* x' of the angle plants (2), with their drag when it is on. */
+static void angle_plant(const flight_loop* lp, const usps_real* x, usps_real F, const usps_real* tau, usps_real* xdot) {
+  const usps_sim_config* cfg = lp->cfg;
+  const usps_real* arg[8];
+  usps_real* res[1];
+  arg[0] = x;
+  arg[1] = &F;
+  arg[2] = tau;
+  arg[3] = cfg->d;
+  res[0] = xdot;
+  if (lp->dragged) {
+    arg[4] = lp->wind;
+    arg[5] = cfg->flight.drag;
+    arg[6] = lp->pv;
+    arg[7] = cfg->params.J;
+    usps_call(lp->has_payload ? usps_plant_payload_aero : usps_plant_uav_aero, arg, res);
+  } else {
+    arg[4] = lp->pv;
+    arg[5] = cfg->params.J;
+    usps_call(lp->has_payload ? usps_plant_payload : usps_plant_uav, arg, res);
+  }
+}
+
+/* The tension of the angle model at thrust F along the plant's R e_z. */
+static usps_real angle_tension(const flight_loop* lp, const usps_real* x, usps_real F) {
+  const usps_real* arg[6];
+  usps_real* res[1];
+  usps_real force[3], T;
+  int i;
+  arg[0] = x + USPS_P_PHI;
+  res[0] = force;
+  usps_call(usps_thrust_vector, arg, res);
+  for (i = 0; i < 3; ++i) force[i] *= F;
+  arg[0] = x;
+  arg[1] = x + USPS_P_VQX;
+  arg[2] = force;
+  res[0] = &T;
+  if (lp->dragged) {
+    arg[3] = lp->wind;
+    arg[4] = lp->cfg->flight.drag;
+    arg[5] = lp->pv;
+    usps_call(usps_tension_aero, arg, res);
+  } else {
+    arg[3] = lp->pv;
+    usps_call(usps_tension, arg, res);
+  }
+  return T;
+}
+
+/* The S^2 kernels' state (q, r, q', r', Theta, omega) of the extended state: the plant's slots and r, r' at tail. */
+static void s2_pack(const flight_loop* lp, const usps_real* x, usps_real* x18) {
+  int i;
+  for (i = 0; i < 3; ++i) {
+    x18[i] = x[USPS_P_QX + i];
+    x18[3 + i] = x[lp->tail + i];
+    x18[6 + i] = x[USPS_P_VQX + i];
+    x18[9 + i] = x[lp->tail + 3 + i];
+  }
+  for (i = 0; i < 6; ++i) x18[12 + i] = x[USPS_P_PHI + i];
+}
+
+/* x' of the S^2 plant (taut or slack as the loop is now) and its tension; the gamma slots do not move (r's chart is
+ * put back in them at every accepted state). */
+static int s2_plant(const flight_loop* lp, const usps_real* x, usps_real F, const usps_real* tau, usps_real* xdot,
+                    usps_real* T) {
+  const usps_sim_config* cfg = lp->cfg;
+  const usps_real* arg[9];
+  usps_real* res[2];
+  usps_real x18[18], d18[18], taut = (usps_real)lp->taut;
+  int i, k = 0;
+  s2_pack(lp, x, x18);
+  arg[k++] = x18;
+  arg[k++] = &F;
+  arg[k++] = tau;
+  arg[k++] = cfg->d;
+  if (lp->dragged) {
+    arg[k++] = lp->wind;
+    arg[k++] = cfg->flight.drag;
+  }
+  arg[k++] = &taut;
+  arg[k++] = lp->pv;
+  arg[k] = cfg->params.J;
+  res[0] = d18;
+  res[1] = T;
+  usps_call(lp->dragged ? usps_plant_payload_s2_aero : usps_plant_payload_s2, arg, res);
+  for (i = 0; i < 3; ++i) {
+    xdot[USPS_P_QX + i] = d18[i];
+    xdot[lp->tail + i] = d18[3 + i];
+    xdot[USPS_P_VQX + i] = d18[6 + i];
+    xdot[lp->tail + 3 + i] = d18[9 + i];
+  }
+  for (i = 0; i < 6; ++i) xdot[USPS_P_PHI + i] = d18[12 + i];
+  xdot[USPS_P_G1] = xdot[USPS_P_G2] = xdot[USPS_P_DG1] = xdot[USPS_P_DG2] = USPS_R(0.0);
+  return usps_isfinite(*T) ? USPS_OK : USPS_E_NONFINITE;
+}
+
+/* The unit direction u of r and its rate (the rate of r / |r|: r' itself on the sphere). */
+static usps_real tether_direction(const usps_real* r, const usps_real* dr, usps_real* u) {
+  usps_real len = usps_sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]), radial;
+  int i;
+  for (i = 0; i < 3; ++i) u[i] = r[i] / len;
+  radial = u[0] * dr[0] + u[1] * dr[1] + u[2] * dr[2];
+  for (i = 0; i < 3; ++i) u[3 + i] = (dr[i] - radial * u[i]) / len;
+  return len;
+}
+
+/* The gamma slots of an S^2 state: the paper's chart of r's direction (payload below the pole u_y = +-1, where
+ * gamma' has no value: 0 there). */
+static void tether_chart(const flight_loop* lp, usps_real* x) {
+  const usps_real* arg[1];
+  usps_real* res[1];
+  usps_real u[6], gamma[4];
+  (void)tether_direction(x + lp->tail, x + lp->tail + 3, u);
+  arg[0] = u;
+  res[0] = gamma;
+  usps_call(usps_tether_angles, arg, res);
+  if (!(u[0] * u[0] + u[2] * u[2] > USPS_R(1e-18))) gamma[2] = gamma[3] = USPS_R(0.0);
+  x[USPS_P_G1] = gamma[0];
+  x[USPS_P_G2] = gamma[1];
+  x[USPS_P_DG1] = gamma[2];
+  x[USPS_P_DG2] = gamma[3];
+}
+
+/* A taut cable back on the sphere: r normalised and r' made tangent (the projection of the projected RK4), then the
+ * chart. */
+static void tether_settle(const flight_loop* lp, usps_real* x) {
+  usps_real* r = x + lp->tail;
+  if (lp->taut) {
+    usps_real u[6];
+    int i;
+    (void)tether_direction(r, r + 3, u);
+    for (i = 0; i < 3; ++i) {
+      r[i] = u[i];
+      r[3 + i] = u[3 + i];
+    }
+  }
+  tether_chart(lp, x);
+}
+
+/* The log's payload columns: p, p' and the cable's unit direction. */
+static void payload_log(const flight_loop* lp, const usps_real* x, usps_real* log) {
+  usps_real n[6];
+  usps_real len = USPS_R(1.0);
+  int i;
+  if (lp->s2) {
+    len = tether_direction(x + lp->tail, x + lp->tail + 3, n);
+    for (i = 0; i < 3; ++i) n[3 + i] = x[lp->tail + 3 + i]; /* r' itself: p' = q' + l r' */
+  } else {
+    const usps_real* arg[1];
+    usps_real* res[1];
+    usps_real gamma[4];
+    gamma[0] = x[USPS_P_G1];
+    gamma[1] = x[USPS_P_G2];
+    gamma[2] = x[USPS_P_DG1];
+    gamma[3] = x[USPS_P_DG2];
+    arg[0] = gamma;
+    res[0] = n;
+    usps_call(usps_tether_direction, arg, res);
+  }
+  for (i = 0; i < 3; ++i) {
+    log[USPS_LOG_N + i] = n[i];
+    log[USPS_LOG_PAYLOAD_POSITION + i] = x[USPS_P_QX + i] + lp->pv[2] * len * n[i];
+    log[USPS_LOG_PAYLOAD_VELOCITY + i] = x[USPS_P_VQX + i] + lp->pv[2] * n[3 + i];
+  }
+}
+
 /* x' of the extended state (plant, chibar, rotor thrusts when they lag) within one integration step. */
 static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* xdot, usps_real* log) {
   const usps_sim_config* cfg = lp->cfg;
@@ -862,12 +1078,15 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
   const command* cmd = &lp->queue[lp->applied];
   const usps_real* dchibar = zero;
   usps_real rate[3];
-  usps_real F, tau[3], thrust[USPS_N_ROTORS] = {USPS_R(0.0)};
-  const usps_real* arg[8];
-  usps_real* res[1];
+  usps_real F, tau[3], thrust[USPS_N_ROTORS] = {USPS_R(0.0)}, T_s2 = USPS_R(0.0), xs[USPS_MAX_EXT];
   int i, status;
   for (i = 0; i < lp->n_ext; ++i) {
     if (!usps_isfinite(x[i])) return USPS_E_NONFINITE;
+  }
+  if (lp->s2 && (lp->ticks == 0 || log != NULL)) { /* the controller or the log reads the gamma slots: r's now */
+    for (i = 0; i < lp->n_ext; ++i) xs[i] = x[i];
+    tether_chart(lp, xs);
+    x = xs;
   }
   if (lp->ticks == 0) { /* continuous: the controller at every stage, on the true state */
     status = controller_at(lp, t, x, x + lp->n_plant, &now);
@@ -889,21 +1108,11 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     status = usps_wrench_of(&f->quad, thrust, &F, tau);
     if (status != USPS_OK) return status;
   }
-  arg[0] = x;
-  arg[1] = &F;
-  arg[2] = tau;
-  arg[3] = cfg->d;
-  res[0] = xdot;
-  if (lp->dragged) {
-    arg[4] = lp->wind;
-    arg[5] = f->drag;
-    arg[6] = lp->pv;
-    arg[7] = cfg->params.J;
-    usps_call(lp->has_payload ? usps_plant_payload_aero : usps_plant_uav_aero, arg, res);
+  if (lp->s2) {
+    status = s2_plant(lp, x, F, tau, xdot, &T_s2);
+    if (status != USPS_OK) return status;
   } else {
-    arg[4] = lp->pv;
-    arg[5] = cfg->params.J;
-    usps_call(lp->has_payload ? usps_plant_payload : usps_plant_uav, arg, res);
+    angle_plant(lp, x, F, tau, xdot);
   }
   for (i = 0; i < 3; ++i) xdot[lp->n_plant + i] = dchibar[i];
   for (i = 0; i < lp->n_ext; ++i) {
@@ -911,7 +1120,6 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
   }
   if (log != NULL) {
     usps_reference r;
-    usps_real force[3];
     status = usps_trajectory_eval(&cfg->traj, t, &r);
     if (status != USPS_OK) return status;
     for (i = 0; i < 3; ++i) {
@@ -941,27 +1149,18 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
       log[USPS_LOG_GATED] = on ? (usps_real)e->gated : USPS_R(0.0);
     }
     log[USPS_LOG_TENSION] = USPS_R(0.0);
-    if (lp->has_payload) {
-      const usps_real* targ[6];
-      usps_real T;
-      arg[0] = x + USPS_P_PHI;
-      res[0] = force;
-      usps_call(usps_thrust_vector, arg, res);
-      for (i = 0; i < 3; ++i) force[i] *= F;
-      targ[0] = x;
-      targ[1] = x + USPS_P_VQX;
-      targ[2] = force;
-      res[0] = &T;
-      if (lp->dragged) {
-        targ[3] = lp->wind;
-        targ[4] = f->drag;
-        targ[5] = lp->pv;
-        usps_call(usps_tension_aero, targ, res);
-      } else {
-        targ[3] = lp->pv;
-        usps_call(usps_tension, targ, res);
-      }
-      log[USPS_LOG_TENSION] = T;
+    for (i = 0; i < 3; ++i) {
+      log[USPS_LOG_PAYLOAD_POSITION + i] = USPS_R(0.0);
+      log[USPS_LOG_PAYLOAD_VELOCITY + i] = USPS_R(0.0);
+      log[USPS_LOG_N + i] = USPS_R(0.0);
+    }
+    log[USPS_LOG_TAUT] = lp->has_payload ? (usps_real)lp->taut : USPS_R(0.0);
+    log[USPS_LOG_TETHER_EVENTS] = (usps_real)lp->n_events;
+    if (lp->has_payload) payload_log(lp, x, log);
+    if (lp->s2) {
+      log[USPS_LOG_TENSION] = T_s2;
+    } else if (lp->has_payload) {
+      log[USPS_LOG_TENSION] = angle_tension(lp, x, F);
     }
   }
   return USPS_OK;
@@ -980,8 +1179,11 @@ typedef struct {
   run_stats st;
 } run_state;
 
+static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1, usps_real* aux);
+
 /* The run's start at t = 0: the first tick, the rotors' initial thrust when they lag, the first stage. */
-static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, const usps_real* x, usps_real dt) {
+static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, const usps_real* x, usps_real dt,
+                     usps_tether_event* events, int capacity) {
   flight_loop* lp = &r->lp;
   int i, status;
   if (!usps_isfinite(dt) || !(dt > 0)) return USPS_E_CONFIG;
@@ -989,10 +1191,25 @@ static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, 
   if (status != USPS_OK) return status;
   status = loop_init(lp, cfg, stream, dt);
   if (status != USPS_OK) return status;
+  lp->events = events;
+  lp->event_capacity = events != NULL && capacity > 0 ? capacity : 0;
   r->dt = dt;
   r->step = 0;
   r->status = USPS_OK;
   for (i = 0; i < lp->n_x; ++i) r->xe[i] = x[i];
+  if (lp->s2) { /* r, r' of the initial gamma, gamma' */
+    const usps_real* arg[1];
+    usps_real* res[1];
+    usps_real gamma[4];
+    gamma[0] = x[USPS_P_G1];
+    gamma[1] = x[USPS_P_G2];
+    gamma[2] = x[USPS_P_DG1];
+    gamma[3] = x[USPS_P_DG2];
+    if (!usps_all_finite(gamma, 4)) return USPS_E_NONFINITE;
+    arg[0] = gamma;
+    res[0] = r->xe + lp->tail;
+    usps_call(usps_tether_direction, arg, res);
+  }
   status = begin_step(lp, 0, USPS_R(0.0), r->xe);
   if (status == USPS_OK && lp->lag) { /* the rotors start at the allocation of the first command */
     command first;
@@ -1001,35 +1218,168 @@ static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, 
     for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = first.rotors.thrust[i];
   }
   if (status == USPS_OK && lp->imu_steps > 0) status = sense(lp, 0, USPS_R(0.0), r->xe);
-  if (status == USPS_OK) status = derivative(lp, USPS_R(0.0), r->xe, r->k1, r->aux);
+  if (status == USPS_OK) status = first_stage(lp, USPS_R(0.0), r->xe, r->k1, r->aux);
   if (status == USPS_OK) status = observe(cfg, lp->has_payload, USPS_R(0.0), r->xe, r->aux, &r->st);
   return status;
 }
 
-/* One RK4 step, then the next step's gusts, tick and first stage, which validates the new state; on error the
- * run is left at its last valid state. */
+/* One RK4 step of h from x0 at time t, whose first stage k1 is known; out (not x0) holds the stages' states. */
+static int rk4(const flight_loop* lp, usps_real t, const usps_real* x0, const usps_real* k1, usps_real h,
+               usps_real* out) {
+  usps_real k2[USPS_MAX_EXT], k3[USPS_MAX_EXT], k4[USPS_MAX_EXT];
+  int i, n = lp->n_ext, status;
+  axpy(out, x0, USPS_R(0.5) * h, k1, n);
+  status = derivative(lp, t + USPS_R(0.5) * h, out, k2, NULL);
+  if (status != USPS_OK) return status;
+  axpy(out, x0, USPS_R(0.5) * h, k2, n);
+  status = derivative(lp, t + USPS_R(0.5) * h, out, k3, NULL);
+  if (status != USPS_OK) return status;
+  axpy(out, x0, h, k3, n);
+  status = derivative(lp, t + h, out, k4, NULL);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < n; ++i) out[i] = x0[i] + h / USPS_R(6.0) * (k1[i] + USPS_R(2.0) * (k2[i] + k3[i]) + k4[i]);
+  return USPS_OK;
+}
+
+static void record_event(flight_loop* lp, usps_real t, int kind, usps_real energy_lost) {
+  if (lp->n_events < lp->event_capacity) {
+    usps_tether_event* e = &lp->events[lp->n_events];
+    e->t = t;
+    e->kind = kind;
+    e->energy_lost = energy_lost;
+  }
+  lp->n_events += 1;
+}
+
+/* Whether a hybrid tether is past its next event at x: a taut cable's tension at or below zero (under the command
+ * of the step), a slack cable beyond its length. */
+static int past_event(const flight_loop* lp, usps_real t, const usps_real* x, int* past) {
+  const usps_real* r = x + lp->tail;
+  if (lp->taut) {
+    usps_real xdot[USPS_MAX_EXT], log[USPS_N_LOG];
+    int status = derivative(lp, t, x, xdot, log);
+    *past = !(log[USPS_LOG_TENSION] > 0);
+    return status;
+  }
+  *past = r[0] * r[0] + r[1] * r[1] + r[2] * r[2] > USPS_R(1.0) + USPS_TETHER_ROUNDING;
+  return USPS_OK;
+}
+
+/* The switch at an event: slack at zero tension; at |r| = 1 the inelastic impulse (usps_tether_retaut), after which
+ * the cable holds if it pulls. */
+static int tether_switch(flight_loop* lp, usps_real t, usps_real* x) {
+  if (lp->taut) {
+    lp->taut = 0;
+    record_event(lp, t, USPS_EVENT_SLACK, USPS_R(0.0));
+    return USPS_OK;
+  }
+  {
+    const usps_real* arg[2];
+    usps_real* res[2];
+    usps_real x12[12], lost, u[6];
+    int i, past, status;
+    (void)tether_direction(x + lp->tail, x + lp->tail + 3, u);
+    for (i = 0; i < 3; ++i) {
+      x[lp->tail + i] = u[i];
+      x12[i] = x[USPS_P_QX + i];
+      x12[3 + i] = u[i];
+      x12[6 + i] = x[USPS_P_VQX + i];
+      x12[9 + i] = x[lp->tail + 3 + i];
+    }
+    arg[0] = x12;
+    arg[1] = lp->pv;
+    res[0] = x12;
+    res[1] = &lost;
+    usps_call(usps_tether_retaut, arg, res);
+    for (i = 0; i < 3; ++i) {
+      x[USPS_P_VQX + i] = x12[6 + i];
+      x[lp->tail + 3 + i] = x12[9 + i];
+    }
+    record_event(lp, t, USPS_EVENT_TAUT, lost);
+    lp->taut = 1;
+    status = past_event(lp, t, x, &past);
+    if (status != USPS_OK) return status;
+    if (past) { /* it does not pull: slack again at once */
+      lp->taut = 0;
+      record_event(lp, t, USPS_EVENT_SLACK, USPS_R(0.0));
+    }
+  }
+  return USPS_OK;
+}
+
+/* One step of h from x0 (first stage k1) of a hybrid tether: each event inside it located by bisection to
+ * USPS_EVENT_TIME_TOL on the RK4 step from the piece's start, switched, and the rest of the step integrated from it. */
+static int hybrid_step(flight_loop* lp, usps_real t, const usps_real* x0, const usps_real* k1, usps_real h,
+                       usps_real* out) {
+  usps_real xs[USPS_MAX_EXT], ks[USPS_MAX_EXT];
+  int i, events, past, status = rk4(lp, t, x0, k1, h, out);
+  for (i = 0; i < lp->n_ext; ++i) {
+    xs[i] = x0[i];
+    ks[i] = k1[i];
+  }
+  for (events = 0; status == USPS_OK && events < 8; ++events) {
+    usps_real lo = USPS_R(0.0), hi = h;
+    int iter;
+    status = past_event(lp, t + h, out, &past);
+    if (status != USPS_OK || !past) break;
+    for (iter = 0; iter < 64 && hi - lo > USPS_EVENT_TIME_TOL; ++iter) {
+      usps_real mid = USPS_R(0.5) * (lo + hi);
+      status = rk4(lp, t, xs, ks, mid, out);
+      if (status == USPS_OK) status = past_event(lp, t + mid, out, &past);
+      if (status != USPS_OK) return status;
+      if (past) hi = mid; else lo = mid;
+    }
+    status = rk4(lp, t, xs, ks, hi, out);
+    if (status != USPS_OK) return status;
+    for (i = 0; i < lp->n_ext; ++i) xs[i] = out[i];
+    status = tether_switch(lp, t + hi, xs);
+    if (status != USPS_OK) return status;
+    tether_settle(lp, xs);
+    t += hi;
+    h -= hi;
+    status = derivative(lp, t, xs, ks, NULL);
+    if (status == USPS_OK) status = h > 0 ? rk4(lp, t, xs, ks, h, out) : USPS_OK;
+    if (status == USPS_OK && !(h > 0)) {
+      for (i = 0; i < lp->n_ext; ++i) out[i] = xs[i];
+    }
+  }
+  return status;
+}
+
+/* The first stage at an accepted state (after the tick: its command); a hybrid tether that stops pulling when the
+ * tick's command changes goes slack there. */
+static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1, usps_real* aux) {
+  int status;
+  if (lp->s2) tether_settle(lp, x);
+  status = derivative(lp, t, x, k1, aux);
+  if (status == USPS_OK && lp->hybrid && lp->taut && !(aux[USPS_LOG_TENSION] > 0)) {
+    lp->taut = 0;
+    record_event(lp, t, USPS_EVENT_SLACK, USPS_R(0.0));
+    status = derivative(lp, t, x, k1, aux);
+  }
+  return status;
+}
+
+/* One RK4 step (with the hybrid tether's events inside it), then the next step's gusts, tick and first stage, which
+ * validates the new state; on error the run is left at its last valid state (a hybrid tether's mode and events
+ * too: they are restored). */
 static int run_step(run_state* r) {
   flight_loop* lp = &r->lp;
-  usps_real k2[USPS_MAX_EXT], k3[USPS_MAX_EXT], k4[USPS_MAX_EXT];
   usps_real* xt = r->xt;
   const usps_real dt = r->dt;
   usps_real t = (usps_real)r->step * dt;
-  int i, n = lp->n_ext, status;
-  axpy(xt, r->xe, USPS_R(0.5) * dt, r->k1, n);
-  status = derivative(lp, t + USPS_R(0.5) * dt, xt, k2, NULL);
-  if (status != USPS_OK) return status;
-  axpy(xt, r->xe, USPS_R(0.5) * dt, k2, n);
-  status = derivative(lp, t + USPS_R(0.5) * dt, xt, k3, NULL);
-  if (status != USPS_OK) return status;
-  axpy(xt, r->xe, dt, k3, n);
-  status = derivative(lp, t + dt, xt, k4, NULL);
-  if (status != USPS_OK) return status;
-  for (i = 0; i < n; ++i) xt[i] = r->xe[i] + dt / USPS_R(6.0) * (r->k1[i] + USPS_R(2.0) * (k2[i] + k3[i]) + k4[i]);
+  int i, n = lp->n_ext, status, taut = lp->taut, n_events = lp->n_events;
+  status = lp->hybrid ? hybrid_step(lp, t, r->xe, r->k1, dt, xt) : rk4(lp, t, r->xe, r->k1, dt, xt);
+  if (status == USPS_OK && lp->s2) tether_settle(lp, xt);
   t = (usps_real)(r->step + 1) * dt;
-  status = begin_step(lp, r->step + 1, t, xt);
-  if (status == USPS_OK) status = derivative(lp, t, xt, r->k1, r->aux);
+  if (status == USPS_OK) status = begin_step(lp, r->step + 1, t, xt);
+  if (status == USPS_OK) status = first_stage(lp, t, xt, r->k1, r->aux);
   if (status == USPS_OK) status = observe(lp->cfg, lp->has_payload, t, xt, r->aux, &r->st);
-  if (status != USPS_OK) return status;
+  if (status != USPS_OK) {
+    lp->taut = taut;
+    lp->n_events = n_events;
+    return status;
+  }
   for (i = 0; i < n; ++i) r->xe[i] = xt[i];
   r->step += 1;
   return USPS_OK;
@@ -1042,15 +1392,18 @@ static void log_sample(const run_state* r, int sample, usps_real* x_log, usps_re
 }
 
 static int integrate(const usps_sim_config* cfg, uint64_t stream, usps_real* x, usps_real dt, int n_steps, int every,
-                     usps_real* x_log, usps_real* aux_log, int* n_samples, int* stop_step, run_stats* st) {
+                     usps_real* x_log, usps_real* aux_log, int* n_samples, int* stop_step, run_stats* st,
+                     usps_tether_event* events, int capacity, int* n_events) {
   run_state r;
   int i, status;
   *n_samples = 0;
   *stop_step = 0;
   if (n_steps < 0 || every < 1) return USPS_E_CONFIG;
   r.st = *st;
-  status = run_start(&r, cfg, stream, x, dt);
+  r.lp.n_events = 0;
+  status = run_start(&r, cfg, stream, x, dt, events, capacity);
   *st = r.st;
+  if (n_events != NULL) *n_events = r.lp.n_events;
   if (status != USPS_OK) return status;
   for (i = 0; i < r.lp.n_x; ++i) x[i] = r.xe[i];
   log_sample(&r, 0, x_log, aux_log);
@@ -1059,6 +1412,7 @@ static int integrate(const usps_sim_config* cfg, uint64_t stream, usps_real* x, 
     *stop_step = r.step;
     status = run_step(&r);
     *st = r.st;
+    if (n_events != NULL) *n_events = r.lp.n_events;
     if (status != USPS_OK) return status;
     for (i = 0; i < r.lp.n_x; ++i) x[i] = r.xe[i];
     if (r.step % every == 0) log_sample(&r, (*n_samples)++, x_log, aux_log);
@@ -1077,7 +1431,7 @@ int usps_sim_start(usps_sim_state* s, const usps_sim_config* cfg, const usps_rea
   if (s == NULL || cfg == NULL || x0 == NULL) return USPS_E_NULL;
   if (usps_sim_state_size(cfg->gains.controller) < 0) return USPS_E_CONFIG;
   stats_init(&r.st, USPS_R(0.0));
-  status = run_start(&r, cfg, cfg->flight.stream, x0, dt);
+  status = run_start(&r, cfg, cfg->flight.stream, x0, dt, NULL, 0);
   if (status != USPS_OK) return status;
   memcpy(s, &r, sizeof r);
   return USPS_OK;
@@ -1135,7 +1489,7 @@ static int run_command(run_state* r, int mode, const usps_real* u) {
     for (i = 1; i < depth; ++i) lp->queue[i] = next;
     if (lp->lag) for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = next.rotors.thrust[i];
   }
-  return derivative(lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux);
+  return first_stage(lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux);
 }
 
 int usps_sim_command(usps_sim_state* s, int mode, const usps_real* u) {
@@ -1262,17 +1616,26 @@ static void stats_init(run_stats* st, usps_real settle_tol) {
 
 int usps_sim_run(const usps_sim_config* cfg, const usps_real* x0, usps_real dt, int n_steps, int every,
                  usps_real* x_log, usps_real* aux_log, int* n_samples, int* stop_step) {
+  return usps_sim_run_events(cfg, x0, dt, n_steps, every, x_log, aux_log, n_samples, stop_step, NULL, 0, NULL);
+}
+
+int usps_sim_run_events(const usps_sim_config* cfg, const usps_real* x0, usps_real dt, int n_steps, int every,
+                        usps_real* x_log, usps_real* aux_log, int* n_samples, int* stop_step,
+                        usps_tether_event* events, int capacity, int* n_events) {
   usps_real x[USPS_MAX_STATE];
   run_stats st;
   int i, n;
+  if (n_events != NULL) *n_events = 0;
   if (cfg == NULL || x0 == NULL || n_samples == NULL || stop_step == NULL) return USPS_E_NULL;
+  if (capacity < 0 || (capacity > 0 && events == NULL)) return USPS_E_CONFIG;
   n = usps_sim_state_size(cfg->gains.controller);
   *n_samples = 0;
   *stop_step = 0;
   if (n < 0) return USPS_E_CONFIG;
   for (i = 0; i < n; ++i) x[i] = x0[i];
   stats_init(&st, USPS_R(0.0));
-  return integrate(cfg, cfg->flight.stream, x, dt, n_steps, every, x_log, aux_log, n_samples, stop_step, &st);
+  return integrate(cfg, cfg->flight.stream, x, dt, n_steps, every, x_log, aux_log, n_samples, stop_step, &st, events,
+                   capacity, n_events);
 }
 
 int usps_sim_batch(const usps_sim_config* cfg, int n_cfg, const usps_real* x0, int n_runs, usps_real dt, int n_steps,
@@ -1291,7 +1654,8 @@ int usps_sim_batch(const usps_sim_config* cfg, int n_cfg, const usps_real* x0, i
     if (usps_sim_state_size(c->gains.controller) != n) return USPS_E_CONFIG;
     for (i = 0; i < n; ++i) x[i] = x0[run * n + i];
     stats_init(&st, settle_tol);
-    s = integrate(c, c->flight.stream + (uint64_t)run, x, dt, n_steps, 1 << 30, NULL, NULL, &n_samples, &stop, &st);
+    s = integrate(c, c->flight.stream + (uint64_t)run, x, dt, n_steps, 1 << 30, NULL, NULL, &n_samples, &stop, &st,
+                  NULL, 0, NULL);
     if (s != USPS_OK) st.t_settle = (usps_real)stop * dt;
     if (status != NULL) status[run] = s;
     if (stop_step != NULL) stop_step[run] = stop;

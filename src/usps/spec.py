@@ -216,14 +216,25 @@ PAPER_FIG4_STEADY_SWING_DEG = 2.7  # "small steady errors less than 2.7 deg on t
 # in the paper's ideal loop these are 0, 0 and the true state)
 LOG = (("Fc", 3), ("F", 1), ("theta_c", 3), ("dtheta_c", 3), ("ddtheta_c", 3), ("tau_hat", 3), ("tau", 3),
        ("tension", 1), ("qd", 3), ("rotor", 4), ("wind", 3), ("measured", N_PAYLOAD_STATE), ("limited", 1),
-       ("est", len(SWING_STATE)), ("cov", N_SWING_COV), ("innovation", 3), ("nis", 1), ("nis_dof", 1), ("gated", 1))
+       ("est", len(SWING_STATE)), ("cov", N_SWING_COV), ("innovation", 3), ("nis", 1), ("nis_dof", 1), ("gated", 1),
+       ("payload_position", 3), ("payload_velocity", 3), ("n", 3), ("taut", 1), ("tether_events", 1))
 N_LOG = sum(n for _, n in LOG)
+
+
+# the payload's position and velocity and the cable's unit direction (payload from UAV) in every payload run; taut is
+# 1 while the cable holds, tether_events counts the slack and re-tautening events so far (tether.slack = "hybrid")
+TETHER_LOG = {"payload_position": ("px", "py", "pz"), "payload_velocity": ("vpx", "vpy", "vpz"),
+              "n": ("nx", "ny", "nz")}
+# the events of a hybrid tether (usps_tether_event.kind), each located inside its step to EVENT_TIME_TOL (s)
+TETHER_EVENTS = ("slack", "taut")
+EVENT_TIME_TOL = 1e-9
 
 
 # SI units of every logged quantity and of every state entry, for self-describing outputs
 LOG_UNITS = {"Fc": "N", "F": "N", "theta_c": "rad", "dtheta_c": "rad/s", "ddtheta_c": "rad/s^2",
              "tau_hat": "rad/s^2", "tau": "N m", "tension": "N", "qd": "m", "rotor": "N", "wind": "m/s", "limited": "",
-             "nis": "", "nis_dof": "", "gated": "",
+             "nis": "", "nis_dof": "", "gated": "", "payload_position": "m", "payload_velocity": "m/s", "n": "",
+             "taut": "", "tether_events": "",
              # the innovation of the encoder's update (rad) or of the accelerometer's force residual (N)
              "innovation": "rad | N"}
 # the axes of each 3-vector of the log: inertial x y z for forces and positions, phi theta psi for attitudes
@@ -255,6 +266,8 @@ def _log_names(name: str, n: int) -> tuple[str, ...]:
         return SWING_COV
     if name == "innovation":
         return tuple(f"innovation_{i + 1}" for i in range(n))
+    if name in TETHER_LOG:
+        return TETHER_LOG[name]
     return tuple(f"{name}_{axis}" for axis in LOG_AXES[name])
 
 
@@ -456,6 +469,12 @@ SETTINGS = (
     Setting("estimator", "gate", "real", "", 0.9999, "the chi-square gate: an update whose NIS is beyond this "
             "quantile of its degrees of freedom is refused", minimum=0.0, strict=True, maximum=0.999999999,
             needs=(_EKF,)),
+    Setting("tether", "model", "choice", "", "angles", "the cable's coordinates: the paper's swing angles gamma (a "
+            "chart, singular at gamma2 = +-pi/2) or s2, the direction n = (p - q)/l on the unit sphere "
+            "(derive/tether.py), no singularity", choices=("angles", "s2"), c="tether_model"),
+    Setting("tether", "slack", "choice", "", "stop", "at zero tension: stop (the run ends with USPS_E_SLACK; "
+            "stop_on_slack = false flies on with the rigid tether) or hybrid (the payload flies free and the cable "
+            "snaps taut with an inelastic impulse; needs model = s2)", choices=("stop", "hybrid"), c="tether_slack"),
     Setting("limits", "thrust_min", "real", "N", REQUIRED, "the thrust floor: F_cz raised to it (a command in every "
             "state: no USPS_E_THRUST_DIR)", minimum=0.0, strict=True),
     Setting("limits", "tilt_max", "real", "rad", REQUIRED, "the tilt cone: the horizontal force scaled to "
@@ -517,12 +536,13 @@ FLIGHT_DERIVED = (
     ("sensors", "imu_period", "usps_real", "s: 1 / sensors.imu_rate_hz; 0: no sensors"),
     ("estimator", "swing_gate", "usps_real[3]", "the chi-square quantiles of estimator.gate for 1, 2 and 3 degrees "
                                                 "of freedom"),
+    ("run", "uncontrolled", "int", "1: controller = none: zero thrust and torque (a drop test, for plant checks)"),
     ("estimator", "swing_tension_min", "usps_real", "N: the accelerometer's residual updates the EKF only while the "
                                                     "prior's tension exceeds it (SWING_TAUT_FRACTION m_p g)"),
 )
 # the order of usps_flight's fields: each table's derived fields, then those its settings fill as they are
 FLIGHT_ORDER = ("loop", "controller_model", "disturbance", "wind", "drag", "noise", "run", "actuators", "sensors",
-                "estimator", "limits", "commands")
+                "estimator", "tether", "limits", "commands")
 
 
 # --- status codes and guards -----------------------------------------------------------------

@@ -259,6 +259,7 @@ class Lib:
         if cfg.noise is not None:
             f.noise = cfg.noise.sigmas(cfg.gains.has_payload)
         f.stream = cfg.stream
+        f.uncontrolled = int(cfg.uncontrolled)
         f.actuators = int(cfg.actuators is not None)
         if cfg.sensors is not None:
             f.imu_period = cfg.sensors.imu_period

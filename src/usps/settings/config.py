@@ -151,9 +151,11 @@ class SimConfig:
     actuators: flight.Actuators | None = None
     sensors: flight.Sensors | None = None  # IMU, encoder, load cell for the swing EKF
     estimator: flight.Estimator | None = None  # the disturbance observer and the swing EKF
+    tether: flight.Tether | None = None  # the cable on S² and a hybrid slack
     limits: flight.Limits | None = None  # the force command projected onto the thrust floor and the tilt cone
     commands: flight.Commands | None = None  # Θ_c's derivatives by the model or a command filter
     stream: int = 0  # the random stream (turbulence, noise) of this run
+    uncontrolled: bool = False  # controller = "none": zero thrust and torque (a drop test)
 
     def __post_init__(self) -> None:
         if self.loop is None:
@@ -167,6 +169,7 @@ class SimConfig:
         require("gains", self.gains, Gains)
         require("trajectory", self.trajectory, (Trajectory, Waypoints))
         require("stop_on_slack", self.stop_on_slack, bool)
+        require("uncontrolled", self.uncontrolled, bool)
         if self.gains.has_payload:
             self.params.require_payload()
         object.__setattr__(self, "disturbance", triple("d", self.disturbance, finite))
@@ -180,7 +183,7 @@ class SimConfig:
         return (self.loop.control_rate_hz > 0 or self.controller_model is not None or not self.disturbance_known
                 or self.wind is not None or self.drag is not None or self.noise is not None
                 or self.actuators is not None or self.sensors is not None or self.estimator is not None
-                or self.commands is not None)
+                or self.commands is not None or self.tether is not None or self.uncontrolled)
 
     @property
     def state_names(self) -> tuple:

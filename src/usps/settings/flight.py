@@ -185,6 +185,22 @@ class Estimator(_table("estimator")):  # type: ignore[misc]
         return [float(stats.chi2.ppf(self.gate, n)) for n in (1, 2, 3)]
 
 
+class Tether(_table("tether")):  # type: ignore[misc]
+    """[tether]: the cable beyond the paper's chart (derive/tether.py). model = "s2" integrates the cable direction
+    n = (p - q)/l on the unit sphere (projected RK4: |n| = 1 to rounding), with no singularity at gamma2 = +-pi/2;
+    the paper's controllers fly on the gamma of n. slack = "hybrid" lets the payload fly free at zero tension and
+    snaps the cable taut with a perfectly inelastic impulse when |p - q| returns to l, each event located inside
+    its step."""
+
+    @property
+    def s2(self) -> bool:
+        return self.model == "s2"
+
+    @property
+    def hybrid(self) -> bool:
+        return self.slack == "hybrid"
+
+
 class Limits(_table("limits")):  # type: ignore[misc]
     """[limits]: a command in every reachable state. The position loop's force F_c is projected before the attitude
     extraction (5)-(7): its vertical component raised to the thrust floor, then its horizontal part scaled into the
@@ -203,7 +219,8 @@ class Commands(_table("commands")):  # type: ignore[misc]
 # the scenario tables of the flight-like loop, by their TOML name ([controller_model] takes the parameter names and
 # [disturbance] `constant` and `known`: usps.settings.scenarios reads those)
 TABLES: dict[str, type] = {"loop": Loop, "wind": Wind, "drag": Drag, "noise": Noise, "actuators": Actuators,
-                           "sensors": Sensors, "estimator": Estimator, "limits": Limits, "commands": Commands}
+                           "sensors": Sensors, "estimator": Estimator, "tether": Tether, "limits": Limits,
+                           "commands": Commands}
 assert tuple(TABLES) == spec.SETTING_TABLES
 
 
@@ -267,6 +284,7 @@ def check(cfg: Any) -> None:
         if on and not cfg.loop.control_rate_hz > 0:
             raise UspsError(name, "needs loop.control_rate_hz > 0 (it runs once per tick, as in firmware)")
     _check_swing_estimator(cfg)
+    _check_tether(cfg)
     if cfg.drag is not None and not payload and cfg.drag.payload_cd_area > 0:
         raise UspsError("drag.payload_cd_area", "needs a slung-payload scenario")
     if cfg.wind is not None and (cfg.drag is None or not any(c > 0 for c in cfg.drag.coefficients)):
@@ -286,6 +304,20 @@ def check(cfg: Any) -> None:
             cfg.controller_model.require_payload()
         except UspsError as e:
             raise UspsError(f"controller_model.{e.field}", e.rule) from None
+
+
+def _check_tether(cfg: Any) -> None:
+    """[tether] acts on the cable: a payload plant; a hybrid slack needs the cable free to leave the sphere."""
+    if cfg.tether is None:
+        return
+    if not cfg.gains.has_payload:
+        key = "tether.slack" if cfg.tether.hybrid else "tether.model"
+        raise UspsError(key, "needs a slung-payload scenario (the UAV plant has no tether)")
+    if cfg.tether.hybrid and not cfg.tether.s2:
+        raise UspsError("tether.slack", '= "hybrid" needs tether.model = "s2": the angles gamma describe a taut cable '
+                                        "only")
+    if cfg.tether.hybrid and not cfg.stop_on_slack:
+        raise UspsError("stop_on_slack", 'has no effect with tether.slack = "hybrid" (the run flies on through slack)')
 
 
 def _check_swing_estimator(cfg: Any) -> None:

@@ -22,8 +22,10 @@ from usps.validate import UspsError, short, suggest
 
 BUILTIN_DIR = pathlib.Path(__file__).with_name("scenarios")
 FAMILIES = spec.FAMILIES
-FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators", "sensors", "estimator", "limits",
-                 "commands")
+# controller = "none": zero thrust and torque, the plant alone (a drop test)
+NO_CONTROLLER = "none"
+FLIGHT_TABLES = ("loop", "controller_model", "wind", "drag", "noise", "actuators", "sensors", "estimator", "tether",
+                 "limits", "commands")
 _TOP_KEYS = {"description", "family", "controller", "saturation", "duration", "dt", "disturbance", "thrust_max",
              "torque_max", "stop_on_slack", "params", "gains", "initial", "trajectory", "sweep", *FLIGHT_TABLES}
 DISTURBANCE_KEYS = ("constant", "known")
@@ -160,12 +162,16 @@ class Scenario:
             if name not in GAIN_NAMES:
                 raise UspsError(name, f"is not a gain{suggest(name, GAIN_NAMES)}; known: {', '.join(GAIN_NAMES)}")
         kind = self.saturation if saturation is None else saturation
-        gains_obj = Gains.for_controller(self.family, controller or self.controller, saturation=kind, **g)
+        name = controller or self.controller
+        uncontrolled = name == NO_CONTROLLER
+        if uncontrolled:  # the plant alone: the family's first controller fills the gains nothing reads
+            name = next(iter(spec.controllers_of(self.family)))
+        gains_obj = Gains.for_controller(self.family, name, saturation=kind, **g)
         plant = Params(J=tuple(J), **p)
         return SimConfig(params=plant, gains=gains_obj, trajectory=self.reference(),
                          disturbance=self.disturbance, thrust_max=self.thrust_max, torque_max=self.torque_max,
                          stop_on_slack=self.stop_on_slack, disturbance_known=self.disturbance_known,
-                         **self.flight_config(plant))
+                         uncontrolled=uncontrolled, **self.flight_config(plant))
 
     def flight_config(self, plant: Params) -> dict:
         """The SimConfig fields of the flight-like tables present in the scenario."""
