@@ -63,17 +63,18 @@ def lagrangian_terms() -> tuple[Sym, Sym, Sym]:
 
 @cache
 def constrained_accelerations() -> tuple[Sym, Sym, Sym]:
-    """(ẍ taut, ẍ slack, T): ẍ = M⁻¹(Q − ∂V + λ ∇φ) with λ from φ̈ = 0, and with λ = 0; T = −λ/l."""
+    """(ẍ slack, the cable's part of ẍ taut, T): ẍ = M⁻¹(Q − ∂V) + M⁻¹ ∇φ λ with λ from φ̈ = 0 (taut), or with λ = 0
+    (slack); T = −λ/l."""
     M, dV, Q = lagrangian_terms()
     Minv = M.inv().applyfunc(sp.factor)
     free = (Minv * (Q - dV)).applyfunc(sp.simplify)
     grad = sp.zeros(3, 1).col_join(r)  # ∇φ
     lam = sp.simplify(-((rdot.T * rdot)[0] + (grad.T * free)[0]) / (grad.T * Minv * grad)[0])
-    taut = (free + Minv * grad * lam).applyfunc(sp.simplify)
+    cable = (Minv * grad * lam).applyfunc(sp.simplify)
     T = sp.simplify(-lam / model.l)
     newton = mu * ((r.T * (f_p / model.m_p - (model.F + f_q) / model.m_q))[0] + model.l * (rdot.T * rdot)[0])
     assert on_sphere(T - newton) == 0, "T is not Newton's tension on the sphere"
-    return taut, free, T
+    return free, cable, T
 
 
 @cache
@@ -152,14 +153,14 @@ def _plant(name: str, dragged: bool) -> Function:
     zero = ca.SX.zeros(3)
     fq, fp = _drag(x, aero.w_sx, aero.aero_sx) if dragged else (zero, zero)
     conv = _converter(x, force, fq, fp)
-    acc_taut, acc_free, T = (conv(e) for e in constrained_accelerations())
-    acc = ca.if_else(taut > 0, acc_taut, acc_free)
+    acc_free, acc_cable, T = (conv(e) for e in constrained_accelerations())
+    acc = acc_free + taut * acc_cable  # taut is 0 or 1: no branch in the generated C
     acc[0:3] = acc[0:3] + d
     xdot = ca.vertcat(x[S2["v"]], x[S2["dr"]], acc, att["Pi"] @ w, dynamics.eq.body_acceleration(dynamics.b, w, tau,
                                                                                                   Jd))
     ins = [x, dynamics.thrust, tau, d] + ([aero.w_sx, aero.aero_sx] if dragged else []) + [taut, dynamics.p, Jd]
     names = ["x", "F", "tau", "d"] + (["wind", "aero"] if dragged else []) + ["taut", "p", "J"]
-    outs = ca.cse([ca.densify(xdot), ca.densify(ca.if_else(taut > 0, T, 0.0))])
+    outs = ca.cse([ca.densify(xdot), ca.densify(taut * T)])
     return ca.Function(name, ins, outs, names, ["xdot", "T"])
 
 
@@ -167,7 +168,7 @@ def s2_plant() -> list[Function]:
     """usps_plant_payload_s2 (and _aero, with the quadratic drag of derive/aero.py on UAV and payload): ẋ of the
     18-state plant x = (q, r, q̇, ṙ, Θ, ω), r = (p − q)/l, and the tension T (N). taut > 0: the cable holds |r| = 1
     (λ from the constraint's second derivative); taut = 0: slack, T = 0 and the payload flies free. Thrust F along
-    R e_z, torque τ, disturbance acceleration d added to q̈ as in usps_plant_payload."""
+    R e_z, torque τ, disturbance acceleration d added to q̈ as in usps_plant_payload. taut must be 0 or 1."""
     return [_plant("usps_plant_payload_s2", False), _plant("usps_plant_payload_s2_aero", True)]
 
 

@@ -271,6 +271,11 @@ def _log_names(name: str, n: int) -> tuple[str, ...]:
     return tuple(f"{name}_{axis}" for axis in LOG_AXES[name])
 
 
+def columns_of(name: str) -> tuple:
+    """The log columns of one logged quantity (spec.LOG's name): ("px", "py", "pz") of payload_position, ..."""
+    return _log_names(name, dict(LOG)[name])
+
+
 def log_columns() -> tuple:
     """A name for every column of a log row (usps_sim's aux), in order: Fc_x, ..., qd_z, rotor1, ..., measured_wz."""
     return tuple(c for name, n in LOG for c in _log_names(name, n))

@@ -249,6 +249,35 @@ def flight_loop():
             "continuous_ratio": float(np.median(np.array(t["continuous"]) / ideal)), "statuses": statuses}
 
 
+# --- 3d. the cable on S² against the paper's angles ------------------------------------------------------
+
+def tether_plant(tmp):
+    """One RK4 plant step, angles against S² (with its projection and chart), C timing loop, same binary; and the
+    closed loop (18) on each, interleaved."""
+    import dataclasses
+
+    from usps.core import bindings
+    from usps.settings import flight, scenarios
+
+    exe = tmp / "bench_plant"
+    run(["gcc", *CFLAGS, f"-DREPS={REPEATS}", f"-I{GENERATED}", CSRC / "bench" / "bench_plant.c",
+         *(GENERATED / f"{name}.c" for name in ("usps_plant_payload", "usps_plant_payload_s2", "usps_tether_angles",
+                                                "usps_tether_direction")), "-o", exe, "-lm"])
+    rows = [[float(v) for v in line.split()] for line in run([exe, "200000"]).splitlines()]
+    angles, s2 = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    sc = scenarios.load("fig2a")
+    cfg = sc.config("pd")
+    cfg_s2 = dataclasses.replace(cfg, tether=flight.build("tether", {"model": "s2"}))
+    x0, L, n = sc.initial_state(cfg), bindings.lib(), 20000
+    loop = {"angles": [], "s2": []}
+    for _ in range(REPEATS):
+        for name, c in (("angles", cfg), ("s2", cfg_s2)):
+            loop[name].append(timed(lambda c=c: L.run(c, x0, 1e-3, n, n), repeats=1)["median"] / n * 1e9)
+    return {"plant_angles_ns": spread(angles), "plant_s2_ns": spread(s2), "plant_ratio": float(np.median(s2 / angles)),
+            "loop_angles_ns": spread(np.array(loop["angles"])), "loop_s2_ns": spread(np.array(loop["s2"])),
+            "loop_ratio": float(np.median(np.array(loop["s2"]) / np.array(loop["angles"])))}
+
+
 # --- 3b. the controller driven from an external loop ---------------------------------------------------
 
 def controller_step():
@@ -471,6 +500,9 @@ def main():
     result["closed_loop"], result["closed_loop_vm_vs_c_max_diff"] = closed_loop()
     print("3c. flight-like loop against the ideal loop ...", file=sys.stderr)
     result["flight_loop"] = flight_loop()
+    print("3d. the S² cable against the angles ...", file=sys.stderr)
+    with tempfile.TemporaryDirectory() as d:
+        result["tether"] = tether_plant(pathlib.Path(d))
     print("3b. controller object ...", file=sys.stderr)
     result["controller_step_s"] = controller_step()
     print("4. Monte Carlo, 10 000 runs ...", file=sys.stderr)
@@ -526,6 +558,14 @@ def report(r):
               f"\nRatios against the ideal step (median of per-repeat ratios): everything on **{fl['ratio']:.2f}×** "
               f"(goal ≤ 2×: the controller runs once per 4 steps instead of 4 times per step), plant-side parts with "
               f"the continuous controller **{fl['continuous_ratio']:.2f}×**."]
+    te = r["tether"]
+    lines += ["\n## 3d. The cable on S² against the paper's angles\n",
+              "| step | angles ns | S² ns | S² / angles |", "|---|---|---|---|",
+              f"| one RK4 plant step (S²: with its projection and chart), C timing loop | "
+              f"{te['plant_angles_ns']['median']:.0f} | {te['plant_s2_ns']['median']:.0f} | "
+              f"**{te['plant_ratio']:.2f}×** (goal ≤ 1.5×) |",
+              f"| the closed loop (18), fig2a, usps_sim_run | {te['loop_angles_ns']['median']:.0f} | "
+              f"{te['loop_s2_ns']['median']:.0f} | {te['loop_ratio']:.2f}× |"]
     cs = r["controller_step_s"]
     lines += ["\n## 3b. One controller step from an external loop ((18), payload)\n", "| call | µs/call |", "|---|---|"]
     lines += [f"| {name} | {v * 1e6:.2f} |" for name, v in cs.items()]

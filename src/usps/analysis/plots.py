@@ -152,6 +152,27 @@ def attitude_thrust_tension(res: Result, path: PathLike, title: str) -> None:
     _finish(plt, fig, path)
 
 
+def slack_events(res: Result, path: PathLike, title: str) -> None:
+    """A hybrid tether's run: the tension and |p - q| against l, with its slack and re-tautening events."""
+    plt = _plt()
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    axes[0].plot(res.t, res.tension, label="T")
+    axes[0].set(title=f"{title}: tether tension", ylabel="N")
+    length = np.linalg.norm(res.log("payload_position") - res.position, axis=1)
+    axes[1].plot(res.t, length, label="|p - q|")
+    axes[1].axhline(res.config.params.l, color="k", lw=0.8, ls=":", label="l")
+    axes[1].set(title="cable span", xlabel="t [s]", ylabel="m")
+    for kind, color in (("slack", "C3"), ("taut", "C2")):
+        times = [e["t"] for e in res.events if e["kind"] == kind]
+        for ax in axes:
+            for k, t in enumerate(times):
+                ax.axvline(t, color=color, lw=0.8, ls="--", label=kind if k == 0 and ax is axes[0] else None)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=9)
+    _finish(plt, fig, path)
+
+
 def sweep_histograms(t: Any, path: PathLike) -> None:
     """Histograms of a sweep's results (a pyarrow Table of usps.analysis.sweep): settling time, final error,
     max swing."""

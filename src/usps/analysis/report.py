@@ -108,6 +108,7 @@ def write(out: pathlib.Path, progress: Progress | None = None) -> dict:
     lines += fig4_section(out, progress)
     lines += robustness_section()
     lines += estimates_section()
+    lines += tether_section(out)
     files.write_text(out / "metrics.md", "\n".join(lines))
     return m
 
@@ -337,3 +338,43 @@ def estimates_section() -> list[str]:
             "encoder, against the same flight on the measured swing ([noise] swing 0.005 rad):\n",
             "| controller | status | RMS swing error | MAE after settling (EKF / measured) | max swing (EKF / "
             "measured) |\n|---|---|---|---|---|", *fig4, ""]
+
+
+# "Slack and re-tautening": issue 28's validation (m, relative energy)
+GOAL_S2_ANGLES, GOAL_ENERGY, GOAL_SPAN = 1e-6, 1e-8, 1e-9
+
+
+def tether_section(out: pathlib.Path) -> list[str]:
+    """The S² cable against the angles, a drop over the top of the sphere, and the slack scenario flown hybrid."""
+    a = sim.simulate("fig2a", duration=10.0, dt=0.001)
+    b = sim.simulate("fig2a", duration=10.0, dt=0.001, tether={"model": "s2"})
+    gap = max(float(np.max(np.abs(a.position - b.position))),
+              float(np.max(np.abs(a.log("payload_position") - b.log("payload_position")))))
+    drop = sim.simulate("fig2a", "none", duration=10.0, dt=0.001, sample_dt=0.001, tether={"model": "s2"},
+                        init={"qx": 0.0, "qz": 100.0, "g1": 0.3, "g2": 0.0, "dg1": 0.0, "dg2": 6.0})
+    p = drop.config.params
+    v, vp, pp = drop.x[:, 5:8], drop.log("payload_velocity"), drop.log("payload_position")
+    E = 0.5 * (p.m_q * np.sum(v * v, axis=1) + p.m_p * np.sum(vp * vp, axis=1)) + p.g * (p.m_q * drop.x[:, 2] +
+                                                                                          p.m_p * pp[:, 2])
+    drift = float(np.max(np.abs(E - E[0])) / np.max(np.abs(E)))
+    span = float(np.max(np.abs(np.linalg.norm(pp - drop.position, axis=1) - p.l)))
+    slack = sim.simulate("slack", tether={"model": "s2", "slack": "hybrid"}, sample_dt=0.002)
+    plots.slack_events(slack, out / "slack_events.png", "slack scenario, tether.slack = hybrid")
+    over = float(np.max(np.linalg.norm(slack.log("payload_position") - slack.position, axis=1)) - slack.config.params.l)
+    kinds = [e["kind"] for e in slack.events]
+    rows = "".join(f"| {e['t']:.9f} | {e['kind']} | {e['energy_lost']:.4g} |\n" for e in slack.events)
+    return ["\n## Slack and re-tautening: the cable on S²\n",
+            "tether.model = \"s2\" integrates the cable direction n = (p - q)/l on the unit sphere (derive/tether.py: "
+            "the constrained Lagrangian, projected RK4); tether.slack = \"hybrid\" lets the payload fly free at "
+            "zero tension and snaps the cable taut with a perfectly inelastic impulse (energy lost ½ μ v_r²), each "
+            "event located inside its step to 1e-9 s.\n",
+            f"- S² against the paper's angles, fig2a (18), 10 s at 1 ms: largest difference of the UAV's and the "
+            f"payload's positions {gap:.2g} m (goal {GOAL_S2_ANGLES:g}): {_goal(gap <= GOAL_S2_ANGLES)}.",
+            f"- Drop test (controller none, the payload circling through the chart's poles and over the top): "
+            f"energy drift {drift:.2g} relative (goal {GOAL_ENERGY:g}): {_goal(drift <= GOAL_ENERGY)}; "
+            f"| |p - q| - l | <= {span:.2g} m (goal {GOAL_SPAN:g}): {_goal(span <= GOAL_SPAN)}.",
+            f"- The slack scenario in hybrid mode: {slack.status_name} after {slack.stop_time:g} s, "
+            f"{kinds.count('slack')} slack phases, {kinds.count('taut')} re-tautenings, |p - q| - l at most "
+            f"{over:.2g} m: {_goal(slack.ok and kinds.count('slack') >= 2 and kinds.count('taut') >= 2 and over <= GOAL_SPAN)}.\n",
+            "![slack and re-tautening](slack_events.png)\n",
+            "| t (s) | event | energy lost (J) |\n|---|---|---|\n" + rows]

@@ -58,16 +58,18 @@ class Vary:
         want = {"uniform": 2, "normal": 2, "grid": 3}.get(self.kind)
         forms = {"uniform": "uniform:a:b", "normal": "normal:mu:sigma", "grid": "grid:a:b:n",
                  "choice": "choice:v1,v2,..."}
-        if (want is not None and len(args) != want) or not args or not all(
-                isinstance(a, numbers.Real) and not isinstance(a, bool) and math.isfinite(a) for a in args):
-            raise UspsError(where, f"must be {forms[self.kind]} with finite numbers, got {short(self.args)}")
+        names = self.kind == "choice" and bool(args) and all(isinstance(a, str) and a.strip() for a in args)
+        if not names and ((want is not None and len(args) != want) or not args or not all(
+                isinstance(a, numbers.Real) and not isinstance(a, bool) and math.isfinite(a) for a in args)):
+            raise UspsError(where, f"must be {forms[self.kind]} with finite numbers (a choice: or names), got "
+                                   f"{short(self.args)}")
         if self.kind == "uniform" and not args[0] < args[1]:
             raise UspsError(where, "uniform:a:b needs a < b")
         if self.kind == "normal" and not args[1] > 0:
             raise UspsError(where, "normal:mu:sigma needs sigma > 0")
         if self.kind == "grid" and not (args[2] >= 1 and args[2] == int(args[2]) and args[2] <= 10**6):
             raise UspsError(where, "grid:a:b:n needs a whole n in [1, 10^6]")
-        object.__setattr__(self, "args", tuple(float(a) for a in args))
+        object.__setattr__(self, "args", tuple(a.strip() for a in args) if names else tuple(float(a) for a in args))
 
     @property
     def random(self) -> bool:
@@ -91,6 +93,19 @@ class Vary:
         return choices[np.minimum((u * len(choices)).astype(np.int64), len(choices) - 1)]
 
 
+def _plain(v: Any) -> Any:
+    """A varied value as a key: a choice setting's name as it is, a number as a float."""
+    return str(v) if isinstance(v, str) else float(v)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _number(where: str, text: str) -> float:
     try:
         v = float(text)
@@ -109,10 +124,14 @@ def parse(text: str) -> Vary:
     where = f"--vary {name}"
     kind, _, rest = spec_text.partition(":")
     if kind == "choice":
-        values = tuple(_number(where, v) for v in rest.split(",")) if rest else ()
-        if not values:
+        texts = [v.strip() for v in rest.split(",")] if rest else []
+        if not texts or not all(texts):
             raise UspsError(where, "choice needs at least one value: choice:v1,v2,...")
-        return Vary(name, kind, values)
+        if all(_is_number(v) for v in texts):
+            return Vary(name, kind, tuple(_number(where, v) for v in texts))
+        if any(_is_number(v) for v in texts):
+            raise UspsError(where, "choice takes numbers or names (a choice setting's: choice:angles,s2), not both")
+        return Vary(name, kind, tuple(texts))
     parts = rest.split(":") if rest else []
     want = {"uniform": 2, "normal": 2, "grid": 3}.get(kind)
     if want is not None and len(parts) != want:
@@ -175,7 +194,9 @@ def apply(sc: scenarios.Scenario, values: dict) -> scenarios.Scenario:
     top: dict[str, Any] = {}
     for name, value in values.items():
         table, key, axis = _target(name, sc)
-        if f"{table}.{key}" in _INTEGRAL:
+        if isinstance(value, str):  # a choice setting's name (tether.model = "s2"), checked by its table
+            pass
+        elif f"{table}.{key}" in _INTEGRAL:
             value = int(round(value))
         else:
             value = float(value)
@@ -312,7 +333,7 @@ def check_every_run(plan: Plan) -> None:
         values = plan.values(start, stop)
         for k in range(stop - start):
             run = {name: values[name][k] for name in values}
-            key = tuple(float(run[name]) for name in config_fields)
+            key = tuple(_plain(run[name]) for name in config_fields)
             initial = {name: v for name, v in run.items() if name not in config_fields}
             try:
                 entry = configs.get(key)
@@ -328,7 +349,8 @@ def check_every_run(plan: Plan) -> None:
                 if initial:
                     apply(entry[0], initial).initial_state(entry[1])
             except UspsError as e:
-                at = ", ".join(f"{name} = {float(v):.6g}" for name, v in run.items())
+                at = ", ".join(f"{name} = {v}" if isinstance(v, str) else f"{name} = {float(v):.6g}"
+                               for name, v in run.items())
                 raise UspsError(f"--vary run {start + k}", f"({at}): {e.field} {e.rule}") from None
             if not plan.varies:
                 return  # every run is the first
@@ -372,7 +394,7 @@ def run_chunk(plan: Plan, start: int, stop: int) -> Any:
     cache, cfgs, x0 = {}, [], []
     for k in range(stop - start):
         run_values = {name: v[k] for name, v in values.items()}
-        key = tuple(float(run_values[name]) for name in config_fields)
+        key = tuple(_plain(run_values[name]) for name in config_fields)
         if key not in cache:
             sc = apply(plan.scenario, {name: run_values[name] for name in config_fields})
             cache[key] = (sc, dataclasses.replace(sc.config(), stream=start))
@@ -387,7 +409,8 @@ def run_chunk(plan: Plan, start: int, stop: int) -> Any:
     qd_final = np.array([finals[id(c)] for c in cfgs])
     final_error = np.linalg.norm(out["x_final"][:, blocks["q"]] - qd_final, axis=1)
     status = out["status"].astype(np.int32)
-    columns = {"run": np.arange(start, stop, dtype=np.int64), **{k: np.asarray(v, float) for k, v in values.items()},
+    columns = {"run": np.arange(start, stop, dtype=np.int64), **{k: np.asarray(v, str if v.dtype.kind == "U" else float)
+                                                                  for k, v in values.items()},
                "status": status, "status_name": [spec.STATUS[s][0] for s in status],
                "stop_time": out["stop_step"] * plan.dt, "settling_time": out["t_settle"].astype(float),
                "final_error": final_error, "max_swing": out["max_swing"].astype(float),

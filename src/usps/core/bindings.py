@@ -402,6 +402,33 @@ class Lib:
         n = n_samples[0]
         return status, stop_step[0], x_log[:n].astype(float), aux_log[:n].astype(float)
 
+    def run_events(self, cfg: SimConfig, x0: npt.ArrayLike, dt: float, n_steps: int,
+                   every: int = 1) -> tuple[int, int, np.ndarray, np.ndarray, list[dict]]:
+        """usps_sim_run_events: ``run``'s (status, stop_step, x_log, aux_log) and the hybrid tether's events, each
+        {"t" (s), "kind" (spec.TETHER_EVENTS), "energy_lost" (J)}."""
+        _require(cfg, SimConfig, "cfg")
+        s = self.sim_config(cfg)
+        x0 = _array("x0", x0, (len(cfg.state_names),), self.dtype)
+        n_steps, every = _count("n_steps", n_steps, 0), _count("every", every, 1)
+        capacity = n_steps // every + 1
+        x_log = np.zeros((capacity, x0.size), dtype=self.dtype)
+        aux_log = np.zeros((capacity, spec.N_LOG), dtype=self.dtype)
+        n_samples, stop_step, n_events = self.ffi.new("int*"), self.ffi.new("int*"), self.ffi.new("int*")
+        room = min(4 * n_steps + 16, EVENT_CAPACITY)
+        events = self.ffi.new("usps_tether_event[]", room)
+        f = self.ffi.from_buffer
+        status = self.lib.usps_sim_run_events(s, f("usps_real[]", x0), _number("dt", dt), n_steps, every,
+                                              f("usps_real[]", x_log), f("usps_real[]", aux_log), n_samples,
+                                              stop_step, events, room, n_events)
+        if status in _CALL_ERRORS:
+            raise CError(status, "usps_sim_run_events")
+        if n_events[0] > room:
+            raise UspsError("tether.slack", f"the run had {n_events[0]} tether events, more than the {room} it keeps")
+        listed = [{"t": float(e.t), "kind": spec.TETHER_EVENTS[e.kind], "energy_lost": float(e.energy_lost)}
+                  for e in (events[i] for i in range(n_events[0]))]
+        n = n_samples[0]
+        return status, stop_step[0], x_log[:n].astype(float), aux_log[:n].astype(float), listed
+
     def sim_start(self, cfg: SimConfig, x0: npt.ArrayLike, dt: float) -> tuple[int, Any]:
         """usps_sim_start: (status, run) with run = (the usps_sim_state, the usps_sim_config it reads, n_x)."""
         _require(cfg, SimConfig, "cfg")
@@ -523,6 +550,7 @@ _CALL_ERRORS = {spec.STATUS_CODE[n] for n in ("USPS_E_NULL", "USPS_E_PARAM", "US
 
 
 _KEEP = 256  # waypoint tables cached per Lib
+EVENT_CAPACITY = 1 << 16  # the most tether events one run lists
 
 
 def _require(value: object, cls: type, name: str) -> None:

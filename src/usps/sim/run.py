@@ -38,6 +38,8 @@ class Result:
     status: int
     stop_time: float
     scenario: str = ""
+    # a hybrid tether's slack and re-tautening events: {"t" (s), "kind" ("slack" | "taut"), "energy_lost" (J)}
+    events: tuple = ()
 
     @property
     def ok(self) -> bool:
@@ -93,6 +95,12 @@ class Result:
                 cols[f"{name}_{axis}"] = self.log(name)[:, i]
         if self.config.gains.has_payload:
             cols["tension"] = self.tension
+            payload = ["payload_position", "payload_velocity", "n", "taut"]
+            if self.config.tether is not None and self.config.tether.hybrid:
+                payload.append("tether_events")
+            for name in payload:
+                for i, column in enumerate(spec.columns_of(name)):
+                    cols[column] = self.aux[:, LOG_SLICES[name].start + i]
         # the flight-like loop's columns, where that part is on
         names, slices = spec.log_columns(), spec.log_slices()
         extra = []
@@ -133,9 +141,15 @@ class Result:
     def metadata(self) -> dict:
         """What a file of this run needs to read back alone: columns with units, scenario, controller,
         status and the package version."""
-        return {"usps_version": __version__, "scenario": self.scenario, "controller_equation":
-                self.config.gains.equation, "saturation": self.config.gains.saturation, "status": self.status_name,
-                "stop_time_s": self.stop_time, "flight": flight.describe(self.config), "columns": self.units()}
+        out = {"usps_version": __version__, "scenario": self.scenario, "controller_equation":
+               None if self.config.uncontrolled else self.config.gains.equation,
+               "saturation": self.config.gains.saturation, "status": self.status_name, "stop_time_s": self.stop_time,
+               "flight": flight.describe(self.config), "columns": self.units()}
+        if self.config.uncontrolled:
+            out["controller"] = "none"
+        if self.config.tether is not None and self.config.tether.hybrid:
+            out["tether_events"] = [dict(e) for e in self.events]
+        return out
 
     def to_csv(self, path: str | os.PathLike[str]) -> None:
         """Write the columns as CSV, and beside it PATH.json with every column's unit, the scenario and the
@@ -309,9 +323,13 @@ def simulate(scenario: str | os.PathLike[str] | scenarios.Scenario | SimConfig, 
     dt = float(dt)
     check_step_size(cfg, dt)
     cfg.loop.check_step(dt)
-    status, stop, X, A = bindings.lib(precision).run(cfg, x0, dt, n_steps, every)
+    lib = bindings.lib(precision)
+    if cfg.tether is not None and cfg.tether.hybrid:
+        status, stop, X, A, events = lib.run_events(cfg, x0, dt, n_steps, every)
+    else:
+        (status, stop, X, A), events = lib.run(cfg, x0, dt, n_steps, every), []
     t = np.arange(len(X)) * every * dt
     # a run refused at its initial state (no sample at all) stopped at t = 0, not after one step
     stop_time = n_steps * dt if status == 0 else (0.0 if len(X) == 0 else (stop + 1) * dt)
     return Result(t=t, x=X, aux=A, state_names=cfg.state_names, config=cfg, status=status, stop_time=stop_time,
-                  scenario=name)
+                  scenario=name, events=tuple(events))
