@@ -185,8 +185,9 @@ def retaut() -> Function:
 
 
 def chart() -> list[Function]:
-    """usps_tether_direction(gamma[4] = (γ₁, γ₂, γ̇₁, γ̇₂)) → n[6] = (r, ṙ) of the paper's angles; usps_tether_angles(n[6] = (u, u̇)) → (γ, γ̇) of a unit
-    direction u: valid for |γ₂| < π/2 (γ̇ is singular at u_y = ±1)."""
+    """usps_tether_direction(gamma[4] = (γ₁, γ₂, γ̇₁, γ̇₂)) → n[6] = (r, ṙ) of the paper's angles;
+    usps_tether_angles(n[6] = (u, u̇)) → (γ, γ̇) of a unit direction u: γ₁ in (−π, π], γ₂ in [−π/2, π/2], γ̇ singular
+    at the chart's poles u_y = ±1."""
     gamma = ca.SX.sym("gamma", 4)
     n, dn = direction_of_angles()
     conv = SympyToCasadi({model.xi1[3]: gamma[0], model.xi1[4]: gamma[1], model.xi2[3]: gamma[2],

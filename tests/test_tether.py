@@ -175,25 +175,32 @@ def test_slack_angles_stop_as_before():
     assert a.stop_time == b.stop_time
 
 
-def thrown_up(**extra):
-    """Uncontrolled, thrown up at 8 m/s with the UAV's drag only: the UAV slows faster than the payload, the cable
-    goes slack at once, the payload passes the UAV and the cable snaps taut above it."""
+# uncontrolled, thrown up with the UAV's drag only. Below: the UAV slows faster than the payload, the cable goes
+# slack at once, the payload passes the UAV and the cable snaps taut above it. Above: the payload pulls the cable
+# taut on the way up and goes slack inside a step near the top, where the drag fades, then snaps it taut again
+THROWS = {"below": ({"g1": 0.5, "g2": 0.2, "vqz": 8.0, "vqx": 0.5}, 0.1),
+          "above": ({"g1": 2.8, "g2": 0.1, "vqz": 10.0}, 0.1)}
+
+
+def thrown_up(how="below", **extra):
+    init, cd_area = THROWS[how]
     return usps.simulate("fig2a", "none", duration=4.0, dt=0.001, sample_dt=0.01, tether=HYBRID,
-                         drag={"uav_cd_area": 0.1}, init={"qx": 0.0, "qy": 0.0, "qz": 50.0, "g1": 0.5, "g2": 0.2,
-                                                          "vqz": 8.0, "vqx": 0.5}, **extra)
+                         drag={"uav_cd_area": cd_area}, init={"qx": 0.0, "qy": 0.0, "qz": 50.0, **init}, **extra)
 
 
-def test_hybrid_against_an_independent_event_driven_reference():
-    r = thrown_up()
+@pytest.mark.parametrize("how", sorted(THROWS))
+def test_hybrid_against_an_independent_event_driven_reference(how):
+    r = thrown_up(how)
     assert r.ok, r.status_name
+    init, cd_area = THROWS[how]
     p = r.config.params
-    plant = Plant(p.m_q, p.m_p, p.l, p.g, c_q=0.5 * 1.225 * 0.1)
-    n0 = LIB.call("usps_tether_direction", [0.5, 0.2, 0.0, 0.0])[:3]
+    plant = Plant(p.m_q, p.m_p, p.l, p.g, c_q=0.5 * 1.225 * cd_area)
+    n0 = LIB.call("usps_tether_direction", [init["g1"], init["g2"], 0.0, 0.0])[:3]
     q0 = np.array([0.0, 0.0, 50.0])
-    v0 = np.array([0.5, 0.0, 8.0])
+    v0 = np.array([init.get("vqx", 0.0), 0.0, init["vqz"]])
     rows, events = reference_run(plant, np.r_[q0, q0 + p.l * n0, v0, v0], True, 4.0, r.t)
     assert [e["kind"] for e in events] == [e["kind"] for e in r.events]
-    assert len(events) >= 2
+    assert len(events) >= 2 and {e["kind"] for e in events} == {"slack", "taut"}
     for mine, ref in zip(r.events, events):
         assert abs(mine["t"] - ref["t"]) < 1e-7
         assert mine["energy_lost"] == pytest.approx(ref["energy_lost"], rel=1e-6, abs=1e-9)
@@ -294,3 +301,17 @@ def test_c_refuses_a_hybrid_tether_on_the_angles():
         "hybrid")
     s.flight.tether_model = 0
     assert LIB.lib.usps_sim_check(s) == spec.STATUS_CODE["USPS_E_CONFIG"]
+
+
+def test_s2_initial_direction_beyond_the_angles_domain():
+    """The angle keys name the initial direction on S² anywhere in the chart's range; the angles refuse it."""
+    init = {"g1": 2.8, "g2": 0.1}
+    r = usps.simulate("fig2a", "none", duration=0.5, dt=0.001, tether=HYBRID, init=init)
+    n = r.log("n")[0]
+    assert r.ok and n[2] > 0.9  # the payload starts above the UAV
+    with pytest.raises(UspsError) as e:
+        usps.simulate("fig2a", "none", duration=0.5, dt=0.001, init=init)
+    assert e.value.field == "g1"
+    with pytest.raises(UspsError) as e:
+        usps.simulate("fig2a", "none", duration=0.5, dt=0.001, tether=HYBRID, init={"g1": 3.5})
+    assert e.value.field == "g1"

@@ -114,8 +114,8 @@ def simulate(plant: Plant, y0: np.ndarray, taut: bool, t_end: float, t_eval: np.
                 return np.linalg.norm(s[3:6] - s[0:3]) - plant.l
         hit.terminal, hit.direction = True, -1.0 if taut else 1.0  # type: ignore[attr-defined]
         inside = t_eval[(t_eval >= t) & (t_eval <= t_end)]
-        sol = solve_ivp(lambda _, s: plant.rate(taut, s), (t, t_end), y, method="DOP853", rtol=1e-12, atol=1e-12,
-                        events=hit, t_eval=inside, dense_output=True)
+        sol = solve_ivp(lambda _, s, taut=taut: plant.rate(taut, s), (t, t_end), y, method="DOP853", rtol=1e-12,
+                        atol=1e-12, events=hit, t_eval=inside, dense_output=True)
         for k, te in enumerate(sol.t):
             if not sol.t_events[0].size or te <= sol.t_events[0][0]:
                 rows[np.searchsorted(t_eval, te)] = sol.y[:, k]
@@ -134,7 +134,7 @@ def simulate(plant: Plant, y0: np.ndarray, taut: bool, t_end: float, t_eval: np.
                 events.append({"t": t, "kind": "slack", "energy_lost": 0.0})
         # leave the event's surface before looking for the next one
         t_next = min(t + 1e-9, t_end)
-        y = solve_ivp(lambda _, s: plant.rate(taut, s), (t, t_next), y, method="DOP853", rtol=1e-12,
+        y = solve_ivp(lambda _, s, taut=taut: plant.rate(taut, s), (t, t_next), y, method="DOP853", rtol=1e-12,
                       atol=1e-12).y[:, -1]
         t = t_next
     return rows, events

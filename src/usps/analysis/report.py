@@ -362,6 +362,7 @@ def tether_section(out: pathlib.Path) -> list[str]:
     plots.slack_events(slack, out / "slack_events.png", "slack scenario, tether.slack = hybrid")
     over = float(np.max(np.linalg.norm(slack.log("payload_position") - slack.position, axis=1)) - slack.config.params.l)
     kinds = [e["kind"] for e in slack.events]
+    flew = slack.ok and kinds.count("slack") >= 2 and kinds.count("taut") >= 2 and over <= GOAL_SPAN
     rows = "".join(f"| {e['t']:.9f} | {e['kind']} | {e['energy_lost']:.4g} |\n" for e in slack.events)
     return ["\n## Slack and re-tautening: the cable on S²\n",
             "tether.model = \"s2\" integrates the cable direction n = (p - q)/l on the unit sphere (derive/tether.py: "
@@ -375,6 +376,6 @@ def tether_section(out: pathlib.Path) -> list[str]:
             f"| |p - q| - l | <= {span:.2g} m (goal {GOAL_SPAN:g}): {_goal(span <= GOAL_SPAN)}.",
             f"- The slack scenario in hybrid mode: {slack.status_name} after {slack.stop_time:g} s, "
             f"{kinds.count('slack')} slack phases, {kinds.count('taut')} re-tautenings, |p - q| - l at most "
-            f"{over:.2g} m: {_goal(slack.ok and kinds.count('slack') >= 2 and kinds.count('taut') >= 2 and over <= GOAL_SPAN)}.\n",
+            f"{over:.2g} m: {_goal(flew)}.\n",
             "![slack and re-tautening](slack_events.png)\n",
             "| t (s) | event | energy lost (J) |\n|---|---|---|\n" + rows]

@@ -213,7 +213,7 @@ def initial_state(config: SimConfig, **values: object) -> np.ndarray:
             known = [n for n in names if not n.startswith("chibar")] + list(EULER_RATES)
             raise UspsError(name, f"is not an initial-state name of this plant{suggest(name, known)}; "
                                   f"known: {', '.join(known)}")
-    check_state(names, x)
+    check_state(names, x, config.tether is not None and config.tether.s2)
     if euler_rates.any():
         phi, theta = x[names.index("phi")], x[names.index("theta")]
         # ω = W(Θ) Θ̇, the body-rate matrix the paper prints as Π in (3)
@@ -224,8 +224,14 @@ def initial_state(config: SimConfig, **values: object) -> np.ndarray:
     return x
 
 
-def check_state(names: tuple[str, ...], x: np.ndarray) -> None:
-    for name in ("g1", "g2"):
+def check_state(names: tuple[str, ...], x: np.ndarray, s2: bool = False) -> None:
+    """The model's domain: Assumption 1 and the swing guard for the paper's angles; on S² (tether.model = "s2") only
+    the chart's range, |g1| <= pi and |g2| <= pi/2, the angles naming the initial direction."""
+    if s2:
+        for name, bound in (("g1", math.pi), ("g2", math.pi / 2)):
+            if name in names and not abs(x[names.index(name)]) <= bound:
+                raise UspsError(name, f"outside the chart's range [-{bound:.4g}, {bound:.4g}] of the cable's direction")
+    for name in ("g1", "g2") if not s2 else ():
         if name in names and not abs(x[names.index(name)]) < math.pi / 2:
             raise UspsError(name, "outside (-pi/2, pi/2) (Assumption 1)")
         if name in names and not abs(x[names.index(name)]) < spec.SWING_LIMIT:

@@ -27,7 +27,7 @@ from usps.validate import UspsError, finite, short, warn
 # belong to the loop that calls step()
 CONTROLLER_TABLES = ("params", "gains", "controller_model", "sensors", "estimator", "limits", "commands", "")
 _LOOP_ONLY_TOP = ("thrust_max", "torque_max", "stop_on_slack")
-_LOOP_TABLES = ("wind", "drag", "noise", "actuators")
+_LOOP_TABLES = ("wind", "drag", "noise", "actuators", "tether")
 _LIMITS = ("thrust_max", "torque_max")  # 0: unlimited
 
 

@@ -141,10 +141,11 @@ class Result:
     def metadata(self) -> dict:
         """What a file of this run needs to read back alone: columns with units, scenario, controller,
         status and the package version."""
-        out = {"usps_version": __version__, "scenario": self.scenario, "controller_equation":
-               None if self.config.uncontrolled else self.config.gains.equation,
-               "saturation": self.config.gains.saturation, "status": self.status_name, "stop_time_s": self.stop_time,
-               "flight": flight.describe(self.config), "columns": self.units()}
+        out: dict[str, Any] = {"usps_version": __version__, "scenario": self.scenario, "controller_equation":
+                               None if self.config.uncontrolled else self.config.gains.equation,
+                               "saturation": self.config.gains.saturation, "status": self.status_name,
+                               "stop_time_s": self.stop_time, "flight": flight.describe(self.config),
+                               "columns": self.units()}
         if self.config.uncontrolled:
             out["controller"] = "none"
         if self.config.tether is not None and self.config.tether.hybrid:
@@ -271,7 +272,7 @@ def _state_vector(cfg: SimConfig, x0: object) -> np.ndarray:
     x = initial_state(cfg, **x0) if isinstance(x0, dict) else bindings.as_array("x0", x0)
     if x.shape != (len(cfg.state_names),) or not np.all(np.isfinite(x)):
         raise UspsError("x0", f"must be {len(cfg.state_names)} finite numbers ({', '.join(cfg.state_names)})")
-    check_state(cfg.state_names, x)
+    check_state(cfg.state_names, x, cfg.tether is not None and cfg.tether.s2)
     return x
 
 
