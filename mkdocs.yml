@@ -35,6 +35,7 @@ nav:
       - The flight-like loop: flight-loop.md
       - Estimators: estimators.md
       - Flying on a swing estimate: swing-estimator.md
+      - The tether on S² and slack flight: tether.md
       - Driving the controller from your loop: external-loops.md
       - Sweeps: sweeps.md
       - Gymnasium environments: gym.md
