@@ -277,8 +277,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"usps {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
     fmt = _DefaultsShown
-    controllers = f"payload: {', '.join(spec.PAYLOAD_CONTROLLERS)}; UAV: {', '.join(spec.UAV_CONTROLLERS)} " \
-                  "(default: the scenario's)"
+    controllers = f"payload: {', '.join(spec.PAYLOAD_CONTROLLERS)}; UAV: {', '.join(spec.UAV_CONTROLLERS)}; none " \
+                  "(zero thrust and torque: a drop test) (default: the scenario's)"
     params = f"any setting by its name (SI): a parameter ({', '.join(spec.PARAMS)}, J or Jxx, Jyy, Jzz), a gain " \
              f"({', '.join(spec.GAIN_VECTORS + spec.GAIN_SCALARS)}), disturbance, thrust_max, torque_max, or a " \
              "flight-like key (control_rate_hz, ...; table.key where two tables share it, e.g. " \
