@@ -58,7 +58,8 @@ class Vary:
         want = {"uniform": 2, "normal": 2, "grid": 3}.get(self.kind)
         forms = {"uniform": "uniform:a:b", "normal": "normal:mu:sigma", "grid": "grid:a:b:n",
                  "choice": "choice:v1,v2,..."}
-        names = self.kind == "choice" and bool(args) and all(isinstance(a, str) and a.strip() for a in args)
+        names = (self.kind == "choice" and bool(args) and all(isinstance(a, str) and a.strip() for a in args)
+                 and _is_choice_setting(self.name))
         if not names and ((want is not None and len(args) != want) or not args or not all(
                 isinstance(a, numbers.Real) and not isinstance(a, bool) and math.isfinite(a) for a in args)):
             raise UspsError(where, f"must be {forms[self.kind]} with finite numbers (a choice: or names), got "
@@ -91,6 +92,15 @@ class Vary:
             return mu + sigma * ndtri(u)
         choices = np.array(self.args)
         return choices[np.minimum((u * len(choices)).astype(np.int64), len(choices) - 1)]
+
+
+def _is_choice_setting(name: str) -> bool:
+    """Whether NAME is a setting whose values are names (tether.model, wind.turbulence, ...)."""
+    try:
+        table, key = name.split(".", 1) if "." in name else scenarios.resolve(name)
+    except UspsError:
+        return False
+    return any(s.table == table and s.key == key and s.kind == "choice" for s in spec.SETTINGS)
 
 
 def _plain(v: Any) -> Any:
