@@ -315,3 +315,28 @@ def test_s2_initial_direction_beyond_the_angles_domain():
     with pytest.raises(UspsError) as e:
         usps.simulate("fig2a", "none", duration=0.5, dt=0.001, tether=HYBRID, init={"g1": 3.5})
     assert e.value.field == "g1"
+
+
+def test_gym_envs_fly_the_s2_cable_and_randomise_its_model(tmp_path):
+    gymnasium = pytest.importorskip("gymnasium")
+    import usps.gym  # noqa: F401  (registers the ids)
+    from importlib import resources
+
+    text = (resources.files("usps.settings") / "scenarios" / "fig2a.toml").read_text()
+    path = tmp_path / "s2.toml"
+    path.write_text(text + '\n[tether]\nmodel = "s2"\nslack = "hybrid"\n')
+    env = gymnasium.make("usps/PayloadHover-v0", scenario=str(path))
+    obs, _ = env.reset(seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        obs, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward)
+        if terminated or truncated:
+            break
+    vec = gymnasium.make_vec("usps/PayloadHover-v0", num_envs=4, vectorization_mode="vector_entry_point",
+                             scenario="fig2a", vary={"tether.model": "choice:angles,s2"})
+    obs, _ = vec.reset(seed=3)
+    for _ in range(20):
+        obs, *_ = vec.step(np.zeros((4, 4), np.float32))
+    # hovering from the same state, both models fly the same frames
+    assert np.all(np.isfinite(obs)) and np.max(np.abs(obs - obs[0])) < 1e-5

@@ -103,7 +103,7 @@ def _is_choice_setting(name: str) -> bool:
     return any(s.table == table and s.key == key and s.kind == "choice" for s in spec.SETTINGS)
 
 
-def _plain(v: Any) -> Any:
+def plain_value(v: Any) -> Any:
     """A varied value as a key: a choice setting's name as it is, a number as a float."""
     return str(v) if isinstance(v, str) else float(v)
 
@@ -343,7 +343,7 @@ def check_every_run(plan: Plan) -> None:
         values = plan.values(start, stop)
         for k in range(stop - start):
             run = {name: values[name][k] for name in values}
-            key = tuple(_plain(run[name]) for name in config_fields)
+            key = tuple(plain_value(run[name]) for name in config_fields)
             initial = {name: v for name, v in run.items() if name not in config_fields}
             try:
                 entry = configs.get(key)
@@ -404,7 +404,7 @@ def run_chunk(plan: Plan, start: int, stop: int) -> Any:
     cache, cfgs, x0 = {}, [], []
     for k in range(stop - start):
         run_values = {name: v[k] for name, v in values.items()}
-        key = tuple(_plain(run_values[name]) for name in config_fields)
+        key = tuple(plain_value(run_values[name]) for name in config_fields)
         if key not in cache:
             sc = apply(plan.scenario, {name: run_values[name] for name in config_fields})
             cache[key] = (sc, dataclasses.replace(sc.config(), stream=start))

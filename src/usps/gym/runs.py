@@ -185,7 +185,7 @@ class Runs:
 
     def reset(self, j: int, rng: np.random.Generator) -> None:
         """Run j anew: the varied settings drawn, its random stream drawn, started at the scenario's x0."""
-        values = {v.name: float(v.sample(rng.random(1))[0]) for v in self.varies}
+        values = {v.name: sweep.plain_value(v.sample(rng.random(1))[0]) for v in self.varies}
         sc = sweep.apply(self.scenario, values) if values else self.scenario
         cfg = self.configure(sc, int(rng.integers(0, 2**63)))
         x0 = sc.initial_state(cfg)
