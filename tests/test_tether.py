@@ -319,8 +319,9 @@ def test_s2_initial_direction_beyond_the_angles_domain():
 
 def test_gym_envs_fly_the_s2_cable_and_randomise_its_model(tmp_path):
     gymnasium = pytest.importorskip("gymnasium")
-    import usps.gym  # noqa: F401  (registers the ids)
     from importlib import resources
+
+    import usps.gym  # noqa: F401  (registers the ids)
 
     text = (resources.files("usps.settings") / "scenarios" / "fig2a.toml").read_text()
     path = tmp_path / "s2.toml"
