@@ -171,6 +171,12 @@ def test_report_reproduces_the_figures_with_verdicts(tmp_path, capsys):
     for goal in ("Fig. 3(b) with the observer", "Fig. 2(a) with the wrong models above"):
         line = next(l for l in md.splitlines() if l.startswith(f"- {goal}"))
         assert "**met**" in line or "**missed**" in line
+    # issue 28's validation, measured by the report
+    assert (tmp_path / "slack_events.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "## Slack and re-tautening" in md
+    for goal in ("S² against the paper's angles", "Drop test", "The slack scenario in hybrid mode"):
+        line = next(l for l in md.splitlines() if l.startswith(f"- {goal}"))
+        assert "**met**" in line and "**missed**" not in line, line
 
 
 # --- issue: inputs that crashed or misled, interruptions, concurrent writers, full disks ----------------
