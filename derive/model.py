@@ -64,6 +64,11 @@ def payload_position() -> Sym:
     return q + l * sp.Matrix([sp.sin(g1) * sp.cos(g2), sp.sin(g2), -sp.cos(g1) * sp.cos(g2)])
 
 
+def cable_direction() -> Sym:
+    """u = (p − q)/l, the unit vector from the UAV to the payload."""
+    return (payload_position() - q) / l
+
+
 def payload_jacobian() -> Sym:
     """∂p/∂ξ₁ (3×5): payload velocity is ṗ = (∂p/∂ξ₁) ξ₂."""
     return payload_position().jacobian(xi1)

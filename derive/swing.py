@@ -49,11 +49,6 @@ def swing_acceleration() -> Sym:
     return gdd
 
 
-def cable_direction() -> Sym:
-    """u = (p − q)/l, the unit vector from the UAV to the payload."""
-    return (model.payload_position() - model.q) / model.l
-
-
 @cache
 def tension_at_thrust() -> Sym:
     """T of the whole model (2) at the inertial thrust F: the payload's Newton equation along the cable with ξ̇₂ of
@@ -174,7 +169,7 @@ def swing_update_accel() -> Function:
     and T at the prior, for the caller's taut gate."""
     z, Theta, F, sigma = ca.SX.sym("z", 3), ca.SX.sym("Theta", 3), ca.SX.sym("F"), ca.SX.sym("sigma")
     R, T = _tension(Theta, F)
-    u = _converter()(cable_direction())
+    u = _converter()(model.cable_direction())
     hx = T * (R.T @ u)
     s = p[0] * sigma
     outs = ca.cse([ca.densify(o) for o in kalman_update(z, hx, s * s) + [T]])

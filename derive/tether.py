@@ -106,7 +106,7 @@ def retaut_impulse() -> tuple[Sym, Sym, Sym]:
 
 def direction_of_angles() -> tuple[Sym, Sym]:
     """(n, ṅ) of the paper's γ, γ̇: n = (p − q)/l of model.payload_position, ṅ = (∂n/∂γ) γ̇."""
-    n = ((model.payload_position() - model.q) / model.l).applyfunc(sp.simplify)
+    n = model.cable_direction().applyfunc(sp.simplify)
     gamma, dgamma = model.xi1[3:, 0], model.xi2[3:, 0]
     return n, n.jacobian(gamma) * dgamma
 
@@ -125,24 +125,20 @@ S2 = {"q": slice(0, 3), "r": slice(3, 6), "v": slice(6, 9), "dr": slice(9, 12), 
       "omega": slice(15, 18)}
 
 
-def _converter(x: SX, force: SX, fq: SX, fp: SX) -> SympyToCasadi:
+def _converter(x: SX, force: SX, fq: SX, fp: SX, known: dict | None = None) -> SympyToCasadi:
     pv = dynamics.p
-    mapping = {**{model.q[k]: x[S2["q"]][k] for k in range(3)}, **{model.v[k]: x[S2["v"]][k] for k in range(3)},
+    mapping = {**(known or {}), **{model.q[k]: x[S2["q"]][k] for k in range(3)},
+               **{model.v[k]: x[S2["v"]][k] for k in range(3)},
                **{r[k]: x[S2["r"]][k] for k in range(3)}, **{rdot[k]: x[S2["dr"]][k] for k in range(3)},
                **{model.F[k]: force[k] for k in range(3)}, **{f_q[k]: fq[k] for k in range(3)},
                **{f_p[k]: fp[k] for k in range(3)}, **{model.PARAMS[k]: pv[k] for k in range(4)}}
     return SympyToCasadi(mapping)
 
 
-def _drag(x: SX, wind: SX, c: SX) -> tuple[SX, SX]:
-    """(f_q, f_p), aero.drag on the UAV's and on the payload's air-relative velocity."""
-    vq = x[S2["v"]]
-    vp = vq + dynamics.p[2] * x[S2["dr"]]
-    out = []
-    for v, k in ((vq, 0), (vp, 1)):
-        rel = v - wind
-        out.append(-c[k] * ca.sqrt(ca.dot(rel, rel)) * rel)
-    return out[0], out[1]
+def drags() -> tuple[Sym, Sym]:
+    """(f_q, f_p): aero.drag on the UAV's velocity and on the payload's, q̇ + l ṙ, both against the wind."""
+    return (aero.drag(model.v - aero.wind, aero.c_q),
+            aero.drag(model.v + model.l * rdot - aero.wind, aero.c_p))
 
 
 def _plant(name: str, dragged: bool) -> Function:
@@ -151,8 +147,12 @@ def _plant(name: str, dragged: bool) -> Function:
     att = dynamics.attitude_sx(Theta)
     force = dynamics.thrust * att["R"][:, 2]
     zero = ca.SX.zeros(3)
-    fq, fp = _drag(x, aero.w_sx, aero.aero_sx) if dragged else (zero, zero)
-    conv = _converter(x, force, fq, fp)
+    conv = _converter(x, force, zero, zero)
+    if dragged:
+        conv.memo.update({**{aero.wind[k]: aero.w_sx[k] for k in range(3)}, aero.c_q: aero.aero_sx[0],
+                          aero.c_p: aero.aero_sx[1]})
+        fq, fp = (conv(f) for f in drags())
+        conv = _converter(x, force, fq, fp, conv.memo)
     acc_free, acc_cable, T = (conv(e) for e in constrained_accelerations())
     acc = acc_free + taut * acc_cable  # taut is 0 or 1: no branch in the generated C
     acc[0:3] = acc[0:3] + d

@@ -1042,6 +1042,20 @@ static void tether_settle(const flight_loop* lp, usps_real* x) {
   tether_chart(lp, x);
 }
 
+/* (r, r') of the gamma, gamma' slots of a plant state (usps_tether_direction). */
+static void direction_of_angles(const usps_real* x, usps_real* n) {
+  const usps_real* arg[1];
+  usps_real* res[1];
+  usps_real gamma[4];
+  gamma[0] = x[USPS_P_G1];
+  gamma[1] = x[USPS_P_G2];
+  gamma[2] = x[USPS_P_DG1];
+  gamma[3] = x[USPS_P_DG2];
+  arg[0] = gamma;
+  res[0] = n;
+  usps_call(usps_tether_direction, arg, res);
+}
+
 /* The log's payload columns: p, p' and the cable's unit direction. */
 static void payload_log(const flight_loop* lp, const usps_real* x, usps_real* log) {
   usps_real n[6];
@@ -1051,16 +1065,7 @@ static void payload_log(const flight_loop* lp, const usps_real* x, usps_real* lo
     len = tether_direction(x + lp->tail, x + lp->tail + 3, n);
     for (i = 0; i < 3; ++i) n[3 + i] = x[lp->tail + 3 + i]; /* r' itself: p' = q' + l r' */
   } else {
-    const usps_real* arg[1];
-    usps_real* res[1];
-    usps_real gamma[4];
-    gamma[0] = x[USPS_P_G1];
-    gamma[1] = x[USPS_P_G2];
-    gamma[2] = x[USPS_P_DG1];
-    gamma[3] = x[USPS_P_DG2];
-    arg[0] = gamma;
-    res[0] = n;
-    usps_call(usps_tether_direction, arg, res);
+    direction_of_angles(x, n);
   }
   for (i = 0; i < 3; ++i) {
     log[USPS_LOG_N + i] = n[i];
@@ -1198,17 +1203,8 @@ static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, 
   r->status = USPS_OK;
   for (i = 0; i < lp->n_x; ++i) r->xe[i] = x[i];
   if (lp->s2) { /* r, r' of the initial gamma, gamma' */
-    const usps_real* arg[1];
-    usps_real* res[1];
-    usps_real gamma[4];
-    gamma[0] = x[USPS_P_G1];
-    gamma[1] = x[USPS_P_G2];
-    gamma[2] = x[USPS_P_DG1];
-    gamma[3] = x[USPS_P_DG2];
-    if (!usps_all_finite(gamma, 4)) return USPS_E_NONFINITE;
-    arg[0] = gamma;
-    res[0] = r->xe + lp->tail;
-    usps_call(usps_tether_direction, arg, res);
+    if (!usps_all_finite(x, lp->n_x)) return USPS_E_NONFINITE;
+    direction_of_angles(x, r->xe + lp->tail);
   }
   status = begin_step(lp, 0, USPS_R(0.0), r->xe);
   if (status == USPS_OK && lp->lag) { /* the rotors start at the allocation of the first command */

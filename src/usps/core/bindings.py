@@ -384,6 +384,17 @@ class Lib:
         it); arguments the C refuses before integrating raise CError, as in ``batch``. external: the (step,
         applied) callbacks of a flight controller outside the simulator (usps_external_controller; usps.pil).
         """
+        return self._run(cfg, x0, dt, n_steps, every, external, False)[:4]
+
+    def run_events(self, cfg: SimConfig, x0: npt.ArrayLike, dt: float, n_steps: int,
+                   every: int = 1) -> tuple[int, int, np.ndarray, np.ndarray, list[dict]]:
+        """usps_sim_run_events: ``run``'s (status, stop_step, x_log, aux_log) and the hybrid tether's events, each
+        {"t" (s), "kind" (spec.TETHER_EVENTS), "energy_lost" (J)}."""
+        return self._run(cfg, x0, dt, n_steps, every, None, True)
+
+    def _run(self, cfg: SimConfig, x0: npt.ArrayLike, dt: float, n_steps: int, every: int,
+             external: tuple[CData, CData] | None, with_events: bool) -> tuple[int, int, np.ndarray, np.ndarray,
+                                                                                list[dict]]:
         _require(cfg, SimConfig, "cfg")
         s = self.sim_config(cfg)
         if external is not None:
@@ -393,39 +404,19 @@ class Lib:
         capacity = n_steps // every + 1
         x_log = np.zeros((capacity, x0.size), dtype=self.dtype)
         aux_log = np.zeros((capacity, spec.N_LOG), dtype=self.dtype)
-        n_samples, stop_step = self.ffi.new("int*"), self.ffi.new("int*")
-        f = self.ffi.from_buffer
-        status = self.lib.usps_sim_run(s, f("usps_real[]", x0), _number("dt", dt), n_steps, every,
-                                       f("usps_real[]", x_log), f("usps_real[]", aux_log), n_samples, stop_step)
-        if status in _CALL_ERRORS:
-            raise CError(status, "usps_sim_run")
-        n = n_samples[0]
-        return status, stop_step[0], x_log[:n].astype(float), aux_log[:n].astype(float)
-
-    def run_events(self, cfg: SimConfig, x0: npt.ArrayLike, dt: float, n_steps: int,
-                   every: int = 1) -> tuple[int, int, np.ndarray, np.ndarray, list[dict]]:
-        """usps_sim_run_events: ``run``'s (status, stop_step, x_log, aux_log) and the hybrid tether's events, each
-        {"t" (s), "kind" (spec.TETHER_EVENTS), "energy_lost" (J)}."""
-        _require(cfg, SimConfig, "cfg")
-        s = self.sim_config(cfg)
-        x0 = _array("x0", x0, (len(cfg.state_names),), self.dtype)
-        n_steps, every = _count("n_steps", n_steps, 0), _count("every", every, 1)
-        capacity = n_steps // every + 1
-        x_log = np.zeros((capacity, x0.size), dtype=self.dtype)
-        aux_log = np.zeros((capacity, spec.N_LOG), dtype=self.dtype)
         n_samples, stop_step, n_events = self.ffi.new("int*"), self.ffi.new("int*"), self.ffi.new("int*")
-        room = min(4 * n_steps + 16, EVENT_CAPACITY)
-        events = self.ffi.new("usps_tether_event[]", room)
+        room = min(4 * n_steps + 16, EVENT_CAPACITY) if with_events else 0
+        events = self.ffi.new("usps_tether_event[]", room) if room else self.ffi.NULL
         f = self.ffi.from_buffer
         status = self.lib.usps_sim_run_events(s, f("usps_real[]", x0), _number("dt", dt), n_steps, every,
                                               f("usps_real[]", x_log), f("usps_real[]", aux_log), n_samples,
                                               stop_step, events, room, n_events)
         if status in _CALL_ERRORS:
-            raise CError(status, "usps_sim_run_events")
-        if n_events[0] > room:
+            raise CError(status, "usps_sim_run")
+        if n_events[0] > room and with_events:
             raise UspsError("tether.slack", f"the run had {n_events[0]} tether events, more than the {room} it keeps")
-        listed = [{"t": float(e.t), "kind": spec.TETHER_EVENTS[e.kind], "energy_lost": float(e.energy_lost)}
-                  for e in (events[i] for i in range(n_events[0]))]
+        listed = [{"t": float(events[i].t), "kind": spec.TETHER_EVENTS[events[i].kind],
+                   "energy_lost": float(events[i].energy_lost)} for i in range(min(n_events[0], room))]
         n = n_samples[0]
         return status, stop_step[0], x_log[:n].astype(float), aux_log[:n].astype(float), listed
 

@@ -227,14 +227,15 @@ def initial_state(config: SimConfig, **values: object) -> np.ndarray:
 def check_state(names: tuple[str, ...], x: np.ndarray, s2: bool = False) -> None:
     """The model's domain: Assumption 1 and the swing guard for the paper's angles; on S² (tether.model = "s2") only
     the chart's range, |g1| <= pi and |g2| <= pi/2, the angles naming the initial direction."""
-    if s2:
-        for name, bound in (("g1", math.pi), ("g2", math.pi / 2)):
-            if name in names and not abs(x[names.index(name)]) <= bound:
-                raise UspsError(name, f"outside the chart's range [-{bound:.4g}, {bound:.4g}] of the cable's direction")
-    for name in ("g1", "g2") if not s2 else ():
-        if name in names and not abs(x[names.index(name)]) < math.pi / 2:
+    for name, bound in (("g1", math.pi), ("g2", math.pi / 2)):
+        if name not in names:
+            continue
+        v = abs(x[names.index(name)])
+        if s2 and not v <= bound:
+            raise UspsError(name, f"outside the chart's range [-{bound:.4g}, {bound:.4g}] of the cable's direction")
+        if not s2 and not v < math.pi / 2:
             raise UspsError(name, "outside (-pi/2, pi/2) (Assumption 1)")
-        if name in names and not abs(x[names.index(name)]) < spec.SWING_LIMIT:
+        if not s2 and not v < spec.SWING_LIMIT:
             raise UspsError(name, f"beyond the swing guard |{name}| < {spec.SWING_LIMIT}")
     theta = x[names.index("theta")]
     if not abs(theta) < spec.PITCH_LIMIT:
