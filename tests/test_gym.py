@@ -234,3 +234,77 @@ def test_c_refuses_a_command_outside_a_tick_and_non_finite():
     lib.lib.usps_sim_advance(state, 1, lib.ffi.NULL, lib.ffi.NULL, lib.ffi.NULL)  # between ticks now
     u[0] = 1.0
     assert lib.lib.usps_sim_command(state, lib.lib.USPS_COMMAND_ROTORS, u) == spec.STATUS_CODE["USPS_E_CONFIG"]
+
+
+def _random_walk(frames, seed=1):
+    """A policy that wanders: thrust around hover, small torques, a new action every frame (it reaches the swing
+    guard of fig2a in about 4 s)."""
+    rng = np.random.default_rng(seed)
+    walk = np.cumsum(rng.normal(0.0, 0.02, (frames, 4)), axis=0) * [1.0, 0.05, 0.05, 0.05]
+    return np.clip(walk, -1.0, 1.0)
+
+
+def test_an_env_step_is_its_command_then_its_steps():
+    """usps_env_step is usps_sim_command then usps_sim_advance over the frame, bit for bit, although it leaves the
+    first stage of each frame's last tick to the next action (it never acts): a copy of the run flown through the
+    stepped API gives the same state and log row at every frame, with one RK4 step per frame and with two."""
+    for dt in (0.01, 0.005):
+        env = gymnasium.make(HOVER, dt=dt, duration=2.0).unwrapped
+        env.reset(seed=0)
+        r = env._runs
+        lib = r.lib
+        twin = lib.ffi.new("usps_sim_state*")
+        lib.ffi.memmove(twin, r.states, lib.ffi.sizeof("usps_sim_state"))
+        u = lib.ffi.new("usps_real[4]")
+        for k, a in enumerate(_random_walk(150)):
+            obs, _, terminated, truncated, _ = env.step(a)
+            assert not (terminated or truncated)
+            for i in range(4):
+                u[i] = float(np.clip(a[i], -1, 1) * r.scale[i] + r.offset[i])
+            assert lib.lib.usps_sim_command(twin, lib.lib.USPS_COMMAND_WRENCH, u) == 0
+            status, x_twin, aux_twin, t_twin = lib.sim_advance((twin, None, r.n_x), r.ticks)
+            assert status == 0
+            np.testing.assert_array_equal(obs[:spec.N_PAYLOAD_STATE], x_twin[:spec.N_PAYLOAD_STATE].astype(np.float32))
+            status, x, aux, t = lib.sim_advance((r.states + 0, None, r.n_x), 0)  # settles the pending stage
+            assert status == 0 and t == t_twin
+            np.testing.assert_array_equal(x, x_twin)
+            np.testing.assert_array_equal(aux, aux_twin)
+
+
+def test_one_rk4_step_per_frame_is_a_fine_integration():
+    """dt = the frame (one RK4 step over each held command) against 1 ms steps under a wandering policy up to the
+    swing guard: the same termination at the same frame, observations within 1e-6."""
+    actions = _random_walk(999)
+
+    def episode(dt):
+        env = gymnasium.make(HOVER, dt=dt, duration=10.0)
+        rows = [env.reset(seed=0)[0]]
+        for a in actions:
+            obs, _, terminated, truncated, info = env.step(a)
+            rows.append(obs)
+            if terminated or truncated:
+                return np.array(rows), info["status"]
+        return np.array(rows), "none"
+
+    coarse, end_coarse = episode(0.01)
+    fine, end_fine = episode(0.001)
+    assert end_coarse == end_fine == "USPS_E_SWING" and coarse.shape == fine.shape
+    assert len(coarse) > 300  # seconds of flight, through the swing's growth
+    np.testing.assert_allclose(coarse, fine, rtol=0, atol=1e-6)
+
+
+def test_an_action_without_tension_ends_its_step():
+    """Zero thrust (free fall: the cable's tension is 0) terminates with USPS_E_SLACK at the tick it is given, before
+    the frame is flown, whatever the integration step; the tick's own (hover) command never stood in for it."""
+    for dt in (0.01, 0.005):
+        env = gymnasium.make(HOVER, dt=dt)
+        first, _ = env.reset(seed=0)
+        obs, reward, terminated, truncated, info = env.step(np.array([-1.0, 0.0, 0.0, 0.0]))
+        assert terminated and not truncated and info["status"] == "USPS_E_SLACK"
+        np.testing.assert_array_equal(obs, first)
+
+
+def test_the_integration_step_must_divide_the_frame():
+    for bad in (0.003, 0.02, -0.01, 0.0, float("nan"), "0.01", True):
+        with pytest.raises(UspsError, match="dt"):
+            gymnasium.make(HOVER, dt=bad)

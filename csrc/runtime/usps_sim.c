@@ -251,22 +251,33 @@ static usps_real position_error(const usps_real* x, const usps_real* aux) {
   return usps_sqrt(e0 * e0 + e1 * e1 + e2 * e2);
 }
 
-/* Bookkeeping at every accepted state; a slack tether stops the run when asked. */
-static int observe(const usps_sim_config* cfg, int has_payload, usps_real t, const usps_real* x,
-                   const usps_real* aux, run_stats* st) {
-  const usps_flight* f = &cfg->flight;
+/* The tension's bookkeeping at an accepted state, under the command that acts there; a slack tether stops the run
+ * when asked. */
+static int observe_tension(const usps_sim_config* cfg, int has_payload, const usps_real* aux, run_stats* st) {
   if (aux[USPS_LOG_TENSION] < st->min_tension) st->min_tension = aux[USPS_LOG_TENSION];
-  if (has_payload) {
-    usps_real s = usps_fmax(usps_fabs(x[USPS_P_G1]), usps_fabs(x[USPS_P_G2]));
-    if (s > st->max_swing) st->max_swing = s;
-    if (cfg->stop_on_slack && f->tether_slack != USPS_TETHER_SLACK_HYBRID && !(aux[USPS_LOG_TENSION] > 0)) {
-      return USPS_E_SLACK;
-    }
-    /* the model's domain ends the run whatever commands it (an external controller, an environment's action):
-     * Assumption 1 and the singularity of Pi, the guards the controller applies to what it is given; on S^2 the
-     * plant has no chart to leave (the controller is given the swing clipped: within_chart) */
-    if (!(s < USPS_SWING_LIMIT) && f->tether_model != USPS_TETHER_MODEL_S2) return USPS_E_SWING;
+  if (has_payload && cfg->stop_on_slack && cfg->flight.tether_slack != USPS_TETHER_SLACK_HYBRID &&
+      !(aux[USPS_LOG_TENSION] > 0)) {
+    return USPS_E_SLACK;
   }
+  return USPS_OK;
+}
+
+/* Bookkeeping at every accepted state. with_tension = 0: the state's tick waits for its command (usps_env_step),
+ * whose tension observe_tension checks when it comes. */
+static int observe(const usps_sim_config* cfg, int has_payload, usps_real t, const usps_real* x,
+                   const usps_real* aux, run_stats* st, int with_tension) {
+  usps_real s = USPS_R(0.0);
+  int status = USPS_OK;
+  if (has_payload) {
+    s = usps_fmax(usps_fabs(x[USPS_P_G1]), usps_fabs(x[USPS_P_G2]));
+    if (s > st->max_swing) st->max_swing = s;
+  }
+  if (with_tension) status = observe_tension(cfg, has_payload, aux, st);
+  if (status != USPS_OK) return status;
+  /* the model's domain ends the run whatever commands it (an external controller, an environment's action):
+   * Assumption 1 and the singularity of Pi, the guards the controller applies to what it is given; on S^2 the
+   * plant has no chart to leave (the controller is given the swing clipped: within_chart) */
+  if (has_payload && !(s < USPS_SWING_LIMIT) && cfg->flight.tether_model != USPS_TETHER_MODEL_S2) return USPS_E_SWING;
   if (!(usps_fabs(x[has_payload ? USPS_P_THETA : USPS_U_THETA]) < USPS_PITCH_LIMIT)) return USPS_E_PITCH;
   if (position_error(x, aux) > st->settle_tol) st->t_settle = t;
   return USPS_OK;
@@ -431,9 +442,9 @@ typedef struct {
   int imu_steps;       /* integration steps per sensor sample (0: no sensors) */
   int gyro_sampled;    /* 1 once gyro holds a sample: the controller's body rate at a tick */
   usps_real gyro[3];
-  command queue[USPS_MAX_DELAY + 1]; /* ring of the commands in flight */
   int applied; /* the queue slot of the command the plant gets now (an index: the loop holds no pointer into itself,
                   so a run's state can be copied: usps_sim_start) */
+  int depth;   /* the queue's slots in use: delay_periods + 1 */
   usps_real measured[USPS_N_PAYLOAD_STATE];
   gust g;
   usps_flight_controller fc;  /* the estimators and the disturbance the controller is told */
@@ -444,6 +455,7 @@ typedef struct {
   int n_events;    /* the hybrid tether's events so far, the first event_capacity of them written to events */
   int event_capacity;
   usps_tether_event* events;
+  command queue[USPS_MAX_DELAY + 1]; /* ring of the commands in flight; last: a stepped run copies its used slots */
 } flight_loop;
 
 static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_controller* fc);
@@ -492,6 +504,7 @@ static int loop_init(flight_loop* lp, const usps_sim_config* cfg, uint64_t strea
     return USPS_E_CONFIG;
   }
   lp->applied = 0;
+  lp->depth = f->delay_periods + 1;
   flight_controller_reset(cfg, &lp->fc);
   for (i = 0; i < 3; ++i) lp->wind[i] = f->wind_mean[i];
   lp->turbulent = f->turbulence > 0;
@@ -1176,12 +1189,13 @@ static void stats_init(run_stats* st, usps_real settle_tol);
 
 /* A run in progress: the loop, the extended state and its first RK4 stage, the statistics. */
 typedef struct {
-  flight_loop lp;
   usps_real xe[USPS_MAX_EXT], k1[USPS_MAX_EXT], xt[USPS_MAX_EXT], aux[USPS_N_LOG]; /* xt: a step's stage state */
   usps_real dt;
   int step;
-  int status; /* the status that ended a stepped run (usps_sim_advance), USPS_OK while it goes on */
+  int status;  /* the status that ended a stepped run (usps_sim_advance), USPS_OK while it goes on */
+  int pending; /* k1 and the command's columns of aux wait for the tick's command (usps_env_step) */
   run_stats st;
+  flight_loop lp; /* last, its queue last: the part of the queue a run's delay leaves unused is never copied */
 } run_state;
 
 static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1, usps_real* aux);
@@ -1201,6 +1215,7 @@ static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, 
   r->dt = dt;
   r->step = 0;
   r->status = USPS_OK;
+  r->pending = 0;
   for (i = 0; i < lp->n_x; ++i) r->xe[i] = x[i];
   if (lp->s2) { /* r, r' of the initial gamma, gamma' */
     if (!usps_all_finite(x, lp->n_x)) return USPS_E_NONFINITE;
@@ -1215,7 +1230,7 @@ static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, 
   }
   if (status == USPS_OK && lp->imu_steps > 0) status = sense(lp, 0, USPS_R(0.0), r->xe);
   if (status == USPS_OK) status = first_stage(lp, USPS_R(0.0), r->xe, r->k1, r->aux);
-  if (status == USPS_OK) status = observe(cfg, lp->has_payload, USPS_R(0.0), r->xe, r->aux, &r->st);
+  if (status == USPS_OK) status = observe(cfg, lp->has_payload, USPS_R(0.0), r->xe, r->aux, &r->st, 1);
   return status;
 }
 
@@ -1356,21 +1371,36 @@ static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1
   return status;
 }
 
+/* The log's columns a tick's state has before its command: the measured state and the reference (what an
+ * environment's observation and reward read), the rest of the row as the last first stage left it. */
+static int pending_log(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* aux) {
+  usps_reference ref;
+  int i, status;
+  if (!usps_all_finite(x, lp->n_ext)) return USPS_E_NONFINITE;
+  status = usps_trajectory_eval(&lp->cfg->traj, t, &ref);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < 3; ++i) aux[USPS_LOG_QD + i] = ref.qd[i];
+  for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) aux[USPS_LOG_MEASURED + i] = i < lp->n_plant ? lp->measured[i] : 0;
+  return USPS_OK;
+}
+
 /* One RK4 step (with the hybrid tether's events inside it), then the next step's gusts, tick and first stage, which
  * validates the new state; on error the run is left at its last valid state (a hybrid tether's mode and events
- * too: they are restored). */
-static int run_step(run_state* r) {
+ * too: they are restored). wait: a step that ends at a tick whose command the caller replaces next
+ * (usps_env_step) leaves the first stage to run_command, which needs it under that command, and marks it pending. */
+static int run_step(run_state* r, int wait) {
   flight_loop* lp = &r->lp;
   usps_real* xt = r->xt;
   const usps_real dt = r->dt;
   usps_real t = (usps_real)r->step * dt;
   int i, n = lp->n_ext, status, taut = lp->taut, n_events = lp->n_events;
+  wait = wait && lp->ticks > 0 && (r->step + 1) % lp->ticks == 0;
   status = lp->hybrid ? hybrid_step(lp, t, r->xe, r->k1, dt, xt) : rk4(lp, t, r->xe, r->k1, dt, xt);
   if (status == USPS_OK && lp->s2) tether_settle(lp, xt);
   t = (usps_real)(r->step + 1) * dt;
   if (status == USPS_OK) status = begin_step(lp, r->step + 1, t, xt);
-  if (status == USPS_OK) status = first_stage(lp, t, xt, r->k1, r->aux);
-  if (status == USPS_OK) status = observe(lp->cfg, lp->has_payload, t, xt, r->aux, &r->st);
+  if (status == USPS_OK) status = wait ? pending_log(lp, t, xt, r->aux) : first_stage(lp, t, xt, r->k1, r->aux);
+  if (status == USPS_OK) status = observe(lp->cfg, lp->has_payload, t, xt, r->aux, &r->st, !wait);
   if (status != USPS_OK) {
     lp->taut = taut;
     lp->n_events = n_events;
@@ -1378,7 +1408,18 @@ static int run_step(run_state* r) {
   }
   for (i = 0; i < n; ++i) r->xe[i] = xt[i];
   r->step += 1;
+  r->pending = wait;
   return USPS_OK;
+}
+
+/* A pending first stage computed under the tick's own command, as a step that did not wait computes it. */
+static int run_settle_pending(run_state* r) {
+  int status;
+  if (!r->pending || r->status != USPS_OK) return r->status;
+  status = first_stage(&r->lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux);
+  if (status == USPS_OK) status = observe_tension(r->lp.cfg, r->lp.has_payload, r->aux, &r->st);
+  r->pending = 0;
+  return status;
 }
 
 static void log_sample(const run_state* r, int sample, usps_real* x_log, usps_real* aux_log) {
@@ -1406,7 +1447,7 @@ static int integrate(const usps_sim_config* cfg, uint64_t stream, usps_real* x, 
   *n_samples = 1;
   while (r.step < n_steps) {
     *stop_step = r.step;
-    status = run_step(&r);
+    status = run_step(&r, 0);
     *st = r.st;
     if (n_events != NULL) *n_events = r.lp.n_events;
     if (status != USPS_OK) return status;
@@ -1421,6 +1462,23 @@ static int integrate(const usps_sim_config* cfg, uint64_t stream, usps_real* x, 
 
 typedef char usps_sim_state_fits[sizeof(run_state) <= sizeof(usps_sim_state) ? 1 : -1];
 
+/* A stepped run lives in the caller's usps_sim_state, whose storage is not a run_state (reading it as one would break
+ * C's aliasing rules): it is copied in and out, the queue's slots the run's delay does not use left out. */
+static size_t run_size(int depth) {
+  return offsetof(run_state, lp.queue) + (size_t)depth * sizeof(command);
+}
+
+static int run_load(run_state* r, const usps_sim_state* s) {
+  memcpy(r, s, run_size(0));
+  if (r->lp.cfg == NULL || r->lp.depth < 1 || r->lp.depth > USPS_MAX_DELAY + 1) return USPS_E_CONFIG; /* not started */
+  memcpy(r->lp.queue, (const unsigned char*)s + run_size(0), run_size(r->lp.depth) - run_size(0));
+  return USPS_OK;
+}
+
+static void run_store(usps_sim_state* s, const run_state* r) {
+  memcpy(s, r, run_size(r->lp.depth));
+}
+
 int usps_sim_start(usps_sim_state* s, const usps_sim_config* cfg, const usps_real* x0, usps_real dt) {
   run_state r;
   int status;
@@ -1429,7 +1487,7 @@ int usps_sim_start(usps_sim_state* s, const usps_sim_config* cfg, const usps_rea
   stats_init(&r.st, USPS_R(0.0));
   status = run_start(&r, cfg, cfg->flight.stream, x0, dt, NULL, 0);
   if (status != USPS_OK) return status;
-  memcpy(s, &r, sizeof r);
+  run_store(s, &r);
   return USPS_OK;
 }
 
@@ -1438,10 +1496,10 @@ int usps_sim_advance(usps_sim_state* s, int n_steps, usps_real* x, usps_real* au
   int i, k;
   if (s == NULL) return USPS_E_NULL;
   if (n_steps < 0) return USPS_E_CONFIG;
-  memcpy(&r, s, sizeof r);
-  if (r.lp.cfg == NULL) return USPS_E_CONFIG; /* never started */
-  for (k = 0; k < n_steps && r.status == USPS_OK; ++k) r.status = run_step(&r);
-  memcpy(s, &r, sizeof r);
+  if (run_load(&r, s) != USPS_OK) return USPS_E_CONFIG; /* never started */
+  r.status = run_settle_pending(&r);
+  for (k = 0; k < n_steps && r.status == USPS_OK; ++k) r.status = run_step(&r, 0);
+  run_store(s, &r);
   if (x != NULL) for (i = 0; i < r.lp.n_x; ++i) x[i] = r.xe[i];
   if (aux != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux[i] = r.aux[i];
   if (t != NULL) *t = (usps_real)r.step * r.dt;
@@ -1485,18 +1543,19 @@ static int run_command(run_state* r, int mode, const usps_real* u) {
     for (i = 1; i < depth; ++i) lp->queue[i] = next;
     if (lp->lag) for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = next.rotors.thrust[i];
   }
-  return first_stage(lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux);
+  status = first_stage(lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux);
+  if (status == USPS_OK) r->pending = 0;
+  return status;
 }
 
 int usps_sim_command(usps_sim_state* s, int mode, const usps_real* u) {
   run_state r;
   int status;
   if (s == NULL || u == NULL) return USPS_E_NULL;
-  memcpy(&r, s, sizeof r);
-  if (r.lp.cfg == NULL) return USPS_E_CONFIG;
+  if (run_load(&r, s) != USPS_OK) return USPS_E_CONFIG;
   if (r.status != USPS_OK) return r.status;
   status = run_command(&r, mode, u);
-  if (status == USPS_OK) memcpy(s, &r, sizeof r);
+  if (status == USPS_OK) run_store(s, &r);
   return status;
 }
 
@@ -1551,8 +1610,7 @@ static usps_real env_reward(const run_state* r, const usps_env* e, const usps_re
 int usps_env_observe(const usps_sim_state* s, float* obs, int n_obs) {
   run_state r;
   if (s == NULL || obs == NULL) return USPS_E_NULL;
-  memcpy(&r, s, sizeof r);
-  if (r.lp.cfg == NULL || r.lp.n_plant + 6 != n_obs) return USPS_E_CONFIG;
+  if (run_load(&r, s) != USPS_OK || r.lp.n_plant + 6 != n_obs) return USPS_E_CONFIG;
   return env_observe(&r, obs);
 }
 
@@ -1568,8 +1626,7 @@ int usps_env_step(usps_sim_state* s, int n, const usps_env* e, const usps_real* 
   if (n < 0 || e->ticks < 1 || !(e->duration > 0)) return USPS_E_CONFIG;
   for (j = 0; j < n; ++j) {
     if (status[j] < 0) continue; /* the caller's: leave this run alone */
-    memcpy(&r, &s[j], sizeof r);
-    if (r.lp.cfg == NULL || r.lp.n_plant + 6 != n_obs) {
+    if (run_load(&r, &s[j]) != USPS_OK || r.lp.n_plant + 6 != n_obs) {
       status[j] = USPS_E_CONFIG;
       continue;
     }
@@ -1582,8 +1639,10 @@ int usps_env_step(usps_sim_state* s, int n, const usps_env* e, const usps_real* 
       int refused = run_command(&r, e->mode, u);
       if (refused != USPS_OK) r.status = refused;
     }
-    for (k = 0; k < e->ticks && r.status == USPS_OK; ++k) r.status = run_step(&r);
-    memcpy(&s[j], &r, sizeof r);
+    /* the tension is the action's: the tick's own command never acts */
+    if (r.status == USPS_OK) r.status = observe_tension(r.lp.cfg, r.lp.has_payload, r.aux, &r.st);
+    for (k = 0; k < e->ticks && r.status == USPS_OK; ++k) r.status = run_step(&r, k + 1 == e->ticks);
+    run_store(&s[j], &r);
     if (env_observe(&r, obs + (size_t)j * (size_t)n_obs) != USPS_OK && r.status == USPS_OK) r.status = USPS_E_CONFIG;
     reward[j] = env_reward(&r, e, a);
     status[j] = r.status;

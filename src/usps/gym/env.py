@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium
@@ -23,7 +22,7 @@ def action_array(action: Any, shape: tuple[int, ...]) -> np.ndarray:
         a = None
     if a is None or a.shape != shape:
         raise UspsError("action", f"must be an array of shape {shape}, got {short(action)}")
-    if not math.isfinite(sum(a.ravel().tolist())):  # NaN or inf anywhere makes the sum so
+    if not np.isfinite(a).all():
         raise UspsError("action", "must be finite (NaN or inf given)")
     return a
 

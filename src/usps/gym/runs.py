@@ -28,7 +28,7 @@ ACTION_MODES = ("wrench", "rotors", "residual")
 # per-step reward: alive - tracking * |p - p_d| - swing * (g1^2 + g2^2) - effort * |a - a_hover|^2
 REWARD_WEIGHTS = {"alive": 1.0, "tracking": 1.0, "swing": 1.0, "effort": 0.01}
 OPTIONS = ("task", "scenario", "action_mode", "vary", "frame_rate_hz", "duration", "precision", "reward_weights",
-           "threads")
+           "threads", "dt")
 DEFAULT_FRAME_RATE_HZ = 100.0
 # the action's scale: full thrust is twice the hover thrust, a unit torque gives this angular acceleration (rad/s^2)
 THRUST_RANGE = 2.0
@@ -71,7 +71,8 @@ class Runs:
 
     def __init__(self, n: int, task: str = "hover", scenario: Any = "fig2a", action_mode: str = "wrench",
                  vary: dict | None = None, frame_rate_hz: float | None = None, duration: float | None = None,
-                 precision: str = "double", reward_weights: dict | None = None, threads: int | None = None) -> None:
+                 precision: str = "double", reward_weights: dict | None = None, threads: int | None = None,
+                 dt: float | None = None) -> None:
         self.task = _choice("task", task, TASKS)
         self.action_mode = _choice("action_mode", action_mode, ACTION_MODES)
         sc = scenario if isinstance(scenario, scenarios.Scenario) else scenarios.load(scenario)
@@ -95,8 +96,11 @@ class Runs:
             raise UspsError("frame_rate_hz", f"the scenario's [loop] sets the control rate "
                                              f"({base.loop.control_rate_hz:g} Hz): an env step is its tick")
         self.rate = base.loop.control_rate_hz or _positive("frame_rate_hz", frame_rate_hz or DEFAULT_FRAME_RATE_HZ)
-        self.dt = sc.dt
+        # the integration step: the scenario's, or the frame's own (RK4 holds the frame's command: docs/gym.md)
+        self.dt = sc.dt if dt is None else _positive("dt", dt)
         self.ticks = int(round(1.0 / (self.rate * self.dt)))
+        if self.ticks < 1 or abs(self.ticks * self.dt * self.rate - 1.0) > 1e-9:
+            raise UspsError("dt", f"must divide the frame ({1.0 / self.rate:g} s at {self.rate:g} Hz), got {self.dt:g}")
         self.duration = sc.duration if duration is None else _positive("duration", duration)
         self.payload = base.gains.has_payload
         if self.action_mode == "rotors" and base.actuators is None:
@@ -219,12 +223,12 @@ class Runs:
         self.action[:] = actions
         if skip is not None:
             self.status[skip] = -1
-        if len(self._calls) == 1:
-            self._env_step(*self._calls[0])
-        else:
-            if self._pool is None:
-                self._pool = concurrent.futures.ThreadPoolExecutor(len(self._calls))
-            list(self._pool.map(lambda args: self._env_step(*args), self._calls))
+        if len(self._calls) > 1 and self._pool is None:
+            self._pool = concurrent.futures.ThreadPoolExecutor(len(self._calls) - 1)
+        others = [self._pool.submit(self._env_step, *args) for args in self._calls[1:]] if self._pool else []
+        self._env_step(*self._calls[0])  # this thread steps the first range (the GIL is released in the call)
+        for done in others:
+            done.result()
         if skip is not None:
             self.status[skip] = 0
             self.rewards[skip] = 0.0
@@ -237,7 +241,12 @@ class Runs:
 
 
 STATUS_NAMES = tuple(name for name, _ in spec.STATUS)
+_STATUS_TABLE = np.array(STATUS_NAMES)
 
 
-def status_names(status: np.ndarray) -> list[str]:
-    return [spec.STATUS[s][0] if 0 <= s < len(spec.STATUS) else str(s) for s in status]
+def status_names(status: np.ndarray) -> np.ndarray:
+    """The status names of a batch's codes (a code no status has: its number)."""
+    s = np.asarray(status)
+    if s.size and (s.min() < 0 or s.max() >= len(STATUS_NAMES)):
+        return np.array([STATUS_NAMES[c] if 0 <= c < len(STATUS_NAMES) else str(c) for c in s.tolist()])
+    return _STATUS_TABLE[s]

@@ -68,7 +68,7 @@ class PayloadVectorEnv(VectorEnv):
 
     def _info(self) -> dict:
         r = self._runs
-        return {"t": r.t.astype(float), "status": np.array(runs.status_names(r.status))}
+        return {"t": r.t.astype(float), "status": runs.status_names(r.status)}
 
     def close_extras(self, **kwargs: Any) -> None:
         self._runs.close()
