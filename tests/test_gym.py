@@ -256,7 +256,7 @@ def test_an_env_step_is_its_command_then_its_steps():
         twin = lib.ffi.new("usps_sim_state*")
         lib.ffi.memmove(twin, r.states, lib.ffi.sizeof("usps_sim_state"))
         u = lib.ffi.new("usps_real[4]")
-        for k, a in enumerate(_random_walk(150)):
+        for a in _random_walk(150):
             obs, _, terminated, truncated, _ = env.step(a)
             assert not (terminated or truncated)
             for i in range(4):
