@@ -401,7 +401,9 @@ ROTORPY_BATCHED_FPS = 60_000  # RotorPy's published batched simulator figure, fr
 def gym_envs(rounds=5):
     """Frames per second: RotorPy 3.0's Multirotor.step at a 100 Hz frame (Crazyflie, motor-speed commands at
     hover; its own Gymnasium env needs torch), usps/PayloadHover-v0 through gymnasium.make (fig2a, wrench, a
-    100 Hz tick) and the vector entry point with 1024 envs; the three interleaved, rounds times."""
+    100 Hz tick) and the vector entry point with 1024 envs: at the scenario's dt (5 ms, two RK4 steps a frame), at
+    dt = the frame (one RK4 step over the held command, as RotorPy's solve_ivp takes the frame) and that in single
+    precision; all interleaved, rounds times."""
     import gymnasium
     from rotorpy.vehicles.crazyflie_params import quad_params
     from rotorpy.vehicles.multirotor import Multirotor
@@ -412,11 +414,15 @@ def gym_envs(rounds=5):
     state = dict(vehicle.initial_state)
     hover = {"cmd_motor_speeds": np.full(4, 1788.53)}
     env = gymnasium.make("usps/PayloadHover-v0")
-    envs = gymnasium.make_vec("usps/PayloadHover-v0", num_envs=1024, vectorization_mode="vector_entry_point")
-    threads = envs.unwrapped._runs.threads if hasattr(envs, "unwrapped") else envs._runs.threads
+    batches = {name: gymnasium.make_vec("usps/PayloadHover-v0", num_envs=1024, vectorization_mode="vector_entry_point",
+                                        **options)
+               for name, options in (("vector", {}), ("vector_frame", {"dt": 0.01}),
+                                     ("vector_frame_single", {"dt": 0.01, "precision": "single"}))}
+    threads = batches["vector"].unwrapped._runs.threads
     a1, a_n = np.zeros(4, np.float32), np.zeros((1024, 4), np.float32)
     env.reset(seed=0)
-    envs.reset(seed=0)
+    for envs in batches.values():
+        envs.reset(seed=0)
 
     def rotorpy(n=300):
         nonlocal state
@@ -432,34 +438,46 @@ def gym_envs(rounds=5):
                 env.reset()
         return n / (time.perf_counter() - t0)
 
-    def vector(n=100):
+    def vector(envs, n=100):
         t0 = time.perf_counter()
         for _ in range(n):
             envs.step(a_n)
         return 1024 * n / (time.perf_counter() - t0)
 
-    samples = {"rotorpy": [], "single": [], "vector": []}
+    timers = {"rotorpy": rotorpy, "single": single, **{k: (lambda e=e: vector(e)) for k, e in batches.items()}}
+    samples = {k: [] for k in timers}
     for _ in range(rounds):
-        for name, f in (("rotorpy", rotorpy), ("single", single), ("vector", vector)):
+        for name, f in timers.items():
             samples[name].append(f())
     env.close()
-    envs.close()
-    ratios = {k: statistics.median(s / r for s, r in zip(samples[k], samples["rotorpy"])) for k in ("single", "vector")}
+    for envs in batches.values():
+        envs.close()
+    ratios = {k: statistics.median(s / r for s, r in zip(samples[k], samples["rotorpy"])) for k in samples
+              if k != "rotorpy"}
     return {"fps": {k: spread(v) for k, v in samples.items()}, "ratio": ratios, "threads": threads}
 
 
 def gym_report(g):
     f, r = g["fps"], g["ratio"]
-    per_core = f["vector"]["median"] / g["threads"]
+
+    def fps(k):
+        return f"{f[k]['median']:.0f} [{f[k]['min']:.0f}–{f[k]['max']:.0f}]"
+
+    rows = [("rotorpy", "RotorPy 3.0 `Multirotor.step` (Crazyflie, motor speeds at hover, `solve_ivp`)", ""),
+            ("single", "`usps/PayloadHover-v0`, one env through `gymnasium.make` (fig2a, wrench, RK4 at 5 ms)",
+             "≥ 200×"),
+            ("vector", f"the vector entry point, 1 024 envs on {g['threads']} threads, RK4 at 5 ms", "≥ 5 000×"),
+            ("vector_frame", "the same at `dt=0.01`: one RK4 step per frame", "≥ 5 000×"),
+            ("vector_frame_single", "the same in single precision (`precision=\"single\"`)", "")]
+    table = "\n".join(f"| {label} | {fps(k)} | {'1×' if k == 'rotorpy' else f'**{r[k]:.0f}×**'} | {goal} |"
+                      for k, label, goal in rows)
+    per_thread = {k: f[k]["median"] / g["threads"] for k in ("vector", "vector_frame", "vector_frame_single")}
     return (f"## 7. Gymnasium environments against RotorPy\n\nFrames per second at a 100 Hz frame, interleaved, "
-            f"{f['rotorpy']['n']} rounds: RotorPy 3.0 `Multirotor.step` {f['rotorpy']['median']:.0f} "
-            f"[{f['rotorpy']['min']:.0f}–{f['rotorpy']['max']:.0f}]; `usps/PayloadHover-v0` (one env, "
-            f"`gymnasium.make`, its wrappers included) {f['single']['median']:.0f} "
-            f"[{f['single']['min']:.0f}–{f['single']['max']:.0f}], **{r['single']:.0f}×** RotorPy (goal ≥ 200×); "
-            f"the vector entry point, 1024 envs on {g['threads']} threads, {f['vector']['median']:.0f} "
-            f"[{f['vector']['min']:.0f}–{f['vector']['max']:.0f}], **{r['vector']:.0f}×** (goal ≥ 5000×), "
-            f"{per_core:.0f} per thread against RotorPy's published batched {ROTORPY_BATCHED_FPS} on one CPU thread "
-            f"({per_core / ROTORPY_BATCHED_FPS:.1f}×; the moonshot is 10×). Ratios are medians of per-round ratios.\n")
+            f"{f['rotorpy']['n']} rounds (medians [min–max]; ratios are medians of per-round ratios):\n\n"
+            f"| simulator | frames/s | vs RotorPy | goal |\n|---|---|---|---|\n{table}\n\n"
+            f"Per thread against RotorPy's published batched {ROTORPY_BATCHED_FPS} frames/s on one CPU thread "
+            f"(the moonshot is 10×): " + ", ".join(f"{k} {v:.0f} ({v / ROTORPY_BATCHED_FPS:.1f}×)"
+                                                    for k, v in per_thread.items()) + ".\n")
 
 
 def derive_time():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium
@@ -22,7 +23,9 @@ def action_array(action: Any, shape: tuple[int, ...]) -> np.ndarray:
         a = None
     if a is None or a.shape != shape:
         raise UspsError("action", f"must be an array of shape {shape}, got {short(action)}")
-    if not np.isfinite(a).all():
+    # one env's four numbers: a Python loop costs a third of a ufunc and its reduction; a batch's: the ufunc
+    finite = all(map(math.isfinite, a.ravel().tolist())) if a.size <= 16 else bool(np.isfinite(a).all())
+    if not finite:
         raise UspsError("action", "must be finite (NaN or inf given)")
     return a
 
