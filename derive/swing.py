@@ -75,16 +75,6 @@ def _converter(**extra: SX) -> SympyToCasadi:
     return SympyToCasadi(mapping)
 
 
-def pull_rate(a: SX) -> SX:
-    """d/dt of the UAV's acceleration of (2) along the swing, the thrust held (m/s³): q̈ of the whole model moves
-    with γ, γ̇ as the cable's pull turns and changes, ∂q̈/∂(γ, γ̇) (γ̇, γ̈) by AD. The thrust is the one the measured
-    a implies (q̈ of (2) is affine in the inertial thrust: one 3×3 solve); γ̈ that of the swing rows at a."""
-    thrust = ca.SX.sym("thrust", 3)
-    qdd = _converter(F0=thrust[0], F1=thrust[1], F2=thrust[2])(model.accelerations()[0:3, 0])
-    implied = ca.solve(ca.jacobian(qdd, thrust), a - ca.substitute(qdd, thrust, ca.SX.zeros(3)))
-    return ca.substitute(ca.jacobian(qdd, x) @ swing_rate(x, a), thrust, implied)
-
-
 def swing_rate(state: SX, a: SX) -> SX:
     """ẋ = (γ̇, γ̈(γ, γ̇, q̈)) of the swing rows, at SX arguments."""
     conv = _converter(a0=a[0], a1=a[1], a2=a[2])
@@ -109,22 +99,19 @@ def packed(full: SX) -> SX:
 def swing_predict() -> Function:
     """usps_swing_predict: one IMU period h of the EKF along the swing rows of (2) (A = ∂ẋ/∂x, B = ∂ẋ/∂a by AD at
     the prior), with the UAV's acceleration a(t) = a + ȧ t (inertial, m/s², m/s³; a = R f − g e_z, ȧ the thrust's
-    turn with the body rates; the caller's ȧ is the thrust's, and the cable's own, pull_rate, is added here):
-    x⁺ = x + ẋ h + (A ẋ + B (ȧ + ȧ_pull)) h²/2, P⁺ = Φ P Φᵀ + sigma² (B h)(B h)ᵀ with
+    turn with the body rates): x⁺ = x + ẋ h + (A ẋ + B ȧ) h²/2, P⁺ = Φ P Φᵀ + sigma² (B h)(B h)ᵀ with
     Φ = I + A h + (A h)²/2, sigma the accelerometer's 1-sigma (m/s², isotropic). The local error is O(h³), about
     1e-8 of the state for the swing's 2 s period at a millisecond IMU period. Φ keeps its second-order term: the
     first-order I + A h of an undamped oscillator grows by (ω h)² per step, which made the filter measurably
     conservative (mean NEES 3.50 for 4 on the open-loop truth of the tests); the noise's own O(h²) term is below
-    rounding. Holding a (ȧ = 0) would leave an error the closed loop correlates with the estimate's. Without
-    ȧ_pull, the cable's pull held over the period leaves a bias that the swing's own motion drives at its period:
-    on fig2a (18), IMU only and noise-free, 0.2 σ in γ₁ after 4 s, gone with it."""
+    rounding. Holding a (ȧ = 0) would leave an error the closed loop correlates with the estimate's."""
     a, adot, h, sigma = ca.SX.sym("a", 3), ca.SX.sym("adot", 3), ca.SX.sym("h"), ca.SX.sym("sigma")
     rate = swing_rate(x, a)
     A, B = ca.jacobian(rate, x), ca.jacobian(rate, a)
     Ah, Bh = A * h, B * h
     Phi = ca.SX.eye(4) + Ah + Ah @ Ah / 2
     Pn = Phi @ covariance(P) @ Phi.T + sigma * sigma * (Bh @ Bh.T)
-    nxt = x + rate * h + (A @ rate + B @ (adot + pull_rate(a))) * (h * h / 2)
+    nxt = x + rate * h + (A @ rate + B @ adot) * (h * h / 2)
     outs = ca.cse([ca.densify(nxt), ca.densify(packed(Pn))])
     return ca.Function("usps_swing_predict", [x, P, a, adot, h, sigma, p], outs,
                        ["x", "P", "a", "adot", "h", "sigma", "p"], ["x_next", "P_next"])

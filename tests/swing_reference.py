@@ -5,7 +5,7 @@ u = (s₁c₂, s₂, −c₁c₂); the cable pulls it with −T u, so m_p (q̈ +
 that gives γ̈; along u, with u·ü = −|u̇|², T = m_p (l |u̇|² − (q̈ + g e_z)·u). With the UAV's row
 m_q q̈ = F b₃ − m_q g e_z + T u, T = μ (l |u̇|² − F b₃·u / m_q), μ = m_q m_p / (m_q + m_p). Jacobians by complex
 step (exact to rounding); the discretisation is the one the filter documents (second order in h, the support's
-acceleration moving linearly over the period: the thrust's turn, and the cable's pull as the swing moves).
+acceleration moving linearly over the period).
 """
 
 from __future__ import annotations
@@ -56,24 +56,6 @@ def tension(x, Theta, F, P):
     return m_q * m_p / (m_q + m_p) * (l * (udot @ udot) - F * (b3 @ u) / m_q)
 
 
-def pull_rate(x, a, P):
-    """d/dt of the UAV's acceleration (F_vec + T u)/m_q − g e_z as the swing moves, F_vec held: the thrust vector a
-    implies solved from m_q (a + g e_z) = F_vec + T(F_vec) u, which is linear in F_vec."""
-    m_q, m_p, l, g = P
-    mu = m_q * m_p / (m_q + m_p)
-    u, u1, u2, *_ = cable(x[0], x[1])
-    udot = u1 * x[2] + u2 * x[3]
-    thrust = np.linalg.solve(np.eye(3) - mu / m_q * np.outer(u, u),
-                             m_q * (np.asarray(a, float) + [0.0, 0.0, g]) - mu * l * (udot @ udot) * u)
-
-    def pull(s):
-        us, s1, s2, *_ = cable(s[0], s[1])
-        ud = s1 * s[2] + s2 * s[3]
-        return mu * (l * (ud @ ud) - thrust @ us / m_q) * us / m_q
-
-    return jacobian(pull, x, 3) @ swing_rate(x, a, P)
-
-
 def accel_residual(x, Theta, F, P):
     """m_q f − F e_z = T Rᵀ u: the cable's pull in the body frame."""
     u = cable(x[0], x[1])[0]
@@ -109,7 +91,7 @@ class SwingEKF(ExtendedKalmanFilter):
         Ah = A * h
         self.F = np.eye(4) + Ah + Ah @ Ah / 2
         self.Q = sigma**2 * (B * h) @ (B * h).T
-        self._next = self.x + f * h + (A @ f + B @ (np.asarray(adot, float) + pull_rate(self.x, a, self.model))) * h * h / 2
+        self._next = self.x + f * h + (A @ f + B @ np.asarray(adot, float)) * h * h / 2
         self.predict()
 
     def predict_x(self, u=0):
