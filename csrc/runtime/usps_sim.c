@@ -835,7 +835,7 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   const usps_flight* f = &lp->cfg->flight;
   const usps_external_controller* ext = &lp->cfg->external;
   usps_real F_applied, rate[3];
-  int i, status, depth = f->delay_periods + 1;
+  int i, status, depth = lp->depth;
   command* cmd = &lp->queue[k % depth];
   usps_real z[4];
   for (i = 0; i < lp->n_plant; ++i) {
@@ -1087,6 +1087,19 @@ static void payload_log(const flight_loop* lp, const usps_real* x, usps_real* lo
   }
 }
 
+/* The log's columns no command changes: the reference and the state the controller measured (at a tick; the true
+ * one when it runs at every stage). What an environment's observation and reward read. */
+static int state_log(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* log) {
+  usps_reference r;
+  int i, status = usps_trajectory_eval(&lp->cfg->traj, t, &r);
+  if (status != USPS_OK) return status;
+  for (i = 0; i < 3; ++i) log[USPS_LOG_QD + i] = r.qd[i];
+  for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) {
+    log[USPS_LOG_MEASURED + i] = i >= lp->n_plant ? USPS_R(0.0) : lp->ticks > 0 ? lp->measured[i] : x[i];
+  }
+  return USPS_OK;
+}
+
 /* x' of the extended state (plant, chibar, rotor thrusts when they lag) within one integration step. */
 static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* xdot, usps_real* log) {
   const usps_sim_config* cfg = lp->cfg;
@@ -1137,8 +1150,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     if (!usps_isfinite(xdot[i])) return USPS_E_NONFINITE;
   }
   if (log != NULL) {
-    usps_reference r;
-    status = usps_trajectory_eval(&cfg->traj, t, &r);
+    status = state_log(lp, t, x, log);
     if (status != USPS_OK) return status;
     for (i = 0; i < 3; ++i) {
       log[USPS_LOG_FC + i] = cmd->c.Fc[i];
@@ -1147,13 +1159,9 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
       log[USPS_LOG_DDTHETA_C + i] = cmd->c.ddtheta_c[i];
       log[USPS_LOG_TAU_HAT + i] = cmd->c.tau_hat[i];
       log[USPS_LOG_TAU + i] = tau[i];
-      log[USPS_LOG_QD + i] = r.qd[i];
       log[USPS_LOG_WIND + i] = lp->wind[i];
     }
     for (i = 0; i < USPS_N_ROTORS; ++i) log[USPS_LOG_ROTOR + i] = f->actuators ? thrust[i] : USPS_R(0.0);
-    for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) {
-      log[USPS_LOG_MEASURED + i] = i >= lp->n_plant ? USPS_R(0.0) : lp->ticks > 0 ? lp->measured[i] : x[i];
-    }
     log[USPS_LOG_F] = F;
     log[USPS_LOG_LIMITED] = cmd->c.limited;
     {
@@ -1371,17 +1379,10 @@ static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1
   return status;
 }
 
-/* The log's columns a tick's state has before its command: the measured state and the reference (what an
- * environment's observation and reward read), the rest of the row as the last first stage left it. */
+/* The log row of a tick's state before its command: the command-free columns (state_log), the rest as the last
+ * first stage left it; the state checked as the first stage would. */
 static int pending_log(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* aux) {
-  usps_reference ref;
-  int i, status;
-  if (!usps_all_finite(x, lp->n_ext)) return USPS_E_NONFINITE;
-  status = usps_trajectory_eval(&lp->cfg->traj, t, &ref);
-  if (status != USPS_OK) return status;
-  for (i = 0; i < 3; ++i) aux[USPS_LOG_QD + i] = ref.qd[i];
-  for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) aux[USPS_LOG_MEASURED + i] = i < lp->n_plant ? lp->measured[i] : 0;
-  return USPS_OK;
+  return usps_all_finite(x, lp->n_ext) ? state_log(lp, t, x, aux) : USPS_E_NONFINITE;
 }
 
 /* One RK4 step (with the hybrid tether's events inside it), then the next step's gusts, tick and first stage, which
@@ -1510,7 +1511,7 @@ int usps_sim_advance(usps_sim_state* s, int n_steps, usps_real* x, usps_real* au
 static int run_command(run_state* r, int mode, const usps_real* u) {
   flight_loop* lp = &r->lp;
   const usps_flight* f = &lp->cfg->flight;
-  int i, k, status, depth = f->delay_periods + 1;
+  int i, k, status, depth = lp->depth;
   command next;
   if (lp->ticks == 0 || r->step % lp->ticks != 0) return USPS_E_CONFIG;
   for (i = 0; i < (mode == USPS_COMMAND_ROTORS ? USPS_N_ROTORS : 4); ++i) {

@@ -98,9 +98,13 @@ class Runs:
         self.rate = base.loop.control_rate_hz or _positive("frame_rate_hz", frame_rate_hz or DEFAULT_FRAME_RATE_HZ)
         # the integration step: the scenario's, or the frame's own (RK4 holds the frame's command: docs/gym.md)
         self.dt = sc.dt if dt is None else _positive("dt", dt)
+        if dt is not None:  # the loop's own check (flight.whole_steps), naming the option
+            try:
+                flight.whole_steps("frame_rate_hz", self.rate, self.dt)
+            except UspsError:
+                raise UspsError("dt", f"must divide the frame ({1.0 / self.rate:g} s at {self.rate:g} Hz), "
+                                      f"got {self.dt:g}") from None
         self.ticks = int(round(1.0 / (self.rate * self.dt)))
-        if self.ticks < 1 or abs(self.ticks * self.dt * self.rate - 1.0) > 1e-9:
-            raise UspsError("dt", f"must divide the frame ({1.0 / self.rate:g} s at {self.rate:g} Hz), got {self.dt:g}")
         self.duration = sc.duration if duration is None else _positive("duration", duration)
         self.payload = base.gains.has_payload
         if self.action_mode == "rotors" and base.actuators is None:
