@@ -8,6 +8,7 @@ import json
 import os
 import pathlib
 import platform
+import shutil
 import statistics
 import subprocess
 import sys
@@ -251,6 +252,17 @@ def flight_loop():
 
 # --- 3d. the cable on S² against the paper's angles ------------------------------------------------------
 
+def plant_timer(tmp, reps, single=False):
+    """The C timing loop of one RK4 plant step (csrc/bench/bench_plant.c), built in tmp (in double, or in single as
+    the extension builds it): prints "angles_ns s2_ns" reps times."""
+    exe = tmp / ("bench_plant_single" if single else "bench_plant")
+    run(["gcc", *CFLAGS, *(["-DUSPS_SINGLE_PRECISION"] if single else []), f"-DREPS={reps}", f"-I{GENERATED}",
+         CSRC / "bench" / "bench_plant.c",
+         *(GENERATED / f"{name}.c" for name in ("usps_plant_payload", "usps_plant_payload_s2", "usps_tether_angles",
+                                                "usps_tether_direction")), "-o", exe, "-lm"])
+    return exe
+
+
 def tether_plant(tmp):
     """One RK4 plant step, angles against S² (with its projection and chart), C timing loop, same binary; and the
     closed loop (18) on each, interleaved."""
@@ -259,11 +271,7 @@ def tether_plant(tmp):
     from usps.core import bindings
     from usps.settings import flight, scenarios
 
-    exe = tmp / "bench_plant"
-    run(["gcc", *CFLAGS, f"-DREPS={REPEATS}", f"-I{GENERATED}", CSRC / "bench" / "bench_plant.c",
-         *(GENERATED / f"{name}.c" for name in ("usps_plant_payload", "usps_plant_payload_s2", "usps_tether_angles",
-                                                "usps_tether_direction")), "-o", exe, "-lm"])
-    rows = [[float(v) for v in line.split()] for line in run([exe, "200000"]).splitlines()]
+    rows = [[float(v) for v in line.split()] for line in run([plant_timer(tmp, REPEATS), "200000"]).splitlines()]
     angles, s2 = np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
     sc = scenarios.load("fig2a")
     cfg = sc.config("pd")
@@ -403,7 +411,8 @@ def gym_envs(rounds=5):
     hover; its own Gymnasium env needs torch), usps/PayloadHover-v0 through gymnasium.make (fig2a, wrench, a
     100 Hz tick) and the vector entry point with 1024 envs: at the scenario's dt (5 ms, two RK4 steps a frame), at
     dt = the frame (one RK4 step over the held command, as RotorPy's solve_ivp takes the frame) and that in single
-    precision; all interleaved, rounds times."""
+    precision; all interleaved, rounds times. Beside them the ceiling of a frame of one RK4 step: the plant's RK4 step
+    alone (its four evaluations of (2), the C timing loop of section 3d) on as many threads, in both precisions."""
     import gymnasium
     from rotorpy.vehicles.crazyflie_params import quad_params
     from rotorpy.vehicles.multirotor import Multirotor
@@ -444,7 +453,14 @@ def gym_envs(rounds=5):
             envs.step(a_n)
         return 1024 * n / (time.perf_counter() - t0)
 
-    timers = {"rotorpy": rotorpy, "single": single, **{k: (lambda e=e: vector(e)) for k, e in batches.items()}}
+    tmp = pathlib.Path(tempfile.mkdtemp())
+    plants = {"ceiling": plant_timer(tmp, 1), "ceiling_single": plant_timer(tmp, 1, single=True)}
+
+    def ceiling(exe):  # frames/s on `threads` threads if a frame cost its plant's RK4 step and nothing else
+        return threads * 1e9 / float(run([exe, "200000"]).split()[0])
+
+    timers = {"rotorpy": rotorpy, "single": single, **{k: (lambda e=e: vector(e)) for k, e in batches.items()},
+              **{k: (lambda e=e: ceiling(e)) for k, e in plants.items()}}
     samples = {k: [] for k in timers}
     for _ in range(rounds):
         for name, f in timers.items():
@@ -452,6 +468,7 @@ def gym_envs(rounds=5):
     env.close()
     for envs in batches.values():
         envs.close()
+    shutil.rmtree(tmp)
     ratios = {k: statistics.median(s / r for s, r in zip(samples[k], samples["rotorpy"])) for k in samples
               if k != "rotorpy"}
     return {"fps": {k: spread(v) for k, v in samples.items()}, "ratio": ratios, "threads": threads}
@@ -468,16 +485,24 @@ def gym_report(g):
              "≥ 200×"),
             ("vector", f"the vector entry point, 1 024 envs on {g['threads']} threads, RK4 at 5 ms", "≥ 5 000×"),
             ("vector_frame", "the same at `dt=0.01`: one RK4 step per frame", "≥ 5 000×"),
-            ("vector_frame_single", "the same in single precision (`precision=\"single\"`)", "")]
+            ("vector_frame_single", "the same in single precision (`precision=\"single\"`)", "≥ 5 000×"),
+            ("ceiling", f"ceiling of `dt=0.01`: the plant's RK4 step alone (C loop, 3d) on {g['threads']} threads", ""),
+            ("ceiling_single", "the same in single precision", "")]
     table = "\n".join(f"| {label} | {fps(k)} | {'1×' if k == 'rotorpy' else f'**{r[k]:.0f}×**'} | {goal} |"
                       for k, label, goal in rows)
     per_thread = {k: f[k]["median"] / g["threads"] for k in ("vector", "vector_frame", "vector_frame_single")}
+    share = {"double": f["vector_frame"]["median"] / f["ceiling"]["median"],
+             "single": f["vector_frame_single"]["median"] / f["ceiling_single"]["median"]}
     return (f"## 7. Gymnasium environments against RotorPy\n\nFrames per second at a 100 Hz frame, interleaved, "
             f"{f['rotorpy']['n']} rounds (medians [min–max]; ratios are medians of per-round ratios):\n\n"
             f"| simulator | frames/s | vs RotorPy | goal |\n|---|---|---|---|\n{table}\n\n"
             f"Per thread against RotorPy's published batched {ROTORPY_BATCHED_FPS} frames/s on one CPU thread "
             f"(the moonshot is 10×): " + ", ".join(f"{k} {v:.0f} ({v / ROTORPY_BATCHED_FPS:.1f}×)"
-                                                    for k, v in per_thread.items()) + ".\n")
+                                                    for k, v in per_thread.items()) + ".\n\n"
+            f"A frame of one RK4 step reaches {share['double']:.0%} of its ceiling in double and "
+            f"{share['single']:.0%} in single: the rest of a frame (its command, the first stage's log and tension, "
+            f"the state copied in and out, observation and reward) costs {1 / share['double'] - 1:.1f}× and "
+            f"{1 / share['single'] - 1:.1f}× the plant's RK4 step.\n")
 
 
 def derive_time():
