@@ -17,8 +17,16 @@ cell. The filter is built from the model's own rows:
     meaningful while the cable pulls: the runtime gates it on the estimated T;
   - load cell: z = T.
 
-The specific force in the residual and in the propagation is the same physical sample, but the propagation uses
-sample j over [t_j, t_{j+1}] and the residual update at t_{j+1} uses sample j + 1: their noises are independent.
+The specific force in the residual and in the propagation is the same physical sample: the residual update at t_j
+uses sample j, and so does the propagation over [t_j, t_{j+1}]. Its noise d_j is in both: the update's measurement
+noise m_q d_j and the propagation's input error −R d_j. A filter that takes them as independent is overconfident
+(mean NEES 4.17 for 4 over 1 000 seeds in hover, IMU only). So the accelerometer's update estimates d_j with x
+(the state (x, d), d's prior N(0, σ_a² I) independent of x, z = T Rᵀ u(x) + m_q d exactly) and keeps the
+cross-covariance for the propagation that follows, which flies on a − R d̂ and maps the joint covariance through
+its Jacobian in (x, d) (swing_predict_correlated): the Kalman filter for noise shared by a measurement and the
+next propagation (Anderson & Moore 1979, §5.5, in its augmented form), 4.01 on the same seeds. That propagation
+also moves the input with the cable's pull as the swing moves (the pull's rate, by AD), which the maneuver of
+fig2a needs (4.18 without, 4.04 with, 1 000 seeds).
 """
 
 from __future__ import annotations
@@ -96,6 +104,16 @@ def packed(full: SX) -> SX:
     return ca.vertcat(*[full[i, j] for i, j in spec.SWING_COV_INDEX])
 
 
+def _propagated(state: SX, a: SX, adot: SX, h: SX) -> tuple[SX, SX, SX]:
+    """x + ẋ h + (A ẋ + B ȧ) h²/2 along the swing rows, with A = ∂ẋ/∂x and B = ∂ẋ/∂a by AD at (state, a);
+    returns it, A and B."""
+    a_sym = ca.SX.sym("a_at", 3)
+    rate_sym = swing_rate(x, a_sym)
+    A_sym, B_sym = ca.jacobian(rate_sym, x), ca.jacobian(rate_sym, a_sym)
+    rate, A, B = (ca.substitute(ca.substitute(e, a_sym, a), x, state) for e in (rate_sym, A_sym, B_sym))
+    return state + rate * h + (A @ rate + B @ adot) * (h * h / 2), A, B
+
+
 def swing_predict() -> Function:
     """usps_swing_predict: one IMU period h of the EKF along the swing rows of (2) (A = ∂ẋ/∂x, B = ∂ẋ/∂a by AD at
     the prior), with the UAV's acceleration a(t) = a + ȧ t (inertial, m/s², m/s³; a = R f − g e_z, ȧ the thrust's
@@ -106,40 +124,97 @@ def swing_predict() -> Function:
     conservative (mean NEES 3.50 for 4 on the open-loop truth of the tests); the noise's own O(h²) term is below
     rounding. Holding a (ȧ = 0) would leave an error the closed loop correlates with the estimate's."""
     a, adot, h, sigma = ca.SX.sym("a", 3), ca.SX.sym("adot", 3), ca.SX.sym("h"), ca.SX.sym("sigma")
-    rate = swing_rate(x, a)
-    A, B = ca.jacobian(rate, x), ca.jacobian(rate, a)
+    nxt, A, B = _propagated(x, a, adot, h)
     Ah, Bh = A * h, B * h
     Phi = ca.SX.eye(4) + Ah + Ah @ Ah / 2
     Pn = Phi @ covariance(P) @ Phi.T + sigma * sigma * (Bh @ Bh.T)
-    nxt = x + rate * h + (A @ rate + B @ adot) * (h * h / 2)
     outs = ca.cse([ca.densify(nxt), ca.densify(packed(Pn))])
     return ca.Function("usps_swing_predict", [x, P, a, adot, h, sigma, p], outs,
                        ["x", "P", "a", "adot", "h", "sigma", "p"], ["x_next", "P_next"])
 
 
-def kalman_update(z: SX, hx: SX, noise_var: SX) -> list[SX]:
+def cable_pull(Theta: SX, F: SX) -> SX:
+    """T u / m_q: the cable's pull on the UAV's acceleration (m/s²), T the model's tension at thrust F and attitude
+    Theta, u the cable direction, both of the swing state x."""
+    _, T = _tension(Theta, F)
+    return T * _converter()(model.cable_direction()) / p[0]
+
+
+def _joint(Pxx: SX, Pxd: SX, Pdd: SX) -> SX:
+    """The 7×7 covariance of (x, d) of its blocks: Pxx packed (spec.SWING_COV), P_xd 4×3 row by row, P_dd the upper
+    triangle of a 3×3 row by row."""
+    full = ca.SX(7, 7)
+    full[:4, :4] = covariance(Pxx)
+    for i in range(4):
+        for j in range(3):
+            full[i, 4 + j] = full[4 + j, i] = Pxd[3 * i + j]
+    k = 0
+    for i in range(3):
+        for j in range(i, 3):
+            full[4 + i, 4 + j] = full[4 + j, 4 + i] = Pdd[k]
+            k += 1
+    return full
+
+
+def swing_predict_correlated() -> Function:
+    """usps_swing_predict_correlated: one IMU period h after the accelerometer's update of the sample whose
+    acceleration a (= R f − g e_z, its attitude Theta, the thrust F) drives it. That update estimated the sample's
+    noise d (body frame) with x: mean d, cross-covariance Pxd (4×3, row by row) and covariance Pdd (3×3 upper
+    triangle, row by row). The UAV's acceleration over the period is a − R d plus the thrust's turn ȧ plus the
+    cable's pull moving with the swing (∂(T u/m_q)/∂x ẋ, by AD); x⁺ = x + ẋ h + (A ẋ + B ȧ) h²/2 as in
+    swing_predict, P⁺ = J P₇ Jᵀ + sigma_q² (B h)(B h)ᵀ with J = ∂x⁺/∂(x, d) by AD and P₇ the joint covariance;
+    sigma_q (m/s²) the input noise the accelerometer's own does not hold (0 for the matched filter)."""
+    a, adot, h, sigma_q = ca.SX.sym("a", 3), ca.SX.sym("adot", 3), ca.SX.sym("h"), ca.SX.sym("sigma_q")
+    d, Pxd, Pdd = ca.SX.sym("d", 3), ca.SX.sym("Pxd", 12), ca.SX.sym("Pdd", 6)
+    Theta, F = ca.SX.sym("Theta", 3), ca.SX.sym("F")
+    a_true = a - dynamics.attitude_sx(Theta)["R"] @ d
+    pull_rate = ca.jacobian(cable_pull(Theta, F), x) @ swing_rate(x, a_true)
+    nxt, _, B = _propagated(x, a_true, adot + pull_rate, h)
+    J = ca.jacobian(nxt, ca.vertcat(x, d))
+    Bh = B * h
+    Pn = J @ _joint(P, Pxd, Pdd) @ J.T + sigma_q * sigma_q * (Bh @ Bh.T)
+    outs = ca.cse([ca.densify(nxt), ca.densify(packed(Pn))])
+    return ca.Function("usps_swing_predict_correlated", [x, P, d, Pxd, Pdd, Theta, F, a, adot, h, sigma_q, p], outs,
+                       ["x", "P", "d", "Pxd", "Pdd", "Theta", "F", "a", "adot", "h", "sigma_q", "p"],
+                       ["x_next", "P_next"])
+
+
+def _symmetric(full: SX) -> SX:
+    """full's upper triangle mirrored: the covariance stays symmetric whatever rounding does."""
+    n = full.shape[0]
+    out = ca.SX(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            out[i, j] = out[j, i] = full[i, j]
+    return out
+
+
+def kalman_update(z: SX, hx: SX, noise_var: SX, state: SX = x, prior: SX | None = None) -> list[SX]:
     """[x⁺, P⁺, y, ν] of one EKF update with independent measurement noises (R diagonal), as scalar updates in turn:
     H = ∂h/∂x by AD at the prior, y = z − h(x); for each row k, the innovation against the running estimate
     y_k − H_k (x_k − x), s = H_k P H_kᵀ + r_k, K = P H_kᵀ / s, x_k+1 = x_k + K y_k', and the Joseph form
     P ← (I − K H_k) P (I − K H_k)ᵀ + r_k K Kᵀ, kept symmetric by its upper triangle; ν = Σ y_k'² / s_k. For a linearised
     h this is the batch update exactly (x⁺, P⁺ and ν = yᵀ S⁻¹ y of S = H P Hᵀ + R), without inverting S: its cost
-    is a third of the batch one's for the accelerometer's three rows."""
+    is a third of the batch one's for the accelerometer's three rows. state and prior (its full covariance) default
+    to the swing state x and covariance(P); P⁺ comes back packed for x, full for any other state."""
     n = z.shape[0]
-    H = ca.jacobian(hx, x)
+    H = ca.jacobian(hx, state)
     y = z - hx
-    xk, Pk, nis = x, covariance(P), ca.SX(0.0)
+    swing_only = prior is None
+    xk, Pk, nis = state, covariance(P) if swing_only else prior, ca.SX(0.0)
     for k in range(n):
         h = H[k, :]
         r = noise_var[k] if noise_var.shape[0] == n else noise_var
-        yk = y[k] - h @ (xk - x)
+        yk = y[k] - h @ (xk - state)
         b = Pk @ h.T
         s = h @ b + r
         gain = b / s
         M = Pk - gain @ b.T  # (I − K H_k) P
-        Pk = covariance(packed(M - (M @ h.T) @ gain.T + r * (gain @ gain.T)))
+        joseph = M - (M @ h.T) @ gain.T + r * (gain @ gain.T)
+        Pk = covariance(packed(joseph)) if swing_only else _symmetric(joseph)
         xk = xk + gain * yk
         nis = nis + yk * yk / s
-    return [xk, packed(Pk), y, nis]
+    return [xk, packed(Pk) if swing_only else Pk, y, nis]
 
 
 def _attitude_thrust(Theta: SX, F: SX) -> tuple[SX, SX]:
@@ -164,17 +239,29 @@ def _tension(Theta: SX, F: SX) -> tuple[SX, SX]:
 
 def swing_update_accel() -> Function:
     """usps_swing_update_accel: the EKF update by the accelerometer's force residual z = m_q f − F e_z (body frame,
-    N) = T Rᵀ u, the cable's pull, with T the model's tension at the applied thrust F (N) and R of the attitude Theta;
-    sigma is the accelerometer's 1-sigma (m/s²), so z's is m_q sigma. Outputs x⁺, P⁺, y, ν (3 degrees of freedom)
-    and T at the prior, for the caller's taut gate."""
+    N) = T Rᵀ u + m_q d, the cable's pull, with T the model's tension at the applied thrust F (N), R of the attitude
+    Theta and d the sample's noise (m/s², prior N(0, sigma² I) independent of x; sigma the accelerometer's
+    1-sigma). The update is of (x, d) together, z's only noise being d's: the propagation this sample then drives
+    (swing_predict_correlated) knows what of its input's error the residual saw. Outputs x⁺, P⁺, y, ν (3 degrees of
+    freedom, ν = yᵀ S⁻¹ y with S = H P Hᵀ + m_q² sigma² I), d⁺, P_xd (4×3, row by row), P_dd (3×3 upper triangle,
+    row by row) and T at the prior, for the caller's taut gate."""
     z, Theta, F, sigma = ca.SX.sym("z", 3), ca.SX.sym("Theta", 3), ca.SX.sym("F"), ca.SX.sym("sigma")
+    d = ca.SX.sym("d", 3)
     R, T = _tension(Theta, F)
     u = _converter()(model.cable_direction())
-    hx = T * (R.T @ u)
-    s = p[0] * sigma
-    outs = ca.cse([ca.densify(o) for o in kalman_update(z, hx, s * s) + [T]])
+    state = ca.vertcat(x, d)
+    prior = ca.SX(7, 7)
+    prior[:4, :4] = covariance(P)
+    for i in range(3):
+        prior[4 + i, 4 + i] = sigma * sigma
+    xn, Pn, y, nis = (ca.substitute(o, d, ca.SX.zeros(3)) for o in
+                      kalman_update(z, T * (R.T @ u) + p[0] * d, ca.SX(0.0), state, prior))
+    Pxd = ca.vertcat(*[Pn[i, 4 + j] for i in range(4) for j in range(3)])
+    Pdd = ca.vertcat(*[Pn[4 + i, 4 + j] for i in range(3) for j in range(i, 3)])
+    outs = ca.cse([ca.densify(o) for o in (xn[:4], packed(Pn[:4, :4]), y, nis, T, xn[4:], Pxd, Pdd)])
     return ca.Function("usps_swing_update_accel", [x, P, z, Theta, F, sigma, p], outs,
-                       ["x", "P", "z", "Theta", "F", "sigma", "p"], ["x_next", "P_next", "y", "nis", "T"])
+                       ["x", "P", "z", "Theta", "F", "sigma", "p"],
+                       ["x_next", "P_next", "y", "nis", "T", "d", "Pxd", "Pdd"])
 
 
 def swing_update_tension() -> Function:
@@ -206,4 +293,5 @@ def imu_functions() -> list[Function]:
 
 def functions() -> list[tuple[Function, str]]:
     """[(function, doc)] of every generated entry point of this module."""
-    return documented(swing_predict, swing_update_encoder, swing_update_accel, swing_update_tension, imu_functions)
+    return documented(swing_predict, swing_predict_correlated, swing_update_encoder, swing_update_accel,
+                      swing_update_tension, imu_functions)

@@ -11,6 +11,7 @@ acceleration moving linearly over the period).
 from __future__ import annotations
 
 import copy
+import functools
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -82,9 +83,24 @@ class SwingEKF(ExtendedKalmanFilter):
         self.x = np.zeros(4)
         self.P = np.diag([sigma_angle**2, sigma_angle**2, sigma_rate**2, sigma_rate**2])
         self.last = (np.zeros(3), 0.0, 0, 0)  # innovation, NIS, its dimension, gated
+        self.noise = None  # after an accelerometer update: its noise's mean, cov(x, d), cov(d), Θ, F, sigma
 
     def propagate(self, a, adot, h, sigma):
-        """One period with the support's acceleration a + adot t."""
+        """One period with the support's acceleration a + adot t; after an accelerometer update, that sample's a
+        less the noise it estimated, its joint covariance mapped through ∂x⁺/∂(x, d)."""
+        if self.noise is not None:
+            d, Pxd, Pdd, Theta, F, sigma_d = self.noise
+            self.noise = None
+            nxt, jac = correlated_propagation(self.model)
+            args = [*self.x, *d, *a, *adot, h, *Theta, F]
+            J = np.array(jac(*args), float)
+            joint = np.block([[self.P, Pxd], [Pxd.T, Pdd]])
+            q = max(sigma**2 - sigma_d**2, 0.0)
+            B = jacobian(lambda s: swing_rate(self.x, s, self.model),
+                         np.asarray(a, float) - rotation(Theta) @ d, 4)
+            self.x = np.array(nxt(*args), float).ravel()
+            self.P = J @ joint @ J.T + q * (B * h) @ (B * h).T
+            return
         f = swing_rate(self.x, a, self.model)
         A = jacobian(lambda s: swing_rate(s, a, self.model), self.x, 4)
         B = jacobian(lambda s: swing_rate(self.x, s, self.model), np.asarray(a, float), 4)
@@ -112,10 +128,26 @@ class SwingEKF(ExtendedKalmanFilter):
         self._gated_update(z, lambda s: s[:2], np.eye(2) * sigma**2, gate)
 
     def accel(self, f, Theta, F, sigma, gate, tension_min):
+        """The force residual's update of the swing and the sample's noise d together (a 7-state filterpy EKF, d's
+        prior N(0, sigma² I), z = T Rᵀ u + m_q d with no other noise), kept for the propagation this sample drives."""
         z = self.model[0] * np.asarray(f, float) - np.array([0.0, 0.0, F])
         taut = tension(self.x, Theta, F, self.model) > tension_min
-        self._gated_update(z, lambda s: accel_residual(s, Theta, F, self.model),
-                           np.eye(3) * (self.model[0] * sigma)**2, gate, taut)
+        joint = ExtendedKalmanFilter(dim_x=7, dim_z=3)
+        joint.x = np.concatenate([self.x, np.zeros(3)])
+        joint.P = np.block([[self.P, np.zeros((4, 3))], [np.zeros((3, 4)), sigma**2 * np.eye(3)]])
+
+        def hx(s):
+            return accel_residual(s[:4], Theta, F, self.model) + self.model[0] * s[4:]
+
+        H = jacobian(hx, joint.x, 3)
+        joint.update(z, lambda s: H, hx, R=np.zeros((3, 3)))
+        y = np.asarray(joint.y, float).ravel()
+        nis = float(y @ joint.SI @ y)
+        refused = not taut or not nis <= gate
+        if not refused:
+            self.x, self.P = joint.x[:4], joint.P[:4, :4]
+            self.noise = (joint.x[4:], joint.P[:4, 4:], joint.P[4:, 4:], np.asarray(Theta, float), F, sigma)
+        self.last = (y, nis, 3, int(refused))
 
     def load_cell(self, z, Theta, F, sigma, gate):
         self._gated_update([z], lambda s: np.array([tension(s, Theta, F, self.model)]), np.eye(1) * sigma**2, gate)
@@ -161,3 +193,44 @@ def coupled_flight(P, duration, dt, thrust, attitude, x0):
         k4 = rate(t + dt, x + dt * k3)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return np.arange(n + 1) * dt, xs, qdds, Ts
+
+
+@functools.cache
+def correlated_propagation(P):
+    """The propagation after an accelerometer update, from the Newton model above in SymPy: the support's
+    acceleration is the sample's a less its noise R d, moving at ȧ plus the cable pull's rate along the swing,
+    x⁺ = x + ẋ h + (A ẋ + B ȧ) h²/2; returns x⁺(x, d, a, ȧ, h, Θ, F) and J = ∂x⁺/∂(x, d) as NumPy functions."""
+    import sympy as sp
+
+    m_q, m_p, l, g = (sp.nsimplify(v) for v in P)
+    X = sp.Matrix(sp.symbols("g1 g2 w1 w2", real=True))
+    d, a, adot, Th = (sp.Matrix(sp.symbols(f"{n}1:4", real=True)) for n in ("d", "a", "j", "Th"))
+    h, F, s = sp.symbols("h F s", real=True)
+    g1, g2, w1, w2 = X
+    u = sp.Matrix([sp.sin(g1) * sp.cos(g2), sp.sin(g2), -sp.cos(g1) * sp.cos(g2)])
+    u1, u2 = u.diff(g1), u.diff(g2)
+    udot = u1 * w1 + u2 * w2
+    c, sn = sp.cos, sp.sin
+    Rx = sp.Matrix([[1, 0, 0], [0, c(Th[0]), -sn(Th[0])], [0, sn(Th[0]), c(Th[0])]])
+    Ry = sp.Matrix([[c(Th[1]), 0, sn(Th[1])], [0, 1, 0], [-sn(Th[1]), 0, c(Th[1])]])
+    Rz = sp.Matrix([[c(Th[2]), -sn(Th[2]), 0], [sn(Th[2]), c(Th[2]), 0], [0, 0, 1]])
+    R = Rz * Ry * Rx
+
+    def rate(acc):
+        w = acc + sp.Matrix([0, 0, g]) + l * (u.diff(g1, 2) * w1**2 + 2 * u.diff(g1, g2) * w1 * w2 +
+                                              u.diff(g2, 2) * w2**2)
+        return sp.Matrix([w1, w2, -w.dot(u1) / (l * u1.dot(u1)), -w.dot(u2) / (l * u2.dot(u2))])
+
+    a_sym = sp.Matrix(sp.symbols("q1:4", real=True))
+    f = rate(a_sym)
+    A, B = f.jacobian(X), f.jacobian(a_sym)
+    tension = m_q * m_p / (m_q + m_p) * (l * udot.dot(udot) - F * R[:, 2].dot(u) / m_q)
+    pull = tension * u / m_q
+    a_true = a - R * d
+    at = dict(zip(a_sym, a_true))
+    f_t, A_t, B_t = f.subs(at), A.subs(at), B.subs(at)
+    adot_total = adot + pull.jacobian(X) * f_t
+    nxt = X + f_t * h + (A_t * f_t + B_t * adot_total) * h**2 / 2
+    J = nxt.jacobian(sp.Matrix([*X, *d]))
+    args = [*X, *d, *a, *adot, h, *Th, F]
+    return (sp.lambdify(args, nxt, modules="numpy", cse=True), sp.lambdify(args, J, modules="numpy", cse=True))

@@ -78,15 +78,15 @@ def run_c(samples, s, encoder, load_cell, sigma0=0.1):
         if j > 0:
             prev = samples[j - 1]
             assert LIB.lib.usps_swing_ekf_predict(e, p, buf(prev["a"]), buf(prev["adot"]), s["h"], s["sigma_a"]) == OK
+            if load_cell:  # before the accelerometer's, whose propagation comes next
+                assert LIB.lib.usps_swing_ekf_tension(e, p, m["load"], buf(m["Theta"]), m["F"], s["sigma_l"],
+                                                      GATES[1]) == OK
             if encoder:
                 assert LIB.lib.usps_swing_ekf_encoder(e, buf(m["enc"]), s["sigma_e"], GATES[2]) == OK
             else:
                 assert LIB.lib.usps_swing_ekf_accel(e, p, buf(m["f"]), buf(m["Theta"]), m["F"], s["sigma_a"],
                                                     GATES[3], 0.25 * PARAMS[1] * PARAMS[3]) == OK
             row = (list(e.y), e.nis, e.ny, e.gated)
-            if load_cell:
-                assert LIB.lib.usps_swing_ekf_tension(e, p, m["load"], buf(m["Theta"]), m["F"], s["sigma_l"],
-                                                      GATES[1]) == OK
         else:
             row = ([0.0] * 3, 0.0, 0, 0)
         out.append((np.array(list(e.x)), np.array(list(e.P)), *row))
@@ -99,13 +99,13 @@ def run_reference(samples, s, encoder, load_cell, sigma0=0.1):
     for j, m in enumerate(samples):
         if j > 0:
             f.propagate(samples[j - 1]["a"], samples[j - 1]["adot"], s["h"], s["sigma_a"])
+            if load_cell:
+                f.load_cell(m["load"], m["Theta"], m["F"], s["sigma_l"], GATES[1])
             if encoder:
                 f.encoder(m["enc"], s["sigma_e"], GATES[2])
             else:
                 f.accel(m["f"], m["Theta"], m["F"], s["sigma_a"], GATES[3], 0.25 * PARAMS[1] * PARAMS[3])
             y, nis, ny, gated = f.last
-            if load_cell:
-                f.load_cell(m["load"], m["Theta"], m["F"], s["sigma_l"], GATES[1])
             row = (list(y), nis, ny, gated)
         else:
             row = ([0.0] * 3, 0.0, 0, 0)
@@ -182,6 +182,19 @@ def test_bad_input_is_refused_and_leaves_the_filter_untouched():
     assert LIB.lib.usps_swing_ekf_accel(e, p, FFI.NULL, buf(a), 10.0, 0.05, 9.0, 0.5) == E["USPS_E_NULL"]
     assert LIB.lib.usps_swing_ekf_tension(e, p, np.nan, buf(a), 10.0, 0.05, 9.0) == E["USPS_E_NONFINITE"]
     assert (list(e.x), list(e.P)) == before
+    # after the accelerometer's update a sample's next step is the propagation it drives, not another update
+    hover_f = np.array([0.0, 0.0, PARAMS[3]])  # hanging still: m_q f = F e_z + T R^T u = m_q g e_z
+    F = M_T * PARAMS[3]
+    assert LIB.lib.usps_swing_ekf_accel(e, p, buf(hover_f), buf(a), F, 0.05, 9.0, 0.5) == OK
+    assert e.correlated == 1 and e.gated == 0
+    after = (list(e.x), list(e.P), list(e.d), list(e.Pxd), list(e.Pdd))
+    assert LIB.lib.usps_swing_ekf_encoder(e, buf(np.zeros(2)), 0.005, 9.0) == E["USPS_E_CONFIG"]
+    assert LIB.lib.usps_swing_ekf_tension(e, p, 2.0, buf(a), F, 0.05, 9.0) == E["USPS_E_CONFIG"]
+    assert LIB.lib.usps_swing_ekf_accel(e, p, buf(hover_f), buf(a), F, 0.05, 9.0, 0.5) == E["USPS_E_CONFIG"]
+    assert (list(e.x), list(e.P), list(e.d), list(e.Pxd), list(e.Pdd)) == after
+    assert LIB.lib.usps_swing_ekf_predict(e, p, buf(a), FFI.NULL, 0.005, 0.05) == OK
+    assert e.correlated == 0
+    assert LIB.lib.usps_swing_ekf_reset(e, buf(np.array([0.1, 0, 0, 0])), 0.1, 0.1) == OK
     # a predict that leaves the model's domain is refused, the estimate kept
     e.x[0] = 1.49
     e.x[2] = 50.0
@@ -230,9 +243,10 @@ def test_fig2a_flies_on_the_estimate_within_the_goals():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("encoder", [True, pytest.param(False, marks=pytest.mark.xfail(strict=True, reason=(
-    "IMU-only misses Bar-Shalom's band: seeds 0-19 put the seed-averaged NEES inside it on 68 % of the samples "
-    "(mean 5.15 for 4); over 200 seeds the mean is 4.37, 9 % high, and the per-seed means spread from 2.6 to 10.7 "
-    "(the swing-rate error decorrelates slowly), so a 20-seed band is not yet met")))])
+    "IMU-only, seeds 0-19 put the seed-averaged NEES inside Bar-Shalom's band on 34 % of the samples (mean 5.57 "
+    "for 4). The filter is consistent over 1 000 seeds (mean 4.04, test_imu_only_mean_nees_is_4_over_1000_seeds), "
+    "but its error decorrelates slowly (the weakly observed pendulum mode; per-seed means from 2.2 to 11.3 here): "
+    "of 50 disjoint sets of 20 seeds, 41 pass and 9 do not, seeds 0-19 among them")))])
 def test_estimate_is_consistent_over_20_seeds_in_closed_loop(encoder):
     """Bar-Shalom's NEES test on fig2a (18) at 200 Hz: the seed-averaged NEES at the IMU samples after 1 s inside the
     two-sided 95 % band of χ²(4·20)/20 on at least 90 % of them."""
@@ -252,6 +266,31 @@ def test_estimate_is_consistent_over_20_seeds_in_closed_loop(encoder):
         nees.append(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0]))
     mean = np.mean(nees, axis=0)[c["t"] >= 1.0]
     assert np.mean((mean >= lo) & (mean <= hi)) >= 0.9, np.mean(mean)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("at_rest", [False, True])
+def test_imu_only_mean_nees_is_4_over_1000_seeds(at_rest):
+    """Consistency with the power of 1 000 seeds, IMU only: each seed's NEES averaged over its samples after 1 s
+    (fig2a (18) at 200 Hz in closed loop, or hovering at its set point), the mean of those independent per-seed
+    means within 3 standard errors of 4. The filter that took the accelerometer's noise in its update and in the
+    propagation after it as independent fails: 4.21 (3.9 standard errors), at rest 4.17 (3.3)."""
+    import usps
+
+    x0 = [*spec.FIG2_TARGET, *[0.0] * 16] if at_rest else None
+    per_seed = []
+    for seed in range(1000):
+        r = usps.simulate("fig2a", duration=10.0, x0=x0, sample_dt=0.005, **LOOP, sensors={
+            "imu_rate_hz": 200.0, "encoder": False, "seed": seed}, estimator={"swing": "ekf"})
+        c = r.columns()
+        after = c["t"] >= 1.0
+        e = np.stack([c[f"est_{s}"] - c[s] for s in spec.SWING_STATE], axis=1)[after]
+        P = np.zeros((len(e), 4, 4))
+        for k, (i, j) in enumerate(spec.SWING_COV_INDEX):
+            P[:, i, j] = P[:, j, i] = c[spec.SWING_COV[k]][after]
+        per_seed.append(np.mean(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0])))
+    mean, se = np.mean(per_seed), np.std(per_seed, ddof=1) / np.sqrt(len(per_seed))
+    assert abs(mean - 4.0) <= 3 * se, (mean, se)
 
 
 def test_ekf_settings_are_checked_naming_the_field():

@@ -160,22 +160,26 @@ static void measure(int controller, int saturation) {
     s |= usps_swing_ekf_reset(&ekf, x0, USPS_R(0.01), USPS_R(0.01));
     MEASURE("swing_predict", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa));
     MEASURE("swing_update_encoder", usps_swing_ekf_encoder(&ekf, enc, se, gate));
-    MEASURE("swing_update_accel", usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin));
     MEASURE("swing_update_tension", usps_swing_ekf_tension(&ekf, &c.params, T, x + th, F, sl, gate));
+    /* the accelerometer's update leaves the filter waiting for the propagation it drives: each repetition clears
+     * that flag (a store), and the correlated propagation is timed from the state it left */
+    MEASURE("swing_update_accel", (ekf.correlated = 0,
+                                   usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin)));
+    MEASURE("swing_predict_correlated", (ekf.correlated = 1, usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa)));
     /* one IMU sample of the estimator as the issue's [sensors] configure it (IMU and encoder): the propagation and
-     * the encoder's update; then on the IMU alone: the propagation and the accelerometer's update */
+     * the encoder's update; then on the IMU alone: the accelerometer's update and the propagation it drives */
     MEASURE("swing_estimator", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
                                    usps_swing_ekf_encoder(&ekf, enc, se, gate));
-    MEASURE("swing_estimator_imu_only", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
-                                            usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin));
+    MEASURE("swing_estimator_imu_only", usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin) |
+                                            usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa));
     /* a flight controller's tick: swing EKF, observer, the step, the allocation */
     MEASURE("flight_tick", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
                                usps_swing_ekf_encoder(&ekf, enc, se, gate) | usps_observer_update(&obs, x + v, h, L) |
                                usps_control_payload(&c.params, &c.gains, &r, x, obs.dhat, &out) |
                                usps_allocate(&quad, out.F, out.tau, &rotors) |
                                usps_observer_predict(&obs, &c.params, payload, x, F));
-    MEASURE("flight_tick_imu_only", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
-                                        usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin) |
+    MEASURE("flight_tick_imu_only", usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin) |
+                                        usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
                                         usps_observer_update(&obs, x + v, h, L) |
                                         usps_control_payload(&c.params, &c.gains, &r, x, obs.dhat, &out) |
                                         usps_allocate(&quad, out.F, out.tau, &rotors) |

@@ -150,14 +150,15 @@ int usps_swing_ekf_reset(usps_swing_ekf* e, const usps_real* x0, usps_real sigma
   e->nis = USPS_R(0.0);
   e->ny = 0;
   e->gated = 0;
+  e->correlated = 0;
   return USPS_OK;
 }
 
 int usps_swing_ekf_predict(usps_swing_ekf* e, const usps_params* p, const usps_real* a, const usps_real* adot,
                            usps_real h, usps_real sigma) {
   static const usps_real held[3] = {USPS_R(0.0), USPS_R(0.0), USPS_R(0.0)};
-  usps_real pv[USPS_N_PARAMS], x[4], P[USPS_N_SWING_COV];
-  const usps_real* arg[7];
+  usps_real pv[USPS_N_PARAMS], x[4], P[USPS_N_SWING_COV], sigma_q;
+  const usps_real* arg[12];
   usps_real* res[2];
   int i, status = usps_params_check(p, 1);
   if (e == NULL || a == NULL) return USPS_E_NULL;
@@ -169,20 +170,37 @@ int usps_swing_ekf_predict(usps_swing_ekf* e, const usps_params* p, const usps_r
   }
   if (!(h > 0) || sigma < 0) return USPS_E_CONFIG;
   USPS_PARAMS_PACK(pv, p);
-  arg[0] = e->x;
-  arg[1] = e->P;
-  arg[2] = a;
-  arg[3] = adot;
-  arg[4] = &h;
-  arg[5] = &sigma;
-  arg[6] = pv;
   res[0] = x;
   res[1] = P;
-  usps_call(usps_swing_predict, arg, res);
+  arg[0] = e->x;
+  arg[1] = e->P;
+  if (e->correlated) { /* the accelerometer's update holds sigma_d of the input's noise */
+    sigma_q = sigma * sigma - e->sigma_d * e->sigma_d;
+    sigma_q = sigma_q > 0 ? usps_sqrt(sigma_q) : USPS_R(0.0);
+    arg[2] = e->d;
+    arg[3] = e->Pxd;
+    arg[4] = e->Pdd;
+    arg[5] = e->Theta;
+    arg[6] = &e->F;
+    arg[7] = a;
+    arg[8] = adot;
+    arg[9] = &h;
+    arg[10] = &sigma_q;
+    arg[11] = pv;
+    usps_call(usps_swing_predict_correlated, arg, res);
+  } else {
+    arg[2] = a;
+    arg[3] = adot;
+    arg[4] = &h;
+    arg[5] = &sigma;
+    arg[6] = pv;
+    usps_call(usps_swing_predict, arg, res);
+  }
   if (!usps_all_finite(x, 4) || !usps_all_finite(P, USPS_N_SWING_COV)) return USPS_E_NONFINITE;
   if (usps_fabs(x[0]) >= USPS_SWING_LIMIT || usps_fabs(x[1]) >= USPS_SWING_LIMIT) return USPS_E_SWING;
   for (i = 0; i < 4; ++i) e->x[i] = x[i];
   for (i = 0; i < USPS_N_SWING_COV; ++i) e->P[i] = P[i];
+  e->correlated = 0;
   return USPS_OK;
 }
 
@@ -209,7 +227,8 @@ static int swing_ekf_accept(usps_swing_ekf* e, const usps_real* x, const usps_re
 
 static int update_check(const usps_swing_ekf* e, usps_real sigma, usps_real gate) {
   if (!usps_isfinite(sigma) || !usps_isfinite(gate) || !swing_ekf_sane(e)) return USPS_E_NONFINITE;
-  return sigma > 0 && gate > 0 ? USPS_OK : USPS_E_CONFIG;
+  /* after the accelerometer's update the next step is the propagation it drives */
+  return sigma > 0 && gate > 0 && !e->correlated ? USPS_OK : USPS_E_CONFIG;
 }
 
 int usps_swing_ekf_encoder(usps_swing_ekf* e, const usps_real* z, usps_real sigma, usps_real gate) {
@@ -234,12 +253,13 @@ int usps_swing_ekf_encoder(usps_swing_ekf* e, const usps_real* z, usps_real sigm
 }
 
 /* The updates whose measurement goes through the model's tension at the applied thrust: kernel(x, P, z, Theta, F,
- * sigma, p) -> (x+, P+, y, nis, T). */
+ * sigma, p) -> (x+, P+, y, nis, T[, d, Pxd, Pdd]); the accelerometer's (correlated) keeps its noise's estimate. */
 static int tension_update(usps_swing_ekf* e, usps_kernel kernel, const usps_params* p, const usps_real* z, int nz,
-                          const usps_real* Theta, usps_real F, usps_real sigma, usps_real gate, usps_real tension_min) {
-  usps_real pv[USPS_N_PARAMS], x[4], P[USPS_N_SWING_COV], y[3], nis, T;
+                          const usps_real* Theta, usps_real F, usps_real sigma, usps_real gate, usps_real tension_min,
+                          int correlated) {
+  usps_real pv[USPS_N_PARAMS], x[4], P[USPS_N_SWING_COV], y[3], nis, T, d[3], Pxd[12], Pdd[6];
   const usps_real* arg[7];
-  usps_real* res[5];
+  usps_real* res[8];
   int status = usps_params_check(p, 1);
   if (e == NULL || z == NULL || Theta == NULL) return USPS_E_NULL;
   if (status != USPS_OK) return status;
@@ -261,9 +281,28 @@ static int tension_update(usps_swing_ekf* e, usps_kernel kernel, const usps_para
   res[2] = y;
   res[3] = &nis;
   res[4] = &T;
+  res[5] = d;
+  res[6] = Pxd;
+  res[7] = Pdd;
   usps_call(kernel, arg, res);
   if (!usps_isfinite(T)) return USPS_E_NONFINITE;
-  return swing_ekf_accept(e, x, P, y, nz, nis, gate, T > tension_min);
+  if (correlated && (!usps_all_finite(d, 3) || !usps_all_finite(Pxd, 12) || !usps_all_finite(Pdd, 6))) {
+    return USPS_E_NONFINITE;
+  }
+  status = swing_ekf_accept(e, x, P, y, nz, nis, gate, T > tension_min);
+  if (status == USPS_OK && correlated && !e->gated) {
+    int i;
+    for (i = 0; i < 3; ++i) {
+      e->d[i] = d[i];
+      e->Theta[i] = Theta[i];
+    }
+    for (i = 0; i < 12; ++i) e->Pxd[i] = Pxd[i];
+    for (i = 0; i < 6; ++i) e->Pdd[i] = Pdd[i];
+    e->F = F;
+    e->sigma_d = sigma;
+    e->correlated = 1;
+  }
+  return status;
 }
 
 int usps_swing_ekf_accel(usps_swing_ekf* e, const usps_params* p, const usps_real* f, const usps_real* Theta, usps_real F,
@@ -274,11 +313,11 @@ int usps_swing_ekf_accel(usps_swing_ekf* e, const usps_params* p, const usps_rea
   if (!usps_all_finite(f, 3) || !usps_isfinite(F) || !usps_isfinite(p->m_q)) return USPS_E_NONFINITE;
   for (i = 0; i < 3; ++i) z[i] = p->m_q * f[i];
   z[2] -= F;
-  return tension_update(e, usps_swing_update_accel, p, z, 3, Theta, F, sigma, gate, tension_min);
+  return tension_update(e, usps_swing_update_accel, p, z, 3, Theta, F, sigma, gate, tension_min, 1);
 }
 
 int usps_swing_ekf_tension(usps_swing_ekf* e, const usps_params* p, usps_real z, const usps_real* Theta, usps_real F,
                            usps_real sigma, usps_real gate) {
   /* a load cell's reading is its own taut gate: any tension above -infinity is a measurement */
-  return tension_update(e, usps_swing_update_tension, p, &z, 1, Theta, F, sigma, gate, -USPS_R(1e30));
+  return tension_update(e, usps_swing_update_tension, p, &z, 1, Theta, F, sigma, gate, -USPS_R(1e30), 0);
 }

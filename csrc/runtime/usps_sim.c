@@ -569,16 +569,15 @@ static int sense_into(const usps_sim_config* cfg, usps_flight_controller* fc, co
   int i, status = USPS_OK;
   if (fc->sensed > 0) {
     status = usps_swing_ekf_predict(&fc->ekf, p, fc->a_prev, fc->adot_prev, f->imu_period, sigma);
+    /* the load cell first: the accelerometer's update is last (the propagation it drives comes next), and the log
+     * keeps the encoder's or the accelerometer's innovation */
+    if (status == USPS_OK && f->load_cell) {
+      status = usps_swing_ekf_tension(&fc->ekf, p, s->tension, s->Theta, s->F, f->load_cell_noise, f->swing_gate[0]);
+    }
     if (status == USPS_OK) {
       status = f->encoder ? usps_swing_ekf_encoder(&fc->ekf, s->encoder, f->encoder_noise, f->swing_gate[1])
                           : usps_swing_ekf_accel(&fc->ekf, p, s->f, s->Theta, s->F, f->accel_noise, f->swing_gate[2],
                                                  f->swing_tension_min);
-    }
-    if (status == USPS_OK && f->load_cell) {
-      usps_swing_ekf ekf = fc->ekf; /* the log keeps the encoder's or the accelerometer's innovation */
-      status = usps_swing_ekf_tension(&ekf, p, s->tension, s->Theta, s->F, f->load_cell_noise, f->swing_gate[0]);
-      for (i = 0; i < 4; ++i) fc->ekf.x[i] = ekf.x[i];
-      for (i = 0; i < USPS_N_SWING_COV; ++i) fc->ekf.P[i] = ekf.P[i];
     }
     if (status != USPS_OK) return status;
   }

@@ -167,7 +167,8 @@ def stack_usage(objdir: pathlib.Path) -> dict[str, tuple[int, str]]:
 
 # the swing EKF's call chains (entry point, its runtime helpers, its generated kernel): their static frames add up
 SWING_CHAINS = {
-    "usps_swing_ekf_predict": ("usps_swing_ekf_predict", "usps_params_check", "usps_swing_predict"),
+    "usps_swing_ekf_predict": ("usps_swing_ekf_predict", "usps_params_check", "usps_swing_predict",
+                               "usps_swing_predict_correlated"),
     "usps_swing_ekf_encoder": ("usps_swing_ekf_encoder", "swing_ekf_accept", "usps_swing_update_encoder"),
     "usps_swing_ekf_accel": ("usps_swing_ekf_accel", "tension_update", "swing_ekf_accept", "usps_params_check",
                              "usps_swing_update_accel"),
