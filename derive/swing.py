@@ -162,16 +162,18 @@ def swing_predict_correlated() -> Function:
     noise d (body frame) with x: mean d, cross-covariance Pxd (4×3, row by row) and covariance Pdd (3×3 upper
     triangle, row by row). The UAV's acceleration over the period is a − R d plus the thrust's turn ȧ plus the
     cable's pull moving with the swing (∂(T u/m_q)/∂x ẋ, by AD); x⁺ = x + ẋ h + (A ẋ + B ȧ) h²/2 as in
-    swing_predict, P⁺ = J P₇ Jᵀ + sigma_q² (B h)(B h)ᵀ with J = ∂x⁺/∂(x, d) by AD and P₇ the joint covariance;
-    sigma_q (m/s²) the input noise the accelerometer's own does not hold (0 for the matched filter)."""
+    swing_predict. The joint covariance P₇ of (x, d) goes through x⁺'s Jacobian to the same order in h,
+    J = [Φ, −(B h + A B h²/2) R] with Φ = I + A h + (A h)²/2: P⁺ = J P₇ Jᵀ + sigma_q² (B h)(B h)ᵀ, sigma_q (m/s²) the
+    input noise the accelerometer's own does not hold (0 for the matched filter)."""
     a, adot, h, sigma_q = ca.SX.sym("a", 3), ca.SX.sym("adot", 3), ca.SX.sym("h"), ca.SX.sym("sigma_q")
     d, Pxd, Pdd = ca.SX.sym("d", 3), ca.SX.sym("Pxd", 12), ca.SX.sym("Pdd", 6)
     Theta, F = ca.SX.sym("Theta", 3), ca.SX.sym("F")
-    a_true = a - dynamics.attitude_sx(Theta)["R"] @ d
+    R = dynamics.attitude_sx(Theta)["R"]
+    a_true = a - R @ d
     pull_rate = ca.jacobian(cable_pull(Theta, F), x) @ swing_rate(x, a_true)
-    nxt, _, B = _propagated(x, a_true, adot + pull_rate, h)
-    J = ca.jacobian(nxt, ca.vertcat(x, d))
-    Bh = B * h
+    nxt, A, B = _propagated(x, a_true, adot + pull_rate, h)
+    Ah, Bh = A * h, B * h
+    J = ca.horzcat(ca.SX.eye(4) + Ah + Ah @ Ah / 2, -(Bh + Ah @ Bh / 2) @ R)
     Pn = J @ _joint(P, Pxd, Pdd) @ J.T + sigma_q * sigma_q * (Bh @ Bh.T)
     outs = ca.cse([ca.densify(nxt), ca.densify(packed(Pn))])
     return ca.Function("usps_swing_predict_correlated", [x, P, d, Pxd, Pdd, Theta, F, a, adot, h, sigma_q, p], outs,
@@ -201,7 +203,8 @@ def kalman_update(z: SX, hx: SX, noise_var: SX, state: SX = x, prior: SX | None 
     H = ca.jacobian(hx, state)
     y = z - hx
     swing_only = prior is None
-    xk, Pk, nis = state, covariance(P) if swing_only else prior, ca.SX(0.0)
+    Pk: SX = covariance(P) if prior is None else prior
+    xk, nis = state, ca.SX(0.0)
     for k in range(n):
         h = H[k, :]
         r = noise_var[k] if noise_var.shape[0] == n else noise_var

@@ -11,7 +11,6 @@ acceleration moving linearly over the period).
 from __future__ import annotations
 
 import copy
-import functools
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -91,15 +90,20 @@ class SwingEKF(ExtendedKalmanFilter):
         if self.noise is not None:
             d, Pxd, Pdd, Theta, F, sigma_d = self.noise
             self.noise = None
-            nxt, jac = correlated_propagation(self.model)
-            args = [*self.x, *d, *a, *adot, h, *Theta, F]
-            J = np.array(jac(*args), float)
+            R = rotation(Theta)
+            a_true = np.asarray(a, float) - R @ d
+            f = swing_rate(self.x, a_true, self.model)
+            A = jacobian(lambda s: swing_rate(s, a_true, self.model), self.x, 4)
+            B = jacobian(lambda s: swing_rate(self.x, s, self.model), a_true, 4)
+            # the cable's pull T u / m_q on the support moves with the swing
+            pull = jacobian(lambda s: tension(s, Theta, F, self.model) * cable(s[0], s[1])[0] / self.model[0],
+                            self.x, 3)
+            jerk = np.asarray(adot, float) + pull @ f
+            Ah, Bh = A * h, B * h
+            J = np.hstack([np.eye(4) + Ah + Ah @ Ah / 2, -(Bh + Ah @ Bh / 2) @ R])
             joint = np.block([[self.P, Pxd], [Pxd.T, Pdd]])
-            q = max(sigma**2 - sigma_d**2, 0.0)
-            B = jacobian(lambda s: swing_rate(self.x, s, self.model),
-                         np.asarray(a, float) - rotation(Theta) @ d, 4)
-            self.x = np.array(nxt(*args), float).ravel()
-            self.P = J @ joint @ J.T + q * (B * h) @ (B * h).T
+            self.x = self.x + f * h + (A @ f + B @ jerk) * h * h / 2
+            self.P = J @ joint @ J.T + max(sigma**2 - sigma_d**2, 0.0) * Bh @ Bh.T
             return
         f = swing_rate(self.x, a, self.model)
         A = jacobian(lambda s: swing_rate(s, a, self.model), self.x, 4)
@@ -194,43 +198,3 @@ def coupled_flight(P, duration, dt, thrust, attitude, x0):
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return np.arange(n + 1) * dt, xs, qdds, Ts
 
-
-@functools.cache
-def correlated_propagation(P):
-    """The propagation after an accelerometer update, from the Newton model above in SymPy: the support's
-    acceleration is the sample's a less its noise R d, moving at ȧ plus the cable pull's rate along the swing,
-    x⁺ = x + ẋ h + (A ẋ + B ȧ) h²/2; returns x⁺(x, d, a, ȧ, h, Θ, F) and J = ∂x⁺/∂(x, d) as NumPy functions."""
-    import sympy as sp
-
-    m_q, m_p, l, g = (sp.nsimplify(v) for v in P)
-    X = sp.Matrix(sp.symbols("g1 g2 w1 w2", real=True))
-    d, a, adot, Th = (sp.Matrix(sp.symbols(f"{n}1:4", real=True)) for n in ("d", "a", "j", "Th"))
-    h, F, s = sp.symbols("h F s", real=True)
-    g1, g2, w1, w2 = X
-    u = sp.Matrix([sp.sin(g1) * sp.cos(g2), sp.sin(g2), -sp.cos(g1) * sp.cos(g2)])
-    u1, u2 = u.diff(g1), u.diff(g2)
-    udot = u1 * w1 + u2 * w2
-    c, sn = sp.cos, sp.sin
-    Rx = sp.Matrix([[1, 0, 0], [0, c(Th[0]), -sn(Th[0])], [0, sn(Th[0]), c(Th[0])]])
-    Ry = sp.Matrix([[c(Th[1]), 0, sn(Th[1])], [0, 1, 0], [-sn(Th[1]), 0, c(Th[1])]])
-    Rz = sp.Matrix([[c(Th[2]), -sn(Th[2]), 0], [sn(Th[2]), c(Th[2]), 0], [0, 0, 1]])
-    R = Rz * Ry * Rx
-
-    def rate(acc):
-        w = acc + sp.Matrix([0, 0, g]) + l * (u.diff(g1, 2) * w1**2 + 2 * u.diff(g1, g2) * w1 * w2 +
-                                              u.diff(g2, 2) * w2**2)
-        return sp.Matrix([w1, w2, -w.dot(u1) / (l * u1.dot(u1)), -w.dot(u2) / (l * u2.dot(u2))])
-
-    a_sym = sp.Matrix(sp.symbols("q1:4", real=True))
-    f = rate(a_sym)
-    A, B = f.jacobian(X), f.jacobian(a_sym)
-    tension = m_q * m_p / (m_q + m_p) * (l * udot.dot(udot) - F * R[:, 2].dot(u) / m_q)
-    pull = tension * u / m_q
-    a_true = a - R * d
-    at = dict(zip(a_sym, a_true))
-    f_t, A_t, B_t = f.subs(at), A.subs(at), B.subs(at)
-    adot_total = adot + pull.jacobian(X) * f_t
-    nxt = X + f_t * h + (A_t * f_t + B_t * adot_total) * h**2 / 2
-    J = nxt.jacobian(sp.Matrix([*X, *d]))
-    args = [*X, *d, *a, *adot, h, *Th, F]
-    return (sp.lambdify(args, nxt, modules="numpy", cse=True), sp.lambdify(args, J, modules="numpy", cse=True))

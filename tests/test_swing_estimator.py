@@ -243,10 +243,10 @@ def test_fig2a_flies_on_the_estimate_within_the_goals():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("encoder", [True, pytest.param(False, marks=pytest.mark.xfail(strict=True, reason=(
-    "IMU-only, seeds 0-19 put the seed-averaged NEES inside Bar-Shalom's band on 34 % of the samples (mean 5.57 "
-    "for 4). The filter is consistent over 1 000 seeds (mean 4.04, test_imu_only_mean_nees_is_4_over_1000_seeds), "
-    "but its error decorrelates slowly (the weakly observed pendulum mode; per-seed means from 2.2 to 11.3 here): "
-    "of 50 disjoint sets of 20 seeds, 41 pass and 9 do not, seeds 0-19 among them")))])
+    "IMU-only, seeds 0-19 put the seed-averaged NEES inside Bar-Shalom's band on 34 % of the samples (mean 5.50 "
+    "for 4). The filter is consistent over 1 000 seeds (mean 3.99, test_imu_only_mean_nees_is_4_over_1000_seeds), "
+    "but its error decorrelates slowly (the weakly observed pendulum mode; per-seed means from 2.2 to 11.1 here): "
+    "of 50 disjoint sets of 20 seeds, 42 pass and 8 do not, seeds 0-19 among them")))])
 def test_estimate_is_consistent_over_20_seeds_in_closed_loop(encoder):
     """Bar-Shalom's NEES test on fig2a (18) at 200 Hz: the seed-averaged NEES at the IMU samples after 1 s inside the
     two-sided 95 % band of χ²(4·20)/20 on at least 90 % of them."""

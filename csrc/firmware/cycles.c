@@ -154,6 +154,9 @@ static void measure(int controller, int saturation) {
     const usps_real fs[3] = {USPS_R(0.9), USPS_R(-0.6), USPS_R(9.9)}, enc[2] = {USPS_R(0.051), USPS_R(-0.041)};
     const usps_real sa = USPS_R(0.05), se = USPS_R(0.005), sl = USPS_R(0.05), gate = USPS_R(16.0);
     const usps_real tmin = USPS_R(0.49), T = USPS_R(1.97), hi = USPS_R(0.005);
+    /* the fixed samples here would soon fail the chi-square gate: an IMU-only sample is timed with its update
+     * accepted (the next propagation then flies on it), as in flight */
+    const usps_real open = USPS_R(1e30);
     usps_quad quad = {USPS_R(0.2), USPS_R(0.016), USPS_R(4.0)};
     usps_rotors rotors;
     usps_swing_ekf ekf;
@@ -164,13 +167,13 @@ static void measure(int controller, int saturation) {
     /* the accelerometer's update leaves the filter waiting for the propagation it drives: each repetition clears
      * that flag (a store), and the correlated propagation is timed from the state it left */
     MEASURE("swing_update_accel", (ekf.correlated = 0,
-                                   usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin)));
+                                   usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, open, tmin)));
     MEASURE("swing_predict_correlated", (ekf.correlated = 1, usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa)));
     /* one IMU sample of the estimator as the issue's [sensors] configure it (IMU and encoder): the propagation and
      * the encoder's update; then on the IMU alone: the accelerometer's update and the propagation it drives */
     MEASURE("swing_estimator", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
                                    usps_swing_ekf_encoder(&ekf, enc, se, gate));
-    MEASURE("swing_estimator_imu_only", usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin) |
+    MEASURE("swing_estimator_imu_only", usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, open, tmin) |
                                             usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa));
     /* a flight controller's tick: swing EKF, observer, the step, the allocation */
     MEASURE("flight_tick", usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
@@ -178,7 +181,7 @@ static void measure(int controller, int saturation) {
                                usps_control_payload(&c.params, &c.gains, &r, x, obs.dhat, &out) |
                                usps_allocate(&quad, out.F, out.tau, &rotors) |
                                usps_observer_predict(&obs, &c.params, payload, x, F));
-    MEASURE("flight_tick_imu_only", usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, gate, tmin) |
+    MEASURE("flight_tick_imu_only", usps_swing_ekf_accel(&ekf, &c.params, fs, x + th, F, sa, open, tmin) |
                                         usps_swing_ekf_predict(&ekf, &c.params, a, adot, hi, sa) |
                                         usps_observer_update(&obs, x + v, h, L) |
                                         usps_control_payload(&c.params, &c.gains, &r, x, obs.dhat, &out) |

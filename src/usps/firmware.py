@@ -166,9 +166,9 @@ def stack_usage(objdir: pathlib.Path) -> dict[str, tuple[int, str]]:
 
 
 # the swing EKF's call chains (entry point, its runtime helpers, its generated kernel): their static frames add up
-SWING_CHAINS = {
-    "usps_swing_ekf_predict": ("usps_swing_ekf_predict", "usps_params_check", "usps_swing_predict",
-                               "usps_swing_predict_correlated"),
+SWING_CHAINS: dict[str, tuple[str | tuple[str, ...], ...]] = {
+    "usps_swing_ekf_predict": ("usps_swing_ekf_predict", "usps_params_check",
+                               ("usps_swing_predict", "usps_swing_predict_correlated")),
     "usps_swing_ekf_encoder": ("usps_swing_ekf_encoder", "swing_ekf_accept", "usps_swing_update_encoder"),
     "usps_swing_ekf_accel": ("usps_swing_ekf_accel", "tension_update", "swing_ekf_accept", "usps_params_check",
                              "usps_swing_update_accel"),
@@ -179,8 +179,12 @@ SWING_CHAINS = {
 
 def swing_stack(su: dict[str, tuple[int, str]]) -> dict[str, int]:
     """Stack of each swing-EKF entry point: the sum of its chain's static frames (-fstack-usage; a helper the
-    compiler inlined has no frame of its own and adds nothing), an upper bound of the deepest path."""
-    return {entry: sum(su[f][0] for f in chain if f in su) for entry, chain in SWING_CHAINS.items()}
+    compiler inlined has no frame of its own and adds nothing; of alternatives, the larger), an upper bound of the
+    deepest path."""
+    def frame(f: str | tuple[str, ...]) -> int:
+        return max(frame(g) for g in f) if isinstance(f, tuple) else su[f][0] if f in su else 0
+
+    return {entry: sum(frame(f) for f in chain) for entry, chain in SWING_CHAINS.items()}
 
 
 def text_size(elf: pathlib.Path) -> int:

@@ -251,7 +251,7 @@ def fig4_section(out: pathlib.Path, progress: Progress | None = None) -> list[st
 
 
 # "Flying on estimates": the swing EKF's runs (issue 26's goals: RMS swing error in degrees, final error in m)
-EKF_RATE, EKF_DT, EKF_SEEDS, WIDE_SEEDS = 200.0, 0.001, 20, 200
+EKF_RATE, EKF_DT, EKF_SEEDS, WIDE_SEEDS = 200.0, 0.001, 20, 1000
 GOAL_RMS = {"IMU + encoder": 0.25, "IMU only": 1.0}
 GOAL_FINAL, GOAL_SWING_REL, GOAL_SWING_ABS = 0.01, 0.10, 0.5
 
@@ -268,7 +268,7 @@ def swing_error_deg(r: Any, after: float = 1.0) -> float:
 
 
 def nees_series(encoder: bool, seeds: int = EKF_SEEDS, duration: float = 10.0) -> tuple[np.ndarray, np.ndarray]:
-    """(NEES, NIS / dof) per IMU sample after 1 s, averaged over the seeds."""
+    """(NEES, NIS / dof) per seed (rows) and IMU sample after 1 s (columns)."""
     nees, nis = [], []
     for seed in range(seeds):
         r = sim.simulate("fig2a", duration=duration, dt=EKF_DT, sample_dt=1.0 / EKF_RATE, control_rate_hz=EKF_RATE,
@@ -281,13 +281,43 @@ def nees_series(encoder: bool, seeds: int = EKF_SEEDS, duration: float = 10.0) -
         late = c["t"] >= 1.0
         nees.append(np.einsum("ni,ni->n", e, np.linalg.solve(P, e[..., None])[..., 0])[late])
         nis.append((c["nis"] / np.maximum(c["nis_dof"], 1))[late])
-    return np.mean(nees, axis=0), np.mean(nis, axis=0)
+    return np.array(nees), np.array(nis)
+
+
+def in_band(nees: np.ndarray) -> float:
+    """Bar-Shalom's test of per-seed NEES rows: the share of samples whose seed average lies inside the two-sided
+    95 % band of chi2(4 n)/n, n the seeds."""
+    from scipy import stats
+
+    n = len(nees)
+    lo, hi = stats.chi2.ppf([0.025, 0.975], 4 * n) / n
+    mean = np.mean(nees, axis=0)
+    return float(np.mean((mean >= lo) & (mean <= hi)))
+
+
+def wide_seeds() -> list[str]:
+    """Consistency over WIDE_SEEDS seeds: the mean NEES with its standard error (from the independent per-seed
+    means), and Bar-Shalom's 20-seed test on each disjoint set of 20."""
+    lines = []
+    for label, encoder in (("IMU + encoder", True), ("IMU only", False)):
+        nees = nees_series(encoder, WIDE_SEEDS)[0]
+        per_seed = nees.mean(axis=1)
+        se = float(np.std(per_seed, ddof=1) / np.sqrt(len(per_seed)))
+        sets = [in_band(nees[k:k + EKF_SEEDS]) for k in range(0, WIDE_SEEDS, EKF_SEEDS)]
+        passed = sum(f >= 0.9 for f in sets)
+        lines.append(f"| {label} | {np.mean(per_seed):.3f} ± {se:.3f} | {np.min(per_seed):.1f} – "
+                     f"{np.max(per_seed):.1f} | {passed} of {len(sets)} | {np.mean(sets):.0%} |")
+    return [f"\nOver seeds 0-{WIDE_SEEDS - 1} of the same 10 s flights: the mean of the independent per-seed mean "
+            f"NEES with its standard error, and Bar-Shalom's test on each disjoint set of {EKF_SEEDS} seeds (0-19, "
+            "the table's, first):\n",
+            "| swing from | mean NEES (for 4) | per-seed means | sets passing (>= 90 % in band) | mean share in "
+            "band |\n|---|---|---|---|---|", *lines,
+            "\nThe IMU-only error decorrelates slowly (the weakly observed pendulum mode): its per-seed means spread "
+            "wide, so some sets of 20 seeds miss the band although the filter is consistent over all of them.\n"]
 
 
 def estimates_section() -> list[str]:
     """fig2a (18) and fig4 flown on the swing EKF (derive/swing.py) against the same flights on the true swing."""
-    from scipy import stats
-
     base = sim.simulate("fig2a", duration=30.0, dt=EKF_DT, control_rate_hz=EKF_RATE)
     target = np.asarray(spec.FIG2_TARGET)
     true_max = float(np.degrees(np.max(np.abs(base.x[:, 3:5]))))
@@ -297,9 +327,8 @@ def estimates_section() -> list[str]:
         r = sim.simulate("fig2a", duration=30.0, dt=EKF_DT, control_rate_hz=EKF_RATE, **_sensing(encoder))
         rms, final = swing_error_deg(r), float(np.linalg.norm(r.x[-1, :3] - target))
         peak = float(np.degrees(np.max(np.abs(r.x[:, 3:5]))))
-        lo, hi = stats.chi2.ppf([0.025, 0.975], 4 * EKF_SEEDS) / EKF_SEEDS
         nees, nis = nees_series(encoder)
-        inside = float(np.mean((nees >= lo) & (nees <= hi)))
+        inside = in_band(nees)
         rows.append(f"| {label} | {rms:.3f} deg | {final:.1e} m | {peak:.3f} deg | {inside:.0%} (mean NEES "
                     f"{np.mean(nees):.2f}, NIS/dof {np.mean(nis):.2f}) |")
         swing_ok = abs(peak - true_max) <= max(GOAL_SWING_REL * true_max, GOAL_SWING_ABS)
@@ -329,11 +358,7 @@ def estimates_section() -> list[str]:
             f"chi2({4 * EKF_SEEDS})/{EKF_SEEDS}.\n",
             "| swing from | RMS swing error | final abs(q - q_d) | max swing | NEES in band |\n|---|---|---|---|---|",
             *rows, "\nGoals:\n", *goals,
-            "\nThe IMU-only estimate's swing-rate error decorrelates slowly: per-seed mean NEES range over a factor "
-            f"4, so a 20-seed band is a noisy test; over {WIDE_SEEDS} seeds the mean NEES is "
-            f"{np.mean(nees_series(False, WIDE_SEEDS)[0]):.2f} IMU-only, "
-            f"{np.mean(nees_series(True, WIDE_SEEDS)[0]):.2f} "
-            "with the encoder, for 4.\n",
+            *wide_seeds(),
             "Fig. 4's flight (its rotors, delay, drag and motion-capture noise) on the EKF: IMU at 500 Hz and an "
             "encoder, against the same flight on the measured swing ([noise] swing 0.005 rad):\n",
             "| controller | status | RMS swing error | MAE after settling (EKF / measured) | max swing (EKF / "
