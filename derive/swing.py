@@ -20,13 +20,13 @@ cell. The filter is built from the model's own rows:
 The specific force in the residual and in the propagation is the same physical sample: the residual update at t_j
 uses sample j, and so does the propagation over [t_j, t_{j+1}]. Its noise d_j is in both: the update's measurement
 noise m_q d_j and the propagation's input error −R d_j. A filter that takes them as independent is overconfident
-(mean NEES 4.17 for 4 over 1 000 seeds in hover, IMU only). So the accelerometer's update estimates d_j with x
-(the state (x, d), d's prior N(0, σ_a² I) independent of x, z = T Rᵀ u(x) + m_q d exactly) and keeps the
-cross-covariance for the propagation that follows, which flies on a − R d̂ and maps the joint covariance through
-its Jacobian in (x, d) (swing_predict_correlated): the Kalman filter for noise shared by a measurement and the
-next propagation (Anderson & Moore 1979, §5.5, in its augmented form), 4.01 on the same seeds. That propagation
-also moves the input with the cable's pull as the swing moves (the pull's rate, by AD), which the maneuver of
-fig2a needs (4.18 without, 4.04 with, 1 000 seeds).
+(IMU only, mean NEES over 1 000 seeds 4.21 for 4 in fig2a, 4.17 hovering). So the accelerometer's update
+estimates d_j with x (the state (x, d), d's prior N(0, σ_a² I) independent of x, z = T Rᵀ u(x) + m_q d exactly)
+and keeps the cross-covariance for the propagation that follows, which flies on a − R d̂ and maps the joint
+covariance through its Jacobian in (x, d) (swing_predict_correlated): the Kalman filter for noise shared by a
+measurement and the next propagation (Anderson & Moore 1979), in its augmented form. That propagation also moves
+the input with the cable's pull as the swing moves (the pull's rate, by AD), which fig2a's maneuver needs: with
+both, 3.99 in fig2a and 3.98 hovering, on the same seeds.
 """
 
 from __future__ import annotations
