@@ -104,14 +104,15 @@ def packed(full: SX) -> SX:
     return ca.vertcat(*[full[i, j] for i, j in spec.SWING_COV_INDEX])
 
 
-def _propagated(state: SX, a: SX, adot: SX, h: SX) -> tuple[SX, SX, SX]:
-    """x + ẋ h + (A ẋ + B ȧ) h²/2 along the swing rows, with A = ∂ẋ/∂x and B = ∂ẋ/∂a by AD at (state, a);
-    returns it, A and B."""
+def _propagated(state: SX, a: SX, adot: SX, h: SX) -> tuple[SX, SX, SX, SX]:
+    """One period h along the swing rows, A = ∂ẋ/∂x and B = ∂ẋ/∂a by AD at (state, a): the mean
+    x + ẋ h + (A ẋ + B ȧ) h²/2, its transition Φ = I + A h + (A h)²/2 to the same order, A h and B h."""
     a_sym = ca.SX.sym("a_at", 3)
     rate_sym = swing_rate(x, a_sym)
     A_sym, B_sym = ca.jacobian(rate_sym, x), ca.jacobian(rate_sym, a_sym)
     rate, A, B = (ca.substitute(ca.substitute(e, a_sym, a), x, state) for e in (rate_sym, A_sym, B_sym))
-    return state + rate * h + (A @ rate + B @ adot) * (h * h / 2), A, B
+    Ah, Bh = A * h, B * h
+    return state + rate * h + (A @ rate + B @ adot) * (h * h / 2), ca.SX.eye(4) + Ah + Ah @ Ah / 2, Ah, Bh
 
 
 def swing_predict() -> Function:
@@ -124,9 +125,7 @@ def swing_predict() -> Function:
     conservative (mean NEES 3.50 for 4 on the open-loop truth of the tests); the noise's own O(h²) term is below
     rounding. Holding a (ȧ = 0) would leave an error the closed loop correlates with the estimate's."""
     a, adot, h, sigma = ca.SX.sym("a", 3), ca.SX.sym("adot", 3), ca.SX.sym("h"), ca.SX.sym("sigma")
-    nxt, A, B = _propagated(x, a, adot, h)
-    Ah, Bh = A * h, B * h
-    Phi = ca.SX.eye(4) + Ah + Ah @ Ah / 2
+    nxt, Phi, _, Bh = _propagated(x, a, adot, h)
     Pn = Phi @ covariance(P) @ Phi.T + sigma * sigma * (Bh @ Bh.T)
     outs = ca.cse([ca.densify(nxt), ca.densify(packed(Pn))])
     return ca.Function("usps_swing_predict", [x, P, a, adot, h, sigma, p], outs,
@@ -140,20 +139,26 @@ def cable_pull(Theta: SX, F: SX) -> SX:
     return T * _converter()(model.cable_direction()) / p[0]
 
 
+# the joint covariance of (x, d) as the C filter stores it: P packed (spec.SWING_COV), cov(x, d) 4×3 row by row,
+# cov(d) the upper triangle of a 3×3 row by row
+_CROSS = [(i, 4 + j) for i in range(4) for j in range(3)]
+_NOISE = [(4 + i, 4 + j) for i in range(3) for j in range(i, 3)]
+
+
 def _joint(Pxx: SX, Pxd: SX, Pdd: SX) -> SX:
-    """The 7×7 covariance of (x, d) of its blocks: Pxx packed (spec.SWING_COV), P_xd 4×3 row by row, P_dd the upper
-    triangle of a 3×3 row by row."""
+    """The symmetric 7×7 covariance of (x, d) of its stored blocks."""
     full = ca.SX(7, 7)
     full[:4, :4] = covariance(Pxx)
-    for i in range(4):
-        for j in range(3):
-            full[i, 4 + j] = full[4 + j, i] = Pxd[3 * i + j]
-    k = 0
-    for i in range(3):
-        for j in range(i, 3):
-            full[4 + i, 4 + j] = full[4 + j, 4 + i] = Pdd[k]
-            k += 1
+    for packed_, index in ((Pxd, _CROSS), (Pdd, _NOISE)):
+        for k, (i, j) in enumerate(index):
+            full[i, j] = full[j, i] = packed_[k]
     return full
+
+
+def _joint_parts(full: SX) -> tuple[SX, SX, SX]:
+    """The stored blocks (P packed, cov(x, d), cov(d)) of a 7×7 covariance of (x, d)."""
+    return (packed(full[:4, :4]), ca.vertcat(*[full[i, j] for i, j in _CROSS]),
+            ca.vertcat(*[full[i, j] for i, j in _NOISE]))
 
 
 def swing_predict_correlated() -> Function:
@@ -171,9 +176,8 @@ def swing_predict_correlated() -> Function:
     R = dynamics.attitude_sx(Theta)["R"]
     a_true = a - R @ d
     pull_rate = ca.jacobian(cable_pull(Theta, F), x) @ swing_rate(x, a_true)
-    nxt, A, B = _propagated(x, a_true, adot + pull_rate, h)
-    Ah, Bh = A * h, B * h
-    J = ca.horzcat(ca.SX.eye(4) + Ah + Ah @ Ah / 2, -(Bh + Ah @ Bh / 2) @ R)
+    nxt, Phi, Ah, Bh = _propagated(x, a_true, adot + pull_rate, h)
+    J = ca.horzcat(Phi, -(Bh + Ah @ Bh / 2) @ R)
     Pn = J @ _joint(P, Pxd, Pdd) @ J.T + sigma_q * sigma_q * (Bh @ Bh.T)
     outs = ca.cse([ca.densify(nxt), ca.densify(packed(Pn))])
     return ca.Function("usps_swing_predict_correlated", [x, P, d, Pxd, Pdd, Theta, F, a, adot, h, sigma_q, p], outs,
@@ -202,7 +206,6 @@ def kalman_update(z: SX, hx: SX, noise_var: SX, state: SX = x, prior: SX | None 
     n = z.shape[0]
     H = ca.jacobian(hx, state)
     y = z - hx
-    swing_only = prior is None
     Pk: SX = covariance(P) if prior is None else prior
     xk, nis = state, ca.SX(0.0)
     for k in range(n):
@@ -213,11 +216,10 @@ def kalman_update(z: SX, hx: SX, noise_var: SX, state: SX = x, prior: SX | None 
         s = h @ b + r
         gain = b / s
         M = Pk - gain @ b.T  # (I − K H_k) P
-        joseph = M - (M @ h.T) @ gain.T + r * (gain @ gain.T)
-        Pk = covariance(packed(joseph)) if swing_only else _symmetric(joseph)
+        Pk = _symmetric(M - (M @ h.T) @ gain.T + r * (gain @ gain.T))
         xk = xk + gain * yk
         nis = nis + yk * yk / s
-    return [xk, packed(Pk) if swing_only else Pk, y, nis]
+    return [xk, packed(Pk) if prior is None else Pk, y, nis]
 
 
 def _attitude_thrust(Theta: SX, F: SX) -> tuple[SX, SX]:
@@ -252,16 +254,12 @@ def swing_update_accel() -> Function:
     d = ca.SX.sym("d", 3)
     R, T = _tension(Theta, F)
     u = _converter()(model.cable_direction())
-    state = ca.vertcat(x, d)
-    prior = ca.SX(7, 7)
-    prior[:4, :4] = covariance(P)
-    for i in range(3):
-        prior[4 + i, 4 + i] = sigma * sigma
+    noise = sigma * sigma * ca.vertcat(1.0, 0.0, 0.0, 1.0, 0.0, 1.0)  # σ² I, independent of x
+    prior = _joint(P, ca.SX.zeros(12), noise)
     xn, Pn, y, nis = (ca.substitute(o, d, ca.SX.zeros(3)) for o in
-                      kalman_update(z, T * (R.T @ u) + p[0] * d, ca.SX(0.0), state, prior))
-    Pxd = ca.vertcat(*[Pn[i, 4 + j] for i in range(4) for j in range(3)])
-    Pdd = ca.vertcat(*[Pn[4 + i, 4 + j] for i in range(3) for j in range(i, 3)])
-    outs = ca.cse([ca.densify(o) for o in (xn[:4], packed(Pn[:4, :4]), y, nis, T, xn[4:], Pxd, Pdd)])
+                      kalman_update(z, T * (R.T @ u) + p[0] * d, ca.SX(0.0), ca.vertcat(x, d), prior))
+    Pxx, Pxd, Pdd = _joint_parts(Pn)
+    outs = ca.cse([ca.densify(o) for o in (xn[:4], Pxx, y, nis, T, xn[4:], Pxd, Pdd)])
     return ca.Function("usps_swing_update_accel", [x, P, z, Theta, F, sigma, p], outs,
                        ["x", "P", "z", "Theta", "F", "sigma", "p"],
                        ["x_next", "P_next", "y", "nis", "T", "d", "Pxd", "Pdd"])

@@ -86,47 +86,48 @@ class SwingEKF(ExtendedKalmanFilter):
 
     def propagate(self, a, adot, h, sigma):
         """One period with the support's acceleration a + adot t; after an accelerometer update, that sample's a
-        less the noise it estimated, its joint covariance mapped through ∂x⁺/∂(x, d)."""
+        less the noise it estimated, moving also with the cable's pull, its joint covariance mapped through
+        ∂x⁺/∂(x, d)."""
+        a, jerk = np.asarray(a, float), np.asarray(adot, float)
         if self.noise is not None:
             d, Pxd, Pdd, Theta, F, sigma_d = self.noise
-            self.noise = None
             R = rotation(Theta)
-            a_true = np.asarray(a, float) - R @ d
-            f = swing_rate(self.x, a_true, self.model)
-            A = jacobian(lambda s: swing_rate(s, a_true, self.model), self.x, 4)
-            B = jacobian(lambda s: swing_rate(self.x, s, self.model), a_true, 4)
+            a = a - R @ d
             # the cable's pull T u / m_q on the support moves with the swing
-            pull = jacobian(lambda s: tension(s, Theta, F, self.model) * cable(s[0], s[1])[0] / self.model[0],
-                            self.x, 3)
-            jerk = np.asarray(adot, float) + pull @ f
-            Ah, Bh = A * h, B * h
-            J = np.hstack([np.eye(4) + Ah + Ah @ Ah / 2, -(Bh + Ah @ Bh / 2) @ R])
-            joint = np.block([[self.P, Pxd], [Pxd.T, Pdd]])
-            self.x = self.x + f * h + (A @ f + B @ jerk) * h * h / 2
-            self.P = J @ joint @ J.T + max(sigma**2 - sigma_d**2, 0.0) * Bh @ Bh.T
-            return
+            dpull = jacobian(lambda s: tension(s, Theta, F, self.model) * cable(s[0], s[1])[0] / self.model[0],
+                             self.x, 3)
+            jerk = jerk + dpull @ swing_rate(self.x, a, self.model)
         f = swing_rate(self.x, a, self.model)
         A = jacobian(lambda s: swing_rate(s, a, self.model), self.x, 4)
-        B = jacobian(lambda s: swing_rate(self.x, s, self.model), np.asarray(a, float), 4)
-        Ah = A * h
+        B = jacobian(lambda s: swing_rate(self.x, s, self.model), a, 4)
+        Ah, Bh = A * h, B * h
         self.F = np.eye(4) + Ah + Ah @ Ah / 2
-        self.Q = sigma**2 * (B * h) @ (B * h).T
-        self._next = self.x + f * h + (A @ f + B @ np.asarray(adot, float)) * h * h / 2
-        self.predict()
+        self._next = self.x + f * h + (A @ f + B @ jerk) * h * h / 2
+        if self.noise is None:
+            self.Q = sigma**2 * Bh @ Bh.T
+            self.predict()
+            return
+        J = np.hstack([self.F, -(Bh + Ah @ Bh / 2) @ R])
+        self.x = self._next
+        self.P = J @ np.block([[self.P, Pxd], [Pxd.T, Pdd]]) @ J.T + max(sigma**2 - sigma_d**2, 0.0) * Bh @ Bh.T
+        self.noise = None
 
     def predict_x(self, u=0):
         self.x = self._next
 
-    def _gated_update(self, z, hx, R, gate, taut=True):
-        trial = copy.deepcopy(self)
-        H = jacobian(hx, self.x, len(z))
+    def _gated_update(self, z, hx, R, gate, taut=True, trial=None):
+        """filterpy's update of trial (default: a copy of this filter; its first four states are the swing), kept
+        unless the gate refuses it; returns whether it was kept and trial."""
+        trial = copy.deepcopy(self) if trial is None else trial
+        H = jacobian(hx, trial.x, len(z))
         trial.update(np.asarray(z, float), lambda s: H, hx, R=R)
         y = np.asarray(trial.y, float).ravel()
         nis = float(y @ trial.SI @ y)
         refused = not taut or not nis <= gate
         if not refused:
-            self.x, self.P = trial.x, trial.P
+            self.x, self.P = trial.x[:4], trial.P[:4, :4]
         self.last = (np.concatenate([y, np.zeros(3 - y.size)]), nis, y.size, int(refused))
+        return not refused, trial
 
     def encoder(self, z, sigma, gate):
         self._gated_update(z, lambda s: s[:2], np.eye(2) * sigma**2, gate)
@@ -139,19 +140,11 @@ class SwingEKF(ExtendedKalmanFilter):
         joint = ExtendedKalmanFilter(dim_x=7, dim_z=3)
         joint.x = np.concatenate([self.x, np.zeros(3)])
         joint.P = np.block([[self.P, np.zeros((4, 3))], [np.zeros((3, 4)), sigma**2 * np.eye(3)]])
-
-        def hx(s):
-            return accel_residual(s[:4], Theta, F, self.model) + self.model[0] * s[4:]
-
-        H = jacobian(hx, joint.x, 3)
-        joint.update(z, lambda s: H, hx, R=np.zeros((3, 3)))
-        y = np.asarray(joint.y, float).ravel()
-        nis = float(y @ joint.SI @ y)
-        refused = not taut or not nis <= gate
-        if not refused:
-            self.x, self.P = joint.x[:4], joint.P[:4, :4]
+        kept, joint = self._gated_update(
+            z, lambda s: accel_residual(s[:4], Theta, F, self.model) + self.model[0] * s[4:], np.zeros((3, 3)),
+            gate, taut, joint)
+        if kept:
             self.noise = (joint.x[4:], joint.P[:4, 4:], joint.P[4:, 4:], np.asarray(Theta, float), F, sigma)
-        self.last = (y, nis, 3, int(refused))
 
     def load_cell(self, z, Theta, F, sigma, gate):
         self._gated_update([z], lambda s: np.array([tension(s, Theta, F, self.model)]), np.eye(1) * sigma**2, gate)
@@ -197,4 +190,3 @@ def coupled_flight(P, duration, dt, thrust, attitude, x0):
         k4 = rate(t + dt, x + dt * k3)
         x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return np.arange(n + 1) * dt, xs, qdds, Ts
-

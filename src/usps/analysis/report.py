@@ -295,12 +295,11 @@ def in_band(nees: np.ndarray) -> float:
     return float(np.mean((mean >= lo) & (mean <= hi)))
 
 
-def wide_seeds() -> list[str]:
-    """Consistency over WIDE_SEEDS seeds: the mean NEES with its standard error (from the independent per-seed
-    means), and Bar-Shalom's 20-seed test on each disjoint set of 20."""
+def wide_seeds(runs: dict[str, np.ndarray]) -> list[str]:
+    """Consistency over the WIDE_SEEDS seeds of each label's per-seed NEES rows: the mean NEES with its standard
+    error (from the independent per-seed means), and Bar-Shalom's test on each disjoint set of EKF_SEEDS."""
     lines = []
-    for label, encoder in (("IMU + encoder", True), ("IMU only", False)):
-        nees = nees_series(encoder, WIDE_SEEDS)[0]
+    for label, nees in runs.items():
         per_seed = nees.mean(axis=1)
         se = float(np.std(per_seed, ddof=1) / np.sqrt(len(per_seed)))
         sets = [in_band(nees[k:k + EKF_SEEDS]) for k in range(0, WIDE_SEEDS, EKF_SEEDS)]
@@ -322,12 +321,13 @@ def estimates_section() -> list[str]:
     target = np.asarray(spec.FIG2_TARGET)
     true_max = float(np.degrees(np.max(np.abs(base.x[:, 3:5]))))
     rows = [f"| true swing | - | {np.linalg.norm(base.x[-1, :3] - target):.1e} m | {true_max:.3f} deg | - |"]
-    goals = []
+    goals, runs = [], {}
     for label, encoder in (("IMU + encoder", True), ("IMU only", False)):
         r = sim.simulate("fig2a", duration=30.0, dt=EKF_DT, control_rate_hz=EKF_RATE, **_sensing(encoder))
         rms, final = swing_error_deg(r), float(np.linalg.norm(r.x[-1, :3] - target))
         peak = float(np.degrees(np.max(np.abs(r.x[:, 3:5]))))
-        nees, nis = nees_series(encoder)
+        runs[label], nis_all = nees_series(encoder, WIDE_SEEDS)  # the table's 20 seeds first
+        nees, nis = runs[label][:EKF_SEEDS], nis_all[:EKF_SEEDS]
         inside = in_band(nees)
         rows.append(f"| {label} | {rms:.3f} deg | {final:.1e} m | {peak:.3f} deg | {inside:.0%} (mean NEES "
                     f"{np.mean(nees):.2f}, NIS/dof {np.mean(nis):.2f}) |")
@@ -358,7 +358,7 @@ def estimates_section() -> list[str]:
             f"chi2({4 * EKF_SEEDS})/{EKF_SEEDS}.\n",
             "| swing from | RMS swing error | final abs(q - q_d) | max swing | NEES in band |\n|---|---|---|---|---|",
             *rows, "\nGoals:\n", *goals,
-            *wide_seeds(),
+            *wide_seeds(runs),
             "Fig. 4's flight (its rotors, delay, drag and motion-capture noise) on the EKF: IMU at 500 Hz and an "
             "encoder, against the same flight on the measured swing ([noise] swing 0.005 rad):\n",
             "| controller | status | RMS swing error | MAE after settling (EKF / measured) | max swing (EKF / "
