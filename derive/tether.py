@@ -28,6 +28,7 @@ import sympy as sp
 from derive import aero, dynamics, model
 from derive.codegen import SympyToCasadi, documented
 from derive.types import SX, Function, Sym
+from usps import spec
 
 r = sp.Matrix(sp.symbols("rx ry rz", real=True))  # (p − q)/l: unit when taut
 rdot = sp.Matrix(sp.symbols("drx dry drz", real=True))
@@ -203,6 +204,29 @@ def chart() -> list[Function]:
     return [forward, inverse]
 
 
+def _logged(plant: Function, tension: Function, direction: Function, name: str) -> Function:
+    """plant's ẋ with its tension at the thrust F R e_z and the cable direction of the same state, the three kernels
+    composed as SX so that one kernel evaluates them with one set of sines, cosines and M⁻¹."""
+    ins = {plant.name_in(k): plant.sx_in(k) for k in range(plant.n_in())}
+    x, blocks = ins["x"], spec.PAYLOAD
+    force = ins["F"] * dynamics.thrust_vector()(x[blocks["Theta"]])  # the plant's own product: M⁻¹ is shared
+    given = {"xi1": x[blocks["xi1"]], "xi2": x[blocks["xi2"]], "F": force}
+    T = tension(*(given.get(tension.name_in(k), ins.get(tension.name_in(k))) for k in range(tension.n_in())))
+    gamma = ca.vertcat(x[blocks["xi1"]][3:5], x[blocks["xi2"]][3:5])
+    return dynamics._function(name, list(ins.values()), list(ins), [plant(*ins.values()), T, direction(gamma)],
+                              ["xdot", "T", "n"])
+
+
+def logged_plants() -> list[Function]:
+    """usps_plant_payload(_aero) with what the simulator logs at an accepted state (its first RK4 stage): the
+    tension T of usps_tension(_aero) at the thrust F R e_z and n = (r, ṙ) of usps_tether_direction, at about the
+    cost of the plant alone. The same SX: bit for bit the separate kernels where every product is rounded (double;
+    single without fma); with fma they fuse other products and agree to rounding (tests/test_dynamics_c.py)."""
+    direction = chart()[0]
+    return [_logged(dynamics.payload_plant(), dynamics.tether_tension(), direction, "usps_plant_payload_logged"),
+            _logged(aero.payload_plant(), aero.tether_tension(), direction, "usps_plant_payload_aero_logged")]
+
+
 def functions() -> list[tuple[Function, str]]:
     """[(function, doc)] of every generated entry point of this module."""
-    return documented(s2_plant, retaut, chart)
+    return documented(s2_plant, retaut, chart, logged_plants)

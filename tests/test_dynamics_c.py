@@ -171,3 +171,110 @@ def test_hover_linearisation_function(libs):
     A_num = np.column_stack([(rhs(x0 + h * e, u0) - rhs(x0 - h * e, u0)) / (2 * h) for e in np.eye(10)])
     B_num = np.column_stack([(rhs(x0, u0 + h * e) - rhs(x0, u0 - h * e)) / (2 * h) for e in np.eye(3)])
     assert np.allclose(A, A_num, atol=1e-7) and np.allclose(B, B_num, atol=1e-7)
+
+
+@pytest.mark.parametrize("precision", ["double", "single"])
+@pytest.mark.parametrize("aero", [False, True])
+def test_the_logged_plants_are_the_separate_kernels_bit_for_bit(libs, precision, aero):
+    """usps_plant_payload(_aero)_logged, the simulator's first stage, gives exactly what the plant, usps_tension(_aero)
+    at F R e_z (R e_z from usps_thrust_vector, times F in C as the simulator did) and usps_tether_direction give."""
+    L = libs[precision == "single"]
+    rng = np.random.default_rng(7)
+    suffix = "_aero" if aero else ""
+    for xi1, xi2, _, p in random_states(200, seed=3):
+        x = np.concatenate([xi1, xi2, rng.uniform(-0.6, 0.6, 3), rng.uniform(-2, 2, 3)])
+        F, tau, d, J = rng.uniform(0, 30), rng.uniform(-0.1, 0.1, 3), rng.uniform(-1, 1, 3), rng.uniform(0.005, 0.05, 3)
+        air = [rng.uniform(-5, 5, 3), rng.uniform(0, 0.3, 2)] if aero else []
+        xdot, T, n = L(f"usps_plant_payload{suffix}_logged", x, F, tau, d, *air, p, J)
+        real = np.dtype(L.L.dtype).type
+        force = L("usps_thrust_vector", x[10:13])[0].astype(real) * real(F)
+        assert np.array_equal(xdot, L(f"usps_plant_payload{suffix}", x, F, tau, d, *air, p, J)[0])
+        assert np.array_equal(T, L(f"usps_tension{suffix}", x[:5], x[5:10], force, *air, p)[0])
+        assert np.array_equal(n, L("usps_tether_direction", x[[3, 4, 8, 9]])[0])
+
+
+LOGGED_PROGRAM = r"""
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include "usps_dynamics.h"
+
+static double worst = 0; /* |a - b| / max(|b|, 1), the largest */
+static void compare(const usps_real* a, const usps_real* b, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    double e = fabs((double)a[i] - (double)b[i]) / fmax(fabs((double)b[i]), 1.0);
+    if (e > worst) worst = e;
+  }
+}
+
+static unsigned long long lcg = 88172645463325252ull;
+static usps_real uniform(usps_real lo, usps_real hi) {
+  lcg = lcg * 6364136223846793005ull + 1442695040888963407ull;
+  return lo + (hi - lo) * (usps_real)((double)(lcg >> 11) / 9007199254740992.0);
+}
+
+int main(void) {
+  int differ = 0, k, i, aero;
+  for (k = 0; k < 400; ++k) {
+    usps_real x[16], F = uniform(0, 30), tau[3], d[3], p[4], J[3], wind[3], air[2], rez[3], force[3];
+    usps_real xdot[16], xdot1[16], T, T1, n[6], n1[6], g[4];
+    aero = k % 2;
+    for (i = 0; i < 16; ++i) x[i] = uniform(-1, 1);
+    for (i = 0; i < 3; ++i) {
+      tau[i] = uniform(-0.1f, 0.1f); d[i] = uniform(-1, 1); J[i] = uniform(0.005f, 0.05f); wind[i] = uniform(-5, 5);
+    }
+    air[0] = uniform(0, 0.3f); air[1] = uniform(0, 0.3f);
+    p[0] = uniform(0.3f, 3); p[1] = uniform(0.05f, 2); p[2] = uniform(0.2f, 3); p[3] = uniform(1, 10);
+    {
+      const usps_real* a[8] = {x, &F, tau, d, aero ? wind : p, aero ? air : J, p, J};
+      usps_real* r[3] = {xdot, &T, n};
+      usps_real* r1[1] = {xdot1};
+      const usps_real* at[1] = {x + 10};
+      usps_real* rt[1] = {rez};
+      const usps_real* ax[6] = {x, x + 5, force, aero ? wind : p, air, p};
+      usps_real* rx[1] = {&T1};
+      const usps_real* ag[1] = {g};
+      usps_real* rg[1] = {n1};
+      (aero ? usps_plant_payload_aero_logged : usps_plant_payload_logged)(a, r, 0, 0, 0);
+      (aero ? usps_plant_payload_aero : usps_plant_payload)(a, r1, 0, 0, 0);
+      usps_thrust_vector(at, rt, 0, 0, 0);
+      for (i = 0; i < 3; ++i) force[i] = rez[i] * F;
+      (aero ? usps_tension_aero : usps_tension)(ax, rx, 0, 0, 0);
+      g[0] = x[3]; g[1] = x[4]; g[2] = x[8]; g[3] = x[9];
+      usps_tether_direction(ag, rg, 0, 0, 0);
+      differ += memcmp(xdot, xdot1, sizeof xdot) != 0 || memcmp(&T, &T1, sizeof T) != 0;
+      compare(xdot, xdot1, 16);
+      compare(&T, &T1, 1);
+      if (memcmp(n, n1, sizeof n) != 0) return 1;
+    }
+  }
+  printf("%d %.3g\n", differ, worst);
+  return 0;
+}
+"""
+
+
+@pytest.mark.toolchain
+def test_the_logged_plants_agree_with_the_separate_kernels_in_single_precision_with_fma(tmp_path):
+    """On the Cortex-M4F's arithmetic (single precision, hardware fma, built on the host) the fused kernel fuses
+    other products into fmas than the separate ones (a product the tension shares is rounded once, not fused), so
+    its x' and T differ from theirs by rounding: within SINGLE_BOUND, the bound each single-precision kernel keeps
+    to the exact value; n is the same kernel's and equal."""
+    import subprocess
+
+    from tests.cbuild import GENERATED, STRICT
+
+    src, exe = tmp_path / "logged.c", tmp_path / "logged"
+    src.write_text(LOGGED_PROGRAM)
+    sources = [str(GENERATED / f"{name}.c") for name in (
+        "usps_plant_payload_logged", "usps_plant_payload_aero_logged", "usps_plant_payload", "usps_plant_payload_aero",
+        "usps_thrust_vector", "usps_tension", "usps_tension_aero", "usps_tether_direction", "usps_math")]
+    build = subprocess.run(["gcc", *STRICT, "-Wno-missing-prototypes", "-O2", "-mfma", "-DUSPS_SINGLE_PRECISION",
+                            f"-I{GENERATED}", str(src), *sources, "-lm", "-o", str(exe)], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr[-3000:]
+    run = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert run.returncode == 0, "the cable direction n differs from usps_tether_direction's"
+    differ, worst = run.stdout.split()
+    assert int(differ) > 0  # the fma path was taken: with it the roundings differ (without: test above, equal)
+    assert float(worst) <= SINGLE_BOUND, f"worst relative difference {worst}"

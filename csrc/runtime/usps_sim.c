@@ -7,14 +7,12 @@
 
 #include <stddef.h>
 
-#define USPS_MAX_STATE (USPS_N_PAYLOAD_STATE + USPS_N_CHIBAR)
-
-typedef struct {
-  usps_real max_swing;
-  usps_real min_tension;
-  usps_real t_settle;
-  usps_real settle_tol;
-} run_stats;
+/* The run's types (usps_run.h: the caller holds a run, so its layout is in the header), by their short names. */
+typedef usps_run_stats run_stats;
+typedef usps_gust gust;
+typedef usps_run_command command;
+typedef usps_flight_loop flight_loop;
+typedef usps_sim_state run_state;
 
 int usps_sim_state_size(int controller) {
   int has_payload = usps_controller_has_payload(controller);
@@ -285,8 +283,6 @@ static int observe(const usps_sim_config* cfg, int has_payload, usps_real t, con
 
 /* --- the flight-like loop ------------------------------------------------------------------------------ */
 
-#define USPS_N_TETHER 6 /* tether.model = s2: r = (p - q)/l and r' after the rotors */
-#define USPS_MAX_EXT (USPS_MAX_STATE + USPS_N_ROTORS + USPS_N_TETHER)
 /* |r|^2 - 1 a slack cable may reach by rounding alone, not yet taut */
 #define USPS_TETHER_ROUNDING (sizeof(usps_real) < sizeof(double) ? USPS_R(1e-6) : USPS_R(1e-12))
 
@@ -337,15 +333,6 @@ static void gaussians(const uint64_t* key, int channel, uint64_t index, int bloc
     z[i + 1] = radius * usps_sin(USPS_R(6.283185307179586) * u2);
   }
 }
-
-/* Dryden gusts (derive/wind.py): along the mean wind (first order), across it and vertical (second order). */
-typedef struct {
-  usps_real a1, s1;                  /* along: x' = a1 x + s1 n */
-  usps_real Phi[2][4], L[2][3], c[2][2]; /* across [0], vertical [1]: x' = Phi x + L n, y = c . x */
-  usps_real sigma[3];                /* along, across, vertical (m/s) */
-  usps_real along[2];                /* the horizontal along-wind unit vector */
-  usps_real xu, x[2][2];
-} gust;
 
 /* Lower Cholesky factor (l11, l21, l22) of a 2x2 covariance stored column-major. */
 static void cholesky2(const usps_real* Q, usps_real* L) {
@@ -426,37 +413,6 @@ static void gust_wind(const gust* g, const usps_real* mean, usps_real* w) {
   w[1] = mean[1] + u * g->along[1] + v * g->along[0];
   w[2] = mean[2] + up;
 }
-
-/* One command of the loop: the controller's outputs and the wrench it hands to the actuators. */
-typedef struct {
-  usps_control c;
-  usps_real F, tau[3];  /* after thrust_max / torque_max */
-  usps_rotors rotors;   /* its allocation (actuators on) */
-} command;
-
-typedef struct {
-  const usps_sim_config* cfg;
-  usps_real pv[USPS_N_PARAMS], wind[3];
-  uint64_t noise_key[2], wind_key[2], sensor_key[2];
-  int has_payload, n_plant, n_x, n_ext, ticks, lag, noisy, turbulent, dragged;
-  int imu_steps;       /* integration steps per sensor sample (0: no sensors) */
-  int gyro_sampled;    /* 1 once gyro holds a sample: the controller's body rate at a tick */
-  usps_real gyro[3];
-  int applied; /* the queue slot of the command the plant gets now (an index: the loop holds no pointer into itself,
-                  so a run's state can be copied: usps_sim_start) */
-  int depth;   /* the queue's slots in use: delay_periods + 1 */
-  usps_real measured[USPS_N_PAYLOAD_STATE];
-  gust g;
-  usps_flight_controller fc;  /* the estimators and the disturbance the controller is told */
-  int s2;          /* tether.model = s2: r, r' at x[tail] (the gamma slots follow them: tether_chart) */
-  int hybrid;      /* tether.slack = hybrid */
-  int taut;        /* the cable holds (always, but in a hybrid run's slack phases) */
-  int tail;        /* where r starts in the extended state */
-  int n_events;    /* the hybrid tether's events so far, the first event_capacity of them written to events */
-  int event_capacity;
-  usps_tether_event* events;
-  command queue[USPS_MAX_DELAY + 1]; /* ring of the commands in flight; last: a stepped run copies its used slots */
-} flight_loop;
 
 static void flight_controller_reset(const usps_sim_config* cfg, usps_flight_controller* fc);
 
@@ -915,53 +871,34 @@ static int begin_step(flight_loop* lp, int step, usps_real t, usps_real* x) {
 
 /* --- the tether: the paper's angles, or the cable on S^2 with a hybrid slack (derive/tether.py) ---------------- */
 
-/* x' of the angle plants (2), with their drag when it is on. */
-static void angle_plant(const flight_loop* lp, const usps_real* x, usps_real F, const usps_real* tau, usps_real* xdot) {
+/* x' of the angle plants (2), with their drag when it is on; with a payload and T != NULL also the tension at the
+ * thrust F R e_z and the cable direction n = (r, r') of the same state, for the log: the logged kernels give the
+ * three for about the cost of one (derive/tether.py: logged_plants). */
+static void angle_plant(const flight_loop* lp, const usps_real* x, usps_real F, const usps_real* tau, usps_real* xdot,
+                        usps_real* T, usps_real* n) {
   const usps_sim_config* cfg = lp->cfg;
   const usps_real* arg[8];
-  usps_real* res[1];
+  usps_real* res[3];
+  int logged = lp->has_payload && T != NULL;
   arg[0] = x;
   arg[1] = &F;
   arg[2] = tau;
   arg[3] = cfg->d;
   res[0] = xdot;
+  res[1] = T;
+  res[2] = n;
   if (lp->dragged) {
     arg[4] = lp->wind;
     arg[5] = cfg->flight.drag;
     arg[6] = lp->pv;
     arg[7] = cfg->params.J;
-    usps_call(lp->has_payload ? usps_plant_payload_aero : usps_plant_uav_aero, arg, res);
+    usps_call(!lp->has_payload ? usps_plant_uav_aero
+                               : logged ? usps_plant_payload_aero_logged : usps_plant_payload_aero, arg, res);
   } else {
     arg[4] = lp->pv;
     arg[5] = cfg->params.J;
-    usps_call(lp->has_payload ? usps_plant_payload : usps_plant_uav, arg, res);
+    usps_call(!lp->has_payload ? usps_plant_uav : logged ? usps_plant_payload_logged : usps_plant_payload, arg, res);
   }
-}
-
-/* The tension of the angle model at thrust F along the plant's R e_z. */
-static usps_real angle_tension(const flight_loop* lp, const usps_real* x, usps_real F) {
-  const usps_real* arg[6];
-  usps_real* res[1];
-  usps_real force[3], T;
-  int i;
-  arg[0] = x + USPS_P_PHI;
-  res[0] = force;
-  usps_call(usps_thrust_vector, arg, res);
-  for (i = 0; i < 3; ++i) force[i] *= F;
-  arg[0] = x;
-  arg[1] = x + USPS_P_VQX;
-  arg[2] = force;
-  res[0] = &T;
-  if (lp->dragged) {
-    arg[3] = lp->wind;
-    arg[4] = lp->cfg->flight.drag;
-    arg[5] = lp->pv;
-    usps_call(usps_tension_aero, arg, res);
-  } else {
-    arg[3] = lp->pv;
-    usps_call(usps_tension, arg, res);
-  }
-  return T;
 }
 
 /* The S^2 kernels' state (q, r, q', r', Theta, omega) of the extended state: the plant's slots and r, r' at tail. */
@@ -1068,16 +1005,13 @@ static void direction_of_angles(const usps_real* x, usps_real* n) {
   usps_call(usps_tether_direction, arg, res);
 }
 
-/* The log's payload columns: p, p' and the cable's unit direction. */
-static void payload_log(const flight_loop* lp, const usps_real* x, usps_real* log) {
-  usps_real n[6];
+/* The log's payload columns: p, p' and the cable's unit direction (of the angles: n, from their logged plant). */
+static void payload_log(const flight_loop* lp, const usps_real* x, usps_real* n, usps_real* log) {
   usps_real len = USPS_R(1.0);
   int i;
   if (lp->s2) {
     len = tether_direction(x + lp->tail, x + lp->tail + 3, n);
     for (i = 0; i < 3; ++i) n[3 + i] = x[lp->tail + 3 + i]; /* r' itself: p' = q' + l r' */
-  } else {
-    direction_of_angles(x, n);
   }
   for (i = 0; i < 3; ++i) {
     log[USPS_LOG_N + i] = n[i];
@@ -1108,7 +1042,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
   const command* cmd = &lp->queue[lp->applied];
   const usps_real* dchibar = zero;
   usps_real rate[3];
-  usps_real F, tau[3], thrust[USPS_N_ROTORS] = {USPS_R(0.0)}, T_s2 = USPS_R(0.0), xs[USPS_MAX_EXT];
+  usps_real F, tau[3], thrust[USPS_N_ROTORS] = {USPS_R(0.0)}, T = USPS_R(0.0), n[6], xs[USPS_MAX_EXT];
   int i, status;
   for (i = 0; i < lp->n_ext; ++i) {
     if (!usps_isfinite(x[i])) return USPS_E_NONFINITE;
@@ -1139,10 +1073,10 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     if (status != USPS_OK) return status;
   }
   if (lp->s2) {
-    status = s2_plant(lp, x, F, tau, xdot, &T_s2);
+    status = s2_plant(lp, x, F, tau, xdot, &T);
     if (status != USPS_OK) return status;
   } else {
-    angle_plant(lp, x, F, tau, xdot);
+    angle_plant(lp, x, F, tau, xdot, log != NULL ? &T : NULL, n);
   }
   for (i = 0; i < 3; ++i) xdot[lp->n_plant + i] = dchibar[i];
   for (i = 0; i < lp->n_ext; ++i) {
@@ -1181,11 +1115,9 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     }
     log[USPS_LOG_TAUT] = lp->has_payload ? (usps_real)lp->taut : USPS_R(0.0);
     log[USPS_LOG_TETHER_EVENTS] = (usps_real)lp->n_events;
-    if (lp->has_payload) payload_log(lp, x, log);
-    if (lp->s2) {
-      log[USPS_LOG_TENSION] = T_s2;
-    } else if (lp->has_payload) {
-      log[USPS_LOG_TENSION] = angle_tension(lp, x, F);
+    if (lp->has_payload) {
+      payload_log(lp, x, n, log);
+      log[USPS_LOG_TENSION] = T;
     }
   }
   return USPS_OK;
@@ -1193,17 +1125,6 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
 
 /* The one RK4 driver: the paper's ideal loop is this loop with every part of the flight-like loop off. */
 static void stats_init(run_stats* st, usps_real settle_tol);
-
-/* A run in progress: the loop, the extended state and its first RK4 stage, the statistics. */
-typedef struct {
-  usps_real xe[USPS_MAX_EXT], k1[USPS_MAX_EXT], xt[USPS_MAX_EXT], aux[USPS_N_LOG]; /* xt: a step's stage state */
-  usps_real dt;
-  int step;
-  int status;  /* the status that ended a stepped run (usps_sim_advance), USPS_OK while it goes on */
-  int pending; /* k1 and the command's columns of aux wait for the tick's command (usps_env_step) */
-  run_stats st;
-  flight_loop lp; /* last, its queue last: the part of the queue a run's delay leaves unused is never copied */
-} run_state;
 
 static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1, usps_real* aux);
 
@@ -1460,23 +1381,14 @@ static int integrate(const usps_sim_config* cfg, uint64_t stream, usps_real* x, 
 
 /* --- a run stepped by its caller (usps_sim.h: usps_sim_start, usps_sim_advance) --------------------------- */
 
-typedef char usps_sim_state_fits[sizeof(run_state) <= sizeof(usps_sim_state) ? 1 : -1];
+/* A run usps_sim_start began (a zeroed usps_sim_state is none). Callers step their runs where they are. */
+static int run_started(const run_state* r) {
+  return r->lp.cfg != NULL && r->lp.depth >= 1 && r->lp.depth <= USPS_MAX_DELAY + 1;
+}
 
-/* A stepped run lives in the caller's usps_sim_state, whose storage is not a run_state (reading it as one would break
- * C's aliasing rules): it is copied in and out, the queue's slots the run's delay does not use left out. */
+/* The bytes of a run in use: the queue's slots past its delay's are never read. */
 static size_t run_size(int depth) {
   return offsetof(run_state, lp.queue) + (size_t)depth * sizeof(command);
-}
-
-static int run_load(run_state* r, const usps_sim_state* s) {
-  memcpy(r, s, run_size(0));
-  if (r->lp.cfg == NULL || r->lp.depth < 1 || r->lp.depth > USPS_MAX_DELAY + 1) return USPS_E_CONFIG; /* not started */
-  memcpy(r->lp.queue, (const unsigned char*)s + run_size(0), run_size(r->lp.depth) - run_size(0));
-  return USPS_OK;
-}
-
-static void run_store(usps_sim_state* s, const run_state* r) {
-  memcpy(s, r, run_size(r->lp.depth));
 }
 
 int usps_sim_start(usps_sim_state* s, const usps_sim_config* cfg, const usps_real* x0, usps_real dt) {
@@ -1486,24 +1398,22 @@ int usps_sim_start(usps_sim_state* s, const usps_sim_config* cfg, const usps_rea
   if (usps_sim_state_size(cfg->gains.controller) < 0) return USPS_E_CONFIG;
   stats_init(&r.st, USPS_R(0.0));
   status = run_start(&r, cfg, cfg->flight.stream, x0, dt, NULL, 0);
-  if (status != USPS_OK) return status;
-  run_store(s, &r);
+  if (status != USPS_OK) return status; /* s is left as it was */
+  memcpy(s, &r, run_size(r.lp.depth));
   return USPS_OK;
 }
 
-int usps_sim_advance(usps_sim_state* s, int n_steps, usps_real* x, usps_real* aux, usps_real* t) {
-  run_state r;
+int usps_sim_advance(usps_sim_state* r, int n_steps, usps_real* x, usps_real* aux, usps_real* t) {
   int i, k;
-  if (s == NULL) return USPS_E_NULL;
+  if (r == NULL) return USPS_E_NULL;
   if (n_steps < 0) return USPS_E_CONFIG;
-  if (run_load(&r, s) != USPS_OK) return USPS_E_CONFIG; /* never started */
-  r.status = run_settle_pending(&r);
-  for (k = 0; k < n_steps && r.status == USPS_OK; ++k) r.status = run_step(&r, 0);
-  run_store(s, &r);
-  if (x != NULL) for (i = 0; i < r.lp.n_x; ++i) x[i] = r.xe[i];
-  if (aux != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux[i] = r.aux[i];
-  if (t != NULL) *t = (usps_real)r.step * r.dt;
-  return r.status;
+  if (!run_started(r)) return USPS_E_CONFIG;
+  r->status = run_settle_pending(r);
+  for (k = 0; k < n_steps && r->status == USPS_OK; ++k) r->status = run_step(r, 0);
+  if (x != NULL) for (i = 0; i < r->lp.n_x; ++i) x[i] = r->xe[i];
+  if (aux != NULL) for (i = 0; i < USPS_N_LOG; ++i) aux[i] = r->aux[i];
+  if (t != NULL) *t = (usps_real)r->step * r->dt;
+  return r->status;
 }
 
 /* The command of the run's current control tick replaced before it acts (usps_sim.h). */
@@ -1552,10 +1462,11 @@ int usps_sim_command(usps_sim_state* s, int mode, const usps_real* u) {
   run_state r;
   int status;
   if (s == NULL || u == NULL) return USPS_E_NULL;
-  if (run_load(&r, s) != USPS_OK) return USPS_E_CONFIG;
-  if (r.status != USPS_OK) return r.status;
+  if (!run_started(s)) return USPS_E_CONFIG;
+  if (s->status != USPS_OK) return s->status;
+  memcpy(&r, s, run_size(s->lp.depth)); /* a refused command leaves the run as it was */
   status = run_command(&r, mode, u);
-  if (status == USPS_OK) run_store(s, &r);
+  if (status == USPS_OK) memcpy(s, &r, run_size(r.lp.depth));
   return status;
 }
 
@@ -1607,16 +1518,14 @@ static usps_real env_reward(const run_state* r, const usps_env* e, const usps_re
          e->weights[2] * swing - e->weights[3] * effort;
 }
 
-int usps_env_observe(const usps_sim_state* s, float* obs, int n_obs) {
-  run_state r;
-  if (s == NULL || obs == NULL) return USPS_E_NULL;
-  if (run_load(&r, s) != USPS_OK || r.lp.n_plant + 6 != n_obs) return USPS_E_CONFIG;
-  return env_observe(&r, obs);
+int usps_env_observe(const usps_sim_state* r, float* obs, int n_obs) {
+  if (r == NULL || obs == NULL) return USPS_E_NULL;
+  if (!run_started(r) || r->lp.n_plant + 6 != n_obs) return USPS_E_CONFIG;
+  return env_observe(r, obs);
 }
 
 int usps_env_step(usps_sim_state* s, int n, const usps_env* e, const usps_real* action, float* obs, int n_obs,
                   usps_real* reward, int* status, int* truncated, usps_real* t) {
-  run_state r;
   usps_real a[4], u[4];
   int i, j, k;
   if (s == NULL || e == NULL || action == NULL || obs == NULL || reward == NULL || status == NULL ||
@@ -1625,8 +1534,9 @@ int usps_env_step(usps_sim_state* s, int n, const usps_env* e, const usps_real* 
   }
   if (n < 0 || e->ticks < 1 || !(e->duration > 0)) return USPS_E_CONFIG;
   for (j = 0; j < n; ++j) {
+    run_state* r = &s[j];
     if (status[j] < 0) continue; /* the caller's: leave this run alone */
-    if (run_load(&r, &s[j]) != USPS_OK || r.lp.n_plant + 6 != n_obs) {
+    if (!run_started(r) || r->lp.n_plant + 6 != n_obs) {
       status[j] = USPS_E_CONFIG;
       continue;
     }
@@ -1635,19 +1545,18 @@ int usps_env_step(usps_sim_state* s, int n, const usps_env* e, const usps_real* 
       a[i] = v < USPS_R(-1.0) ? USPS_R(-1.0) : v > USPS_R(1.0) ? USPS_R(1.0) : v; /* NaN stays NaN: refused */
       u[i] = a[i] * e->scale[i] + e->offset[i];
     }
-    if (r.status == USPS_OK) {
-      int refused = run_command(&r, e->mode, u);
-      if (refused != USPS_OK) r.status = refused;
+    if (r->status == USPS_OK) {
+      int refused = run_command(r, e->mode, u);
+      if (refused != USPS_OK) r->status = refused;
     }
     /* the tension is the action's: the tick's own command never acts */
-    if (r.status == USPS_OK) r.status = observe_tension(r.lp.cfg, r.lp.has_payload, r.aux, &r.st);
-    for (k = 0; k < e->ticks && r.status == USPS_OK; ++k) r.status = run_step(&r, k + 1 == e->ticks);
-    run_store(&s[j], &r);
-    if (env_observe(&r, obs + (size_t)j * (size_t)n_obs) != USPS_OK && r.status == USPS_OK) r.status = USPS_E_CONFIG;
-    reward[j] = env_reward(&r, e, a);
-    status[j] = r.status;
-    truncated[j] = r.status == USPS_OK && (usps_real)r.step * r.dt >= e->duration - USPS_R(0.5) * e->period;
-    if (t != NULL) t[j] = (usps_real)r.step * r.dt;
+    if (r->status == USPS_OK) r->status = observe_tension(r->lp.cfg, r->lp.has_payload, r->aux, &r->st);
+    for (k = 0; k < e->ticks && r->status == USPS_OK; ++k) r->status = run_step(r, k + 1 == e->ticks);
+    if (env_observe(r, obs + (size_t)j * (size_t)n_obs) != USPS_OK && r->status == USPS_OK) r->status = USPS_E_CONFIG;
+    reward[j] = env_reward(r, e, a);
+    status[j] = r->status;
+    truncated[j] = r->status == USPS_OK && (usps_real)r->step * r->dt >= e->duration - USPS_R(0.5) * e->period;
+    if (t != NULL) t[j] = (usps_real)r->step * r->dt;
   }
   return USPS_OK;
 }

@@ -50,7 +50,9 @@ def casadi_cdef() -> str:
 def make(module: str, real: str, defines: tuple[str, ...] = ()) -> FFI:
     ffi = FFI()
     casadi_fn = "typedef int (*usps_casadi_fn)(const usps_real** arg, usps_real** res, int* iw, usps_real* w, int mem);"
-    ffi.cdef(f"typedef {real} usps_real;\n{casadi_fn}\n" + cdef_blocks() + "\n" + casadi_cdef())
+    # a run's layout is the runtime's (usps_run.h): the binding only allocates runs, so it takes their size from C
+    run = "struct usps_sim_state { ...; };"
+    ffi.cdef(f"typedef {real} usps_real;\n{casadi_fn}\n" + cdef_blocks() + f"\n{run}\n" + casadi_cdef())
     ffi.set_source(
         module,
         "".join(f'#include "{h}"\n' for h in ("usps_sim.h", "usps_actuators.h", "usps_estimators.h", "usps_dynamics.h",
