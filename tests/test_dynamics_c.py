@@ -271,7 +271,8 @@ def test_the_logged_plants_agree_with_the_separate_kernels_in_single_precision_w
         "usps_plant_payload_logged", "usps_plant_payload_aero_logged", "usps_plant_payload", "usps_plant_payload_aero",
         "usps_thrust_vector", "usps_tension", "usps_tension_aero", "usps_tether_direction", "usps_math")]
     build = subprocess.run(["gcc", *STRICT, "-Wno-missing-prototypes", "-O2", "-mfma", "-DUSPS_SINGLE_PRECISION",
-                            f"-I{GENERATED}", str(src), *sources, "-lm", "-o", str(exe)], capture_output=True, text=True)
+                            f"-I{GENERATED}", str(src), *sources, "-lm", "-o", str(exe)],
+                           capture_output=True, text=True)
     assert build.returncode == 0, build.stderr[-3000:]
     run = subprocess.run([str(exe)], capture_output=True, text=True)
     assert run.returncode == 0, "the cable direction n differs from usps_tether_direction's"
