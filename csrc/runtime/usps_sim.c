@@ -820,7 +820,8 @@ static int tick(flight_loop* lp, int k, usps_real t, usps_real* x) {
   return status != USPS_OK ? status : usps_integrator_step(x + lp->n_plant, rate, f->control_period, NULL);
 }
 
-static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* xdot, usps_real* log);
+static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* xdot, usps_real* log,
+                      int state_columns);
 
 /* Sensor sample j at time t ([sensors]): the plant's specific force (every force in q'', the command applied up to t),
  * the encoder's angles, the load cell's tension and the gyro, each with its noise; then into the EKF. */
@@ -830,7 +831,7 @@ static int sense(flight_loop* lp, int j, usps_real t, const usps_real* x) {
   const usps_real* arg[3];
   usps_real* res[1];
   usps_sensor_sample s;
-  int i, status = derivative(lp, t, x, xdot, log);
+  int i, status = derivative(lp, t, x, xdot, log, 0); /* its tension */
   if (status != USPS_OK) return status;
   for (i = 0; i < 3; ++i) gaussians(lp->sensor_key, USPS_CHANNEL_SENSORS, (uint64_t)j, i, z + 4 * i);
   arg[0] = x + USPS_P_PHI;
@@ -1033,8 +1034,12 @@ static int state_log(const flight_loop* lp, usps_real t, const usps_real* x, usp
   return USPS_OK;
 }
 
-/* x' of the extended state (plant, chibar, rotor thrusts when they lag) within one integration step. */
-static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* xdot, usps_real* log) {
+/* x' of the extended state (plant, chibar, rotor thrusts when they lag) within one integration step; with a log
+ * row, its columns of the command too, and with state_columns those no command changes (state_log), which a tick's
+ * second first stage already has. x is checked with a log (an accepted state: every state the run takes is one);
+ * a stage's x is x0 + c h k of a checked x0 and k, and x' is checked at every stage. */
+static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* xdot, usps_real* log,
+                      int state_columns) {
   const usps_sim_config* cfg = lp->cfg;
   const usps_flight* f = &cfg->flight;
   static const usps_real zero[3] = {USPS_R(0.0), USPS_R(0.0), USPS_R(0.0)};
@@ -1044,9 +1049,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
   usps_real rate[3];
   usps_real F, tau[3], thrust[USPS_N_ROTORS] = {USPS_R(0.0)}, T = USPS_R(0.0), n[6], xs[USPS_MAX_EXT];
   int i, status;
-  for (i = 0; i < lp->n_ext; ++i) {
-    if (!usps_isfinite(x[i])) return USPS_E_NONFINITE;
-  }
+  if (log != NULL && !usps_all_finite(x, lp->n_ext)) return USPS_E_NONFINITE;
   if (lp->s2 && (lp->ticks == 0 || log != NULL)) { /* the controller or the log reads the gamma slots: r's now */
     for (i = 0; i < lp->n_ext; ++i) xs[i] = x[i];
     tether_chart(lp, xs);
@@ -1083,7 +1086,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     if (!usps_isfinite(xdot[i])) return USPS_E_NONFINITE;
   }
   if (log != NULL) {
-    status = state_log(lp, t, x, log);
+    status = state_columns ? state_log(lp, t, x, log) : USPS_OK;
     if (status != USPS_OK) return status;
     for (i = 0; i < 3; ++i) {
       log[USPS_LOG_FC + i] = cmd->c.Fc[i];
@@ -1126,7 +1129,7 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
 /* The one RK4 driver: the paper's ideal loop is this loop with every part of the flight-like loop off. */
 static void stats_init(run_stats* st, usps_real settle_tol);
 
-static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1, usps_real* aux);
+static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1, usps_real* aux, int state_columns);
 
 /* The run's start at t = 0: the first tick, the rotors' initial thrust when they lag, the first stage. */
 static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, const usps_real* x, usps_real dt,
@@ -1157,7 +1160,7 @@ static int run_start(run_state* r, const usps_sim_config* cfg, uint64_t stream, 
     for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = first.rotors.thrust[i];
   }
   if (status == USPS_OK && lp->imu_steps > 0) status = sense(lp, 0, USPS_R(0.0), r->xe);
-  if (status == USPS_OK) status = first_stage(lp, USPS_R(0.0), r->xe, r->k1, r->aux);
+  if (status == USPS_OK) status = first_stage(lp, USPS_R(0.0), r->xe, r->k1, r->aux, 1);
   if (status == USPS_OK) status = observe(cfg, lp->has_payload, USPS_R(0.0), r->xe, r->aux, &r->st, 1);
   return status;
 }
@@ -1168,13 +1171,13 @@ static int rk4(const flight_loop* lp, usps_real t, const usps_real* x0, const us
   usps_real k2[USPS_MAX_EXT], k3[USPS_MAX_EXT], k4[USPS_MAX_EXT];
   int i, n = lp->n_ext, status;
   axpy(out, x0, USPS_R(0.5) * h, k1, n);
-  status = derivative(lp, t + USPS_R(0.5) * h, out, k2, NULL);
+  status = derivative(lp, t + USPS_R(0.5) * h, out, k2, NULL, 0);
   if (status != USPS_OK) return status;
   axpy(out, x0, USPS_R(0.5) * h, k2, n);
-  status = derivative(lp, t + USPS_R(0.5) * h, out, k3, NULL);
+  status = derivative(lp, t + USPS_R(0.5) * h, out, k3, NULL, 0);
   if (status != USPS_OK) return status;
   axpy(out, x0, h, k3, n);
-  status = derivative(lp, t + h, out, k4, NULL);
+  status = derivative(lp, t + h, out, k4, NULL, 0);
   if (status != USPS_OK) return status;
   for (i = 0; i < n; ++i) out[i] = x0[i] + h / USPS_R(6.0) * (k1[i] + USPS_R(2.0) * (k2[i] + k3[i]) + k4[i]);
   return USPS_OK;
@@ -1196,7 +1199,7 @@ static int past_event(const flight_loop* lp, usps_real t, const usps_real* x, in
   const usps_real* r = x + lp->tail;
   if (lp->taut) {
     usps_real xdot[USPS_MAX_EXT], log[USPS_N_LOG];
-    int status = derivative(lp, t, x, xdot, log);
+    int status = derivative(lp, t, x, xdot, log, 0);
     *past = !(log[USPS_LOG_TENSION] > 0);
     return status;
   }
@@ -1276,7 +1279,7 @@ static int hybrid_step(flight_loop* lp, usps_real t, const usps_real* x0, const 
     tether_settle(lp, xs);
     t += hi;
     h -= hi;
-    status = derivative(lp, t, xs, ks, NULL);
+    status = derivative(lp, t, xs, ks, NULL, 0);
     if (status == USPS_OK) status = h > 0 ? rk4(lp, t, xs, ks, h, out) : USPS_OK;
     if (status == USPS_OK && !(h > 0)) {
       for (i = 0; i < lp->n_ext; ++i) out[i] = xs[i];
@@ -1286,15 +1289,16 @@ static int hybrid_step(flight_loop* lp, usps_real t, const usps_real* x0, const 
 }
 
 /* The first stage at an accepted state (after the tick: its command); a hybrid tether that stops pulling when the
- * tick's command changes goes slack there. */
-static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1, usps_real* aux) {
+ * tick's command changes goes slack there. state_columns = 0: aux holds this state's command-free columns already
+ * (a command given at the tick: pending_log or the first stage it replaces wrote them). */
+static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1, usps_real* aux, int state_columns) {
   int status;
   if (lp->s2) tether_settle(lp, x);
-  status = derivative(lp, t, x, k1, aux);
+  status = derivative(lp, t, x, k1, aux, state_columns);
   if (status == USPS_OK && lp->hybrid && lp->taut && !(aux[USPS_LOG_TENSION] > 0)) {
     lp->taut = 0;
     record_event(lp, t, USPS_EVENT_SLACK, USPS_R(0.0));
-    status = derivative(lp, t, x, k1, aux);
+    status = derivative(lp, t, x, k1, aux, 0);
   }
   return status;
 }
@@ -1320,7 +1324,7 @@ static int run_step(run_state* r, int wait) {
   if (status == USPS_OK && lp->s2) tether_settle(lp, xt);
   t = (usps_real)(r->step + 1) * dt;
   if (status == USPS_OK) status = begin_step(lp, r->step + 1, t, xt);
-  if (status == USPS_OK) status = wait ? pending_log(lp, t, xt, r->aux) : first_stage(lp, t, xt, r->k1, r->aux);
+  if (status == USPS_OK) status = wait ? pending_log(lp, t, xt, r->aux) : first_stage(lp, t, xt, r->k1, r->aux, 1);
   if (status == USPS_OK) status = observe(lp->cfg, lp->has_payload, t, xt, r->aux, &r->st, !wait);
   if (status != USPS_OK) {
     lp->taut = taut;
@@ -1337,7 +1341,7 @@ static int run_step(run_state* r, int wait) {
 static int run_settle_pending(run_state* r) {
   int status;
   if (!r->pending || r->status != USPS_OK) return r->status;
-  status = first_stage(&r->lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux);
+  status = first_stage(&r->lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux, 0);
   if (status == USPS_OK) status = observe_tension(r->lp.cfg, r->lp.has_payload, r->aux, &r->st);
   r->pending = 0;
   return status;
@@ -1421,39 +1425,38 @@ static int run_command(run_state* r, int mode, const usps_real* u) {
   flight_loop* lp = &r->lp;
   const usps_flight* f = &lp->cfg->flight;
   int i, k, status, depth = lp->depth;
-  command next;
+  command* next;
   if (lp->ticks == 0 || r->step % lp->ticks != 0) return USPS_E_CONFIG;
   for (i = 0; i < (mode == USPS_COMMAND_ROTORS ? USPS_N_ROTORS : 4); ++i) {
     if (!usps_isfinite(u[i])) return USPS_E_NONFINITE;
   }
   k = r->step / lp->ticks;
-  next = lp->queue[k % depth];
+  next = &lp->queue[k % depth]; /* edited where it is: a refusal below ends the run (usps_sim_command: its copy) */
   switch (mode) {
     case USPS_COMMAND_WRENCH:
     case USPS_COMMAND_RESIDUAL:
-      next.c.F = mode == USPS_COMMAND_WRENCH ? u[0] : next.c.F + u[0];
-      for (i = 0; i < 3; ++i) next.c.tau[i] = mode == USPS_COMMAND_WRENCH ? u[1 + i] : next.c.tau[i] + u[1 + i];
-      if (next.c.F < 0) next.c.F = USPS_R(0.0); /* rotors push */
+      next->c.F = mode == USPS_COMMAND_WRENCH ? u[0] : next->c.F + u[0];
+      for (i = 0; i < 3; ++i) next->c.tau[i] = mode == USPS_COMMAND_WRENCH ? u[1 + i] : next->c.tau[i] + u[1 + i];
+      if (next->c.F < 0) next->c.F = USPS_R(0.0); /* rotors push */
       break;
     case USPS_COMMAND_ROTORS:
       if (!f->actuators) return USPS_E_CONFIG;
       for (i = 0; i < USPS_N_ROTORS; ++i) {
         if (!(u[i] >= 0) || !(u[i] <= f->quad.rotor_thrust_max)) return USPS_E_CONFIG;
       }
-      status = usps_wrench_of(&f->quad, u, &next.c.F, next.c.tau);
+      status = usps_wrench_of(&f->quad, u, &next->c.F, next->c.tau);
       if (status != USPS_OK) return status;
       break;
     default:
       return USPS_E_CONFIG;
   }
-  status = command_of(lp->cfg, &next);
+  status = command_of(lp->cfg, next);
   if (status != USPS_OK) return status;
-  lp->queue[k % depth] = next;
   if (k == 0) {
-    for (i = 1; i < depth; ++i) lp->queue[i] = next;
-    if (lp->lag) for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = next.rotors.thrust[i];
+    for (i = 1; i < depth; ++i) lp->queue[i] = *next;
+    if (lp->lag) for (i = 0; i < USPS_N_ROTORS; ++i) r->xe[lp->n_x + i] = next->rotors.thrust[i];
   }
-  status = first_stage(lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux);
+  status = first_stage(lp, (usps_real)r->step * r->dt, r->xe, r->k1, r->aux, 0);
   if (status == USPS_OK) r->pending = 0;
   return status;
 }
@@ -1568,7 +1571,8 @@ int usps_sim_derivative(const usps_sim_config* cfg, usps_real t, const usps_real
   if (status == USPS_OK && flight_active(&cfg->flight)) status = USPS_E_CONFIG;
   if (status == USPS_OK && (x == NULL || xdot == NULL)) status = USPS_E_NULL;
   if (status == USPS_OK) status = loop_init(&lp, cfg, 0, USPS_R(1.0)); /* no tick: dt is not used */
-  return status != USPS_OK ? status : derivative(&lp, t, x, xdot, log);
+  if (status == USPS_OK && !usps_all_finite(x, lp.n_ext)) status = USPS_E_NONFINITE;
+  return status != USPS_OK ? status : derivative(&lp, t, x, xdot, log, 1);
 }
 
 static void stats_init(run_stats* st, usps_real settle_tol) {
