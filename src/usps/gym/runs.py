@@ -251,6 +251,8 @@ _STATUS_TABLE = np.array(STATUS_NAMES)
 def status_names(status: np.ndarray) -> np.ndarray:
     """The status names of a batch's codes (a code no status has: its number)."""
     s = np.asarray(status)
+    if not s.any():  # every run flying: a fill costs half the lookup
+        return np.full(s.shape, STATUS_NAMES[0], _STATUS_TABLE.dtype)
     if s.size and (s.min() < 0 or s.max() >= len(STATUS_NAMES)):
         return np.array([STATUS_NAMES[c] if 0 <= c < len(STATUS_NAMES) else str(c) for c in s.tolist()])
     return _STATUS_TABLE[s]
