@@ -500,9 +500,9 @@ def gym_report(g):
             f"(the moonshot is 10×): " + ", ".join(f"{k} {v:.0f} ({v / ROTORPY_BATCHED_FPS:.1f}×)"
                                                     for k, v in per_thread.items()) + ".\n\n"
             f"A frame of one RK4 step reaches {share['double']:.0%} of its ceiling in double and "
-            f"{share['single']:.0%} in single: the rest of a frame (its command, the first stage's log and tension, "
-            f"the state copied in and out, observation and reward) costs {1 / share['double'] - 1:.1f}× and "
-            f"{1 / share['single'] - 1:.1f}× the plant's RK4 step.\n")
+            f"{share['single']:.0%} in single: the rest of a frame (its command and tick, the first stage's log row, "
+            f"the checks, the trajectory, observation, reward and the Python step) costs "
+            f"{1 / share['double'] - 1:.1f}× and {1 / share['single'] - 1:.1f}× the plant's RK4 step.\n")
 
 
 def derive_time():
