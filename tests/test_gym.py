@@ -226,11 +226,13 @@ def test_c_refuses_a_command_outside_a_tick_and_non_finite():
     state = r.states + 0
     u = lib.ffi.new("usps_real[4]", [1.0, 1.0, 1.0, 1.0])
     assert lib.lib.usps_sim_command(state, lib.lib.USPS_COMMAND_ROTORS, u) == 0
+    before = bytes(lib.ffi.buffer(state))
     assert lib.lib.usps_sim_command(state, 7, u) == spec.STATUS_CODE["USPS_E_CONFIG"]
     u[0] = float("nan")
     assert lib.lib.usps_sim_command(state, lib.lib.USPS_COMMAND_ROTORS, u) == spec.STATUS_CODE["USPS_E_NONFINITE"]
     u[0] = 1e3  # beyond rotor_thrust_max
     assert lib.lib.usps_sim_command(state, lib.lib.USPS_COMMAND_ROTORS, u) == spec.STATUS_CODE["USPS_E_CONFIG"]
+    assert bytes(lib.ffi.buffer(state)) == before  # the refusals left every byte of the run as it was
     lib.lib.usps_sim_advance(state, 1, lib.ffi.NULL, lib.ffi.NULL, lib.ffi.NULL)  # between ticks now
     u[0] = 1.0
     assert lib.lib.usps_sim_command(state, lib.lib.USPS_COMMAND_ROTORS, u) == spec.STATUS_CODE["USPS_E_CONFIG"]

@@ -65,3 +65,8 @@ def test_a_run_that_ends_stays_ended_and_a_zeroed_state_is_refused():
     np.testing.assert_array_equal(again[1], first[1])
     zero = (L.ffi.new("usps_sim_state*"), None, len(x0))
     assert L.sim_advance(zero, 1)[0] == S["USPS_E_CONFIG"]
+    # a start that fails leaves the run it was given as it was (here the ended run above)
+    before = bytes(L.ffi.buffer(run[0]))
+    x0b = L.ffi.from_buffer("usps_real[]", np.ascontiguousarray(x0, dtype=L.dtype))
+    assert L.lib.usps_sim_start(run[0], run[1], x0b, -1.0) == S["USPS_E_CONFIG"]
+    assert bytes(L.ffi.buffer(run[0])) == before
