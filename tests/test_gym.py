@@ -3,6 +3,7 @@ residual mode at a = 0 against the simulator's own run, the wrench mode against 
 seeding, randomisation, autoreset, threads, and the errors."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -202,7 +203,8 @@ def test_bad_options_and_actions_are_clear_errors():
         gymnasium.make(HOVER, vary={"params.m_p": "grid:0.1:0.3:3"})
     env = gymnasium.make(HOVER).unwrapped
     env.reset(seed=0)
-    for bad in ([0.0, 0.0, 0.0], np.zeros((2, 4)), "abcd", [0.0, float("nan"), 0.0, 0.0], [np.inf, 0, 0, 0]):
+    for bad in ([0.0, 0.0, 0.0], np.zeros((2, 4)), "abcd", list("abcd"), np.full(4, 1j), [None] * 4,
+                [0.0, float("nan"), 0.0, 0.0], [np.inf, 0, 0, 0]):
         with pytest.raises(UspsError, match="action"):
             env.step(bad)
     other = gymnasium.make(HOVER).unwrapped
@@ -213,8 +215,59 @@ def test_bad_options_and_actions_are_clear_errors():
     with pytest.raises(UspsError, match="step"):
         envs.step(np.zeros((2, 4)))
     envs.reset(seed=0)
-    with pytest.raises(UspsError, match="action"):
-        envs.step(np.zeros((3, 4)))
+    for bad in (np.zeros((3, 4)), np.full((2, 4), "a"), np.where(np.eye(2, 4) > 0, np.nan, 0.0)):
+        with pytest.raises(UspsError, match="action"):
+            envs.step(bad)
+    obs, *_ = envs.step(np.zeros((2, 4)))  # a refused action changed nothing: the next step is the first
+    first = gymnasium.make_vec(HOVER, num_envs=2, vectorization_mode="vector_entry_point")
+    first.reset(seed=0)
+    assert np.array_equal(obs, first.step(np.zeros((2, 4)))[0])
+    with pytest.raises(UspsError, match="threads"):
+        gymnasium.make_vec(HOVER, num_envs=2, vectorization_mode="vector_entry_point", threads=65)
+
+
+def test_the_vector_envs_threads_take_chunks_and_stop_at_close():
+    """Runs in chunks over 3 threads (70 runs: a short last chunk) are the one-thread runs bit for bit; the C threads
+    exist from the first step to close() (Linux: /proc/self/task)."""
+    n, steps = 70, 12
+    actions = np.random.default_rng(2).uniform(-0.5, 0.5, (steps, n, 4))
+    tasks = lambda: len(os.listdir("/proc/self/task"))  # noqa: E731
+    out = {}
+    for threads in (1, 3):
+        envs = gymnasium.make_vec(HOVER, num_envs=n, vectorization_mode="vector_entry_point", threads=threads,
+                                  duration=0.05)
+        envs.reset(seed=4)
+        before = tasks()
+        rows = [envs.step(a)[:4] for a in actions]
+        assert tasks() == before + threads - 1
+        envs.close()
+        assert tasks() == before
+        out[threads] = rows
+    for one, three in zip(out[1], out[3]):
+        for a, b in zip(one, three):
+            assert np.array_equal(a, b)
+    assert any(r[3].any() for r in out[1])  # episodes ended and were reset within the steps
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork is POSIX")
+def test_a_forked_child_steps_on_threads_of_its_own():
+    """The parent's C threads are not in a forked child: its vector env starts its own and steps as the parent."""
+    envs = gymnasium.make_vec(HOVER, num_envs=64, vectorization_mode="vector_entry_point", threads=2)
+    envs.reset(seed=5)
+    envs.step(np.zeros((64, 4)))  # the parent's threads exist
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: its step's observation, through the pipe
+        try:
+            os.write(write, envs.step(np.full((64, 4), 0.1))[0].tobytes())
+        finally:
+            os._exit(0)
+    os.close(write)
+    with os.fdopen(read, "rb") as f:
+        child = np.frombuffer(f.read(), np.float32).reshape(64, -1)
+    os.waitpid(pid, 0)
+    assert np.array_equal(child, envs.step(np.full((64, 4), 0.1))[0])
+    envs.close()
 
 
 def test_c_refuses_a_command_outside_a_tick_and_non_finite():

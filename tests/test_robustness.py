@@ -308,6 +308,22 @@ def test_c_harness_under_valgrind(tmp_path):
     assert r.returncode == 0 and "0 failures" in r.stdout, r.stdout + r.stderr
 
 
+@pytest.mark.toolchain
+@pytest.mark.parametrize("precision", [[], ["-DUSPS_SINGLE_PRECISION"]], ids=["double", "single"])
+def test_env_pool_is_one_thread_under_thread_sanitizer(tmp_path, precision):
+    """usps_env_pool (the vector env's threads) gives what usps_env_step gives on one thread, byte for byte, with 2
+    and 3 threads, and ThreadSanitizer finds no race (it exits 66 on one); strict-clean with gcc."""
+    assert shutil.which("clang"), "clang missing: `make test` installs it"
+    sources = [str(CSRC / "harness" / "env_pool.c"), str(CSRC / "usps_env_pool.c"), *map(str, RUNTIME)]
+    subprocess.run(["gcc", *STRICT, "-O2", "-pthread", *precision, f"-I{GENERATED}", f"-I{CSRC}", "-c",
+                    str(CSRC / "usps_env_pool.c"), "-o", str(tmp_path / "pool.o")], check=True)
+    exe = tmp_path / "env_pool"
+    subprocess.run(["clang", "-std=c99", "-g", "-O1", "-fsanitize=thread", "-pthread", *precision, f"-I{GENERATED}",
+                    f"-I{CSRC}", *sources, "-lm", "-o", str(exe)], check=True)
+    r = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert r.returncode == 0 and "0 failures" in r.stdout and "ThreadSanitizer" not in r.stderr, r.stdout + r.stderr
+
+
 # --- numerical edge: M singular at γ₂ = ±π/2 -----------------------------------------------------
 
 def exact_fdyn(xi1, xi2, F, p):

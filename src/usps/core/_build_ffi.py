@@ -13,9 +13,10 @@ ROOT = pathlib.Path.cwd()  # setuptools runs build scripts from the project root
 GENERATED = ROOT / "generated"
 CSRC = ROOT / "csrc"
 HEADERS = (GENERATED / "usps_types.h", GENERATED / "usps_controller.h", GENERATED / "usps_actuators.h",
-           GENERATED / "usps_estimators.h", GENERATED / "usps_sim.h", CSRC / "usps_packed.h")
+           GENERATED / "usps_estimators.h", GENERATED / "usps_sim.h", CSRC / "usps_packed.h",
+           CSRC / "usps_env_pool.h")
 # every generated source: the dynamics, one file per controller kernel, the controller and the simulator
-SOURCES = tuple(sorted(GENERATED.glob("*.c"))) + (CSRC / "usps_packed.c",)
+SOURCES = tuple(sorted(GENERATED.glob("*.c"))) + (CSRC / "usps_packed.c", CSRC / "usps_env_pool.c")
 # the strict flags are enforced by the tests on the generated sources alone; cffi's glue is not pedantic-clean
 CFLAGS = ["-O2"]
 _CASADI_DECL = re.compile(r"^int (usps_\w+)\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
@@ -56,11 +57,12 @@ def make(module: str, real: str, defines: tuple[str, ...] = ()) -> FFI:
     ffi.set_source(
         module,
         "".join(f'#include "{h}"\n' for h in ("usps_sim.h", "usps_actuators.h", "usps_estimators.h", "usps_dynamics.h",
-                                               "usps_packed.h")),
+                                               "usps_packed.h", "usps_env_pool.h")),
         sources=[str(s.relative_to(ROOT)) for s in SOURCES],
         include_dirs=[str(GENERATED.relative_to(ROOT)), str(CSRC.relative_to(ROOT))],
         define_macros=[(d, None) for d in defines],
-        extra_compile_args=CFLAGS,
+        extra_compile_args=CFLAGS + ["-pthread"],
+        extra_link_args=["-pthread"],
         libraries=["m"],
     )
     return ffi

@@ -10,8 +10,8 @@ Importing this module registers both ids (``pip install usps[gym]``)::
 
 Every env step is one control tick of the flight-like loop (the scenario's [loop] rate, else ``frame_rate_hz``):
 the action is the command of that tick, the plant integrates the generated dynamics in C until the next tick.
-The vector entry point steps all environments in one batched C call per thread (usps_env_step; the GIL is
-released). docs/gym.md documents observations, actions, rewards and the benchmark.
+The vector entry point steps all environments in one batched C call (usps_env_step, on C threads that live as
+long as the env; the GIL is released). docs/gym.md documents observations, actions, rewards and the benchmark.
 """
 
 from __future__ import annotations

@@ -15,19 +15,22 @@ from usps.validate import UspsError, short
 TASK_IDS = {"hover": "usps/PayloadHover-v0", "track": "usps/PayloadTrack-v0"}
 
 
-def action_array(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """An action of the given shape, finite; a clear error otherwise (values beyond [-1, 1] are clipped)."""
+def action_into(out: np.ndarray, action: Any) -> None:
+    """An action of out's shape, finite, into out (the batch's own buffer: one conversion); a clear error otherwise
+    (values beyond [-1, 1] are clipped in C)."""
     try:
-        a = np.asarray(action, dtype=np.float64)
+        a = np.asarray(action)
+        shaped = a.shape == out.shape
+        if shaped:
+            np.copyto(out, a, casting="same_kind")  # numbers only: no strings, objects or complex parts dropped
     except (TypeError, ValueError):
-        a = None
-    if a is None or a.shape != shape:
-        raise UspsError("action", f"must be an array of shape {shape}, got {short(action)}")
+        shaped = False
+    if not shaped:
+        raise UspsError("action", f"must be an array of shape {out.shape}, got {short(action)}")
     # one env's four numbers: a Python loop costs a third of a ufunc and its reduction; a batch's: the ufunc
-    finite = all(map(math.isfinite, a.ravel().tolist())) if a.size <= 16 else bool(np.isfinite(a).all())
+    finite = all(map(math.isfinite, out.tolist())) if out.size <= 4 else bool(np.isfinite(out).all())
     if not finite:
         raise UspsError("action", "must be finite (NaN or inf given)")
-    return a
 
 
 def spaces_of(batch: runs.Runs) -> tuple[spaces.Box, spaces.Box]:
@@ -65,8 +68,8 @@ class PayloadEnv(gymnasium.Env):
         if self._ended:
             raise UspsError("step", "comes after reset() (and after an episode ends, reset() again)")
         r = self._runs
-        r.action[0] = action_array(action, (4,))
-        r._env_step(*r._calls[0])
+        action_into(r.action[0], action)
+        r.env_step(*r.args)
         status, t = r.status.item(0), r.t.item(0)
         terminated, truncated = status != 0, r.truncated.item(0) != 0
         self._ended = terminated or truncated

@@ -1,5 +1,6 @@
 """The batch of runs behind both environments: N flight-like runs of one scenario, each in its own usps_sim_state,
-stepped a control tick at a time by usps_env_step (one C call per thread), and what an agent sees of them.
+stepped a control tick at a time by usps_env_step (one C call; with threads, the C threads of usps_env_pool take
+chunks of the runs), and what an agent sees of them.
 
 The options of an environment are checked here, once, with an error naming the option. The physics is the
 simulator's (the scenario's plant, flight-like tables and actuators); this module only scales actions, reads
@@ -8,7 +9,6 @@ observations and rewards off the C state and log, and resets runs with the sweep
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import math
 import os
@@ -115,6 +115,9 @@ class Runs:
         self.n = n
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
             raise UspsError("threads", f"must be a whole number >= 1, got {short(threads)}")
+        most = self.lib.lib.USPS_ENV_POOL_MAX_THREADS
+        if threads is not None and threads > most:
+            raise UspsError("threads", f"must be at most {most}, got {threads}")
         self.threads = min(os.cpu_count() or 1, max(1, n // 64)) if threads is None else threads
         ffi = self.lib.ffi
         self.n_plant = spec.N_PAYLOAD_STATE if self.payload else spec.N_UAV_STATE
@@ -140,13 +143,12 @@ class Runs:
         self.env.duration, self.env.period, self.env.ticks = self.duration, 1.0 / self.rate, self.ticks
         self.env.mode = {"wrench": self.lib.lib.USPS_COMMAND_WRENCH, "rotors": self.lib.lib.USPS_COMMAND_ROTORS,
                          "residual": self.lib.lib.USPS_COMMAND_RESIDUAL}[self.action_mode]
-        self._pool: concurrent.futures.ThreadPoolExecutor | None = None
-        edges = np.linspace(0, n, self.threads + 1).astype(int)  # one contiguous range of runs per thread
         p = self._p
-        self._calls = [(self.states + a, b - a, self.env, p["action"] + 4 * a, p["obs"] + a * self.n_obs, self.n_obs,
-                        p["rewards"] + a, p["status"] + a, p["truncated"] + a, p["t"] + a)
-                       for a, b in zip(edges[:-1].tolist(), edges[1:].tolist()) if b > a]
-        self._env_step = self.lib.lib.usps_env_step
+        self.args = (self.states, n, self.env, p["action"], p["obs"], self.n_obs, p["rewards"], p["status"],
+                     p["truncated"], p["t"])
+        self.env_step = self.lib.lib.usps_env_step
+        self._pool: Any = None  # the threads (csrc/usps_env_pool.c), started at the first step, and their process
+        self._pool_pid = 0
 
     # --- configuration ----------------------------------------------------------------------------
 
@@ -222,25 +224,36 @@ class Runs:
 
     # --- stepping ----------------------------------------------------------------------------------
 
-    def step(self, actions: np.ndarray, skip: np.ndarray | None = None) -> None:
-        """One control tick of every run not skipped (nor ended): obs, rewards, status, truncated and t after it."""
-        self.action[:] = actions
+    def step(self, skip: np.ndarray | None = None) -> None:
+        """One control tick of every run not skipped (nor ended) under the actions in self.action: obs, rewards,
+        status, truncated and t after it."""
         if skip is not None:
             self.status[skip] = -1
-        if len(self._calls) > 1 and self._pool is None:
-            self._pool = concurrent.futures.ThreadPoolExecutor(len(self._calls) - 1)
-        others = [self._pool.submit(self._env_step, *args) for args in self._calls[1:]] if self._pool else []
-        self._env_step(*self._calls[0])  # this thread steps the first range (the GIL is released in the call)
-        for done in others:
-            done.result()
+        if self.threads > 1 and self.n > 1:
+            status = self.lib.lib.usps_env_pool_step(self._threads(), *self.args)  # the GIL is released in the call
+        else:
+            status = self.env_step(*self.args)
+        if status != 0:  # the arguments are the batch's own: a bug, not bad input
+            raise bindings.CError(status, "usps_env_step")
         if skip is not None:
             self.status[skip] = 0
             self.rewards[skip] = 0.0
             self.truncated[skip] = 0
 
+    def _threads(self) -> Any:
+        """The pool of threads, made once per process (a forked child makes its own: its parent's workers are not
+        in it)."""
+        if self._pool is None or self._pool_pid != os.getpid():
+            c = self.lib.lib
+            pool = c.usps_env_pool_new(self.threads)
+            if pool == self.lib.ffi.NULL:
+                raise UspsError("threads", f"{self.threads} threads could not be started")
+            self._pool, self._pool_pid = self.lib.ffi.gc(pool, c.usps_env_pool_free), os.getpid()
+        return self._pool
+
     def close(self) -> None:
         if self._pool is not None:
-            self._pool.shutdown()
+            self.lib.ffi.release(self._pool)  # its threads stop now, not when it is collected
             self._pool = None
 
 

@@ -1,7 +1,8 @@
 """N environments in one batch: the vector entry point of both ids (``gymnasium.make_vec(id, num_envs=N,
-vectorization_mode="vector_entry_point")``). One step is one usps_env_step call per thread over a contiguous
-range of the runs (the GIL released); Gymnasium's next-step autoreset: the step after an episode ends resets that
-environment (its action ignored, reward 0, neither terminated nor truncated)."""
+vectorization_mode="vector_entry_point")``). One step is one C call (the GIL released): usps_env_step, or with
+threads usps_env_pool_step, whose threads live as long as the env and take chunks of the runs as they come.
+Gymnasium's next-step autoreset: the step after an episode ends resets that environment (its action ignored, reward
+0, neither terminated nor truncated)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from usps.gym import runs
-from usps.gym.env import TASK_IDS, action_array, spaces_of
+from usps.gym.env import TASK_IDS, action_into, spaces_of
 from usps.validate import UspsError, short
 
 
@@ -36,6 +37,9 @@ class PayloadVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._autoreset = np.zeros(num_envs, bool)
+        # info["status"] while every env flies: one read-only array (a fill of 1 024 names: a tenth of a step's Python)
+        self._flying = runs.status_names(np.zeros(num_envs, np.intc))
+        self._flying.flags.writeable = False
         self._started = False
         self._rng: np.random.Generator = seeding.np_random()[0]
 
@@ -55,20 +59,20 @@ class PayloadVectorEnv(VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         if not self._started:
             raise UspsError("step", "comes after reset()")
-        a = action_array(actions, (self.num_envs, 4))
         r = self._runs
-        again = np.flatnonzero(self._autoreset)
-        for j in again:
+        action_into(r.action, actions)
+        again = np.flatnonzero(self._autoreset) if self._autoreset.any() else None
+        for j in again if again is not None else ():
             r.reset(int(j), self._rng)
-        r.step(a, skip=again if len(again) else None)
+        r.step(skip=again)
         terminated = r.status != 0
         truncated = r.truncated != 0
-        self._autoreset = terminated | truncated
+        np.logical_or(terminated, truncated, out=self._autoreset)
         return r.obs.copy(), r.rewards.astype(np.float64), terminated, truncated, self._info()
 
     def _info(self) -> dict:
         r = self._runs
-        return {"t": r.t.astype(float), "status": runs.status_names(r.status)}
+        return {"t": r.t.astype(float), "status": runs.status_names(r.status) if r.status.any() else self._flying}
 
     def close_extras(self, **kwargs: Any) -> None:
         self._runs.close()
