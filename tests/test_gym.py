@@ -141,7 +141,7 @@ def test_seeding_is_reproducible_and_vary_draws_the_parameters():
     def episode(seed):
         env = gymnasium.make(HOVER, scenario="fig4", vary={"params.m_p": "uniform:0.1:0.3"}).unwrapped
         out = [env.reset(seed=seed)[0]]
-        m_p = env._runs._owners[0][0].params.m_p
+        m_p = env._runs._owners[0].params.m_p
         rng = np.random.default_rng(seed)
         for _ in range(50):
             out.append(env.step(rng.uniform(-0.2, 0.2, 4))[0])

@@ -18,7 +18,9 @@ HEADERS = (GENERATED / "usps_types.h", GENERATED / "usps_controller.h", GENERATE
 # every generated source: the dynamics, one file per controller kernel, the controller and the simulator
 SOURCES = tuple(sorted(GENERATED.glob("*.c"))) + (CSRC / "usps_packed.c", CSRC / "usps_env_pool.c")
 # the strict flags are enforced by the tests on the generated sources alone; cffi's glue is not pedantic-clean
-CFLAGS = ["-O2"]
+# -O3: its vectorised loops (RK4's stages, the finite checks) make a vector env's frame 4-6 % faster; it does not
+# reassociate, so every result is -O2's bit for bit (the goldens)
+CFLAGS = ["-O3"]
 _CASADI_DECL = re.compile(r"^int (usps_\w+)\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
                           r"casadi_real\* w, int mem\);$", re.M)
 

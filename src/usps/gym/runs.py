@@ -126,6 +126,7 @@ class Runs:
         self.states = ffi.new("usps_sim_state[]", n)
         self.configs = ffi.new("usps_sim_config[]", n)
         self._owners: list[Any] = [None] * n  # what each config's pointers point into
+        self.holds = ffi.new("usps_control[]", n)  # each run's held command (wrench, rotors), side by side in memory
         dtype = self.lib.dtype
         self.action = np.zeros((n, 4), dtype)
         self.obs = np.zeros((n, self.n_obs), np.float32)
@@ -201,13 +202,12 @@ class Runs:
         x0 = sc.initial_state(cfg)
         lib, c = self.lib, self.lib.lib
         s = lib.sim_config(cfg)
-        first = lib.ffi.new("usps_control*")
         if self.action_mode != "residual":  # the tick computes nothing: the action is the command; the first: hover
-            first.F = self.m_hover(cfg)
+            self.holds[j].F = self.m_hover(cfg)  # the rest is zero: C only reads it
             s.external.step = c.usps_sim_hold
-            s.external.ctx = first
+            s.external.ctx = self.holds + j
         self.configs[j] = s[0]
-        self._owners[j] = (s, first)
+        self._owners[j] = s
         x0b = np.ascontiguousarray(x0, dtype=lib.dtype)
         status = c.usps_sim_start(self.states + j, self.configs + j, lib.ffi.from_buffer("usps_real[]", x0b), self.dt)
         if status != 0:
