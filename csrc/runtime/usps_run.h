@@ -65,6 +65,7 @@ struct usps_sim_state {
   int step;
   int status;  /* the status that ended a stepped run (usps_sim_advance), USPS_OK while it goes on */
   int pending; /* k1 and the command's columns of aux wait for the tick's command (usps_env_step) */
+  usps_reference ref; /* while pending: the reference at step (the observation's; aux holds only q_d of it) */
   usps_run_stats st;
   usps_flight_loop lp; /* last, its queue last: the part of the queue a run's delay leaves unused is never copied */
 };

@@ -1023,11 +1023,10 @@ static void payload_log(const flight_loop* lp, const usps_real* x, usps_real* n,
 
 /* The log's columns no command changes: the reference and the state the controller measured (at a tick; the true
  * one when it runs at every stage). What an environment's observation and reward read. */
-static int state_log(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* log) {
-  usps_reference r;
-  int i, status = usps_trajectory_eval(&lp->cfg->traj, t, &r);
+static int state_log(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* log, usps_reference* r) {
+  int i, status = usps_trajectory_eval(&lp->cfg->traj, t, r);
   if (status != USPS_OK) return status;
-  for (i = 0; i < 3; ++i) log[USPS_LOG_QD + i] = r.qd[i];
+  for (i = 0; i < 3; ++i) log[USPS_LOG_QD + i] = r->qd[i];
   for (i = 0; i < USPS_N_PAYLOAD_STATE; ++i) {
     log[USPS_LOG_MEASURED + i] = i >= lp->n_plant ? USPS_R(0.0) : lp->ticks > 0 ? lp->measured[i] : x[i];
   }
@@ -1086,7 +1085,8 @@ static int derivative(const flight_loop* lp, usps_real t, const usps_real* x, us
     if (!usps_isfinite(xdot[i])) return USPS_E_NONFINITE;
   }
   if (log != NULL) {
-    status = state_columns ? state_log(lp, t, x, log) : USPS_OK;
+    usps_reference ref;
+    status = state_columns ? state_log(lp, t, x, log, &ref) : USPS_OK;
     if (status != USPS_OK) return status;
     for (i = 0; i < 3; ++i) {
       log[USPS_LOG_FC + i] = cmd->c.Fc[i];
@@ -1304,9 +1304,9 @@ static int first_stage(flight_loop* lp, usps_real t, usps_real* x, usps_real* k1
 }
 
 /* The log row of a tick's state before its command: the command-free columns (state_log), the rest as the last
- * first stage left it; the state checked as the first stage would. */
-static int pending_log(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* aux) {
-  return usps_all_finite(x, lp->n_ext) ? state_log(lp, t, x, aux) : USPS_E_NONFINITE;
+ * first stage left it; the state checked as the first stage would. ref: the reference there, for the observation. */
+static int pending_log(const flight_loop* lp, usps_real t, const usps_real* x, usps_real* aux, usps_reference* ref) {
+  return usps_all_finite(x, lp->n_ext) ? state_log(lp, t, x, aux, ref) : USPS_E_NONFINITE;
 }
 
 /* One RK4 step (with the hybrid tether's events inside it), then the next step's gusts, tick and first stage, which
@@ -1324,7 +1324,9 @@ static int run_step(run_state* r, int wait) {
   if (status == USPS_OK && lp->s2) tether_settle(lp, xt);
   t = (usps_real)(r->step + 1) * dt;
   if (status == USPS_OK) status = begin_step(lp, r->step + 1, t, xt);
-  if (status == USPS_OK) status = wait ? pending_log(lp, t, xt, r->aux) : first_stage(lp, t, xt, r->k1, r->aux, 1);
+  if (status == USPS_OK) {
+    status = wait ? pending_log(lp, t, xt, r->aux, &r->ref) : first_stage(lp, t, xt, r->k1, r->aux, 1);
+  }
   if (status == USPS_OK) status = observe(lp->cfg, lp->has_payload, t, xt, r->aux, &r->st, !wait);
   if (status != USPS_OK) {
     lp->taut = taut;
@@ -1490,14 +1492,18 @@ int usps_sim_hold(void* ctx, usps_real t, usps_real h, const usps_real* x_measur
 /* What an agent sees of run r after its tick (usps.gym): the measured plant state, q - q_d, q' - q_d'. */
 static int env_observe(const run_state* r, float* obs) { /* float: what learners take */
   const flight_loop* lp = &r->lp;
-  usps_reference ref;
+  usps_reference now;
+  const usps_reference* ref = &r->ref; /* a pending run's: its step's, which pending_log evaluated */
   int i, v = lp->has_payload ? USPS_P_VQX : USPS_U_VQX;
-  int status = usps_trajectory_eval(&lp->cfg->traj, (usps_real)r->step * r->dt, &ref);
-  if (status != USPS_OK) return status;
+  if (!r->pending) {
+    int status = usps_trajectory_eval(&lp->cfg->traj, (usps_real)r->step * r->dt, &now);
+    if (status != USPS_OK) return status;
+    ref = &now;
+  }
   for (i = 0; i < lp->n_plant; ++i) obs[i] = (float)r->aux[USPS_LOG_MEASURED + i];
   for (i = 0; i < 3; ++i) {
-    obs[lp->n_plant + i] = (float)(r->aux[USPS_LOG_MEASURED + i] - ref.qd[i]);
-    obs[lp->n_plant + 3 + i] = (float)(r->aux[USPS_LOG_MEASURED + v + i] - ref.dqd[i]);
+    obs[lp->n_plant + i] = (float)(r->aux[USPS_LOG_MEASURED + i] - ref->qd[i]);
+    obs[lp->n_plant + 3 + i] = (float)(r->aux[USPS_LOG_MEASURED + v + i] - ref->dqd[i]);
   }
   return USPS_OK;
 }
