@@ -19,8 +19,10 @@ HEADERS = (GENERATED / "usps_types.h", GENERATED / "usps_controller.h", GENERATE
 SOURCES = tuple(sorted(GENERATED.glob("*.c"))) + (CSRC / "usps_packed.c", CSRC / "usps_env_pool.c")
 # the strict flags are enforced by the tests on the generated sources alone; cffi's glue is not pedantic-clean
 # -O3: its vectorised loops (RK4's stages, the finite checks) make a vector env's frame 4-6 % faster; it does not
-# reassociate, so every result is -O2's bit for bit (the goldens)
-CFLAGS = ["-O3"]
+# reassociate, so every result is -O2's bit for bit (the goldens). -fno-semantic-interposition: nothing replaces
+# the runtime's functions, so the simulator calls them directly and may inline them (another 2-4 %). Measured and
+# dropped: -flto (slower in single), -fno-math-errno (no gain).
+CFLAGS = ["-O3", "-fno-semantic-interposition"]
 _CASADI_DECL = re.compile(r"^int (usps_\w+)\(const casadi_real\*\* arg, casadi_real\*\* res, casadi_int\* iw, "
                           r"casadi_real\* w, int mem\);$", re.M)
 
