@@ -80,7 +80,13 @@ static void* worker(void* arg) {
   for (;;) {
     long until = now_ns() + SPIN_NS;
     int k = 0;
-    while (__atomic_load_n(&p->step, __ATOMIC_ACQUIRE) == seen && ((++k & 255) != 0 || now_ns() < until)) relax();
+    while (__atomic_load_n(&p->step, __ATOMIC_ACQUIRE) == seen) {
+      if ((++k & 255) == 0) { /* now and then: the time, and the core to whatever else wants it (a policy) */
+        if (now_ns() >= until) break;
+        sched_yield();
+      }
+      relax();
+    }
     if (__atomic_load_n(&p->step, __ATOMIC_ACQUIRE) == seen) {
       pthread_mutex_lock(&p->lock);
       while (__atomic_load_n(&p->step, __ATOMIC_ACQUIRE) == seen) pthread_cond_wait(&p->wake, &p->lock);
