@@ -7,22 +7,13 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "expect.h"
 #include "usps_env_pool.h"
 #include "usps_paper_config.h"
 
 #define N_RUNS 37 /* not a multiple of any chunk: the last chunk is short */
 #define N_STEPS 30
 #define N_OBS (USPS_N_PAYLOAD_STATE + 6)
-
-static int failures = 0;
-
-#define EXPECT(cond)                                           \
-  do {                                                         \
-    if (!(cond)) {                                             \
-      printf("FAILED %s:%d: %s\n", __FILE__, __LINE__, #cond); \
-      ++failures;                                              \
-    }                                                          \
-  } while (0)
 
 /* A step's outputs (a run's state holds padding no step writes: the outputs are what is compared). */
 typedef struct {

@@ -7,18 +7,9 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "expect.h"
 #include "usps_paper_config.h"
 #include "usps_sim.h"
-
-static int failures = 0;
-
-#define EXPECT(cond)                                                   \
-  do {                                                                 \
-    if (!(cond)) {                                                     \
-      printf("FAILED %s:%d: %s\n", __FILE__, __LINE__, #cond);         \
-      ++failures;                                                      \
-    }                                                                  \
-  } while (0)
 
 int main(void) {
 #define USPS_LIST_ITEM(c) c,
